@@ -1,0 +1,56 @@
+"""jslew: a jit-compiled, differentiable JAX simulator of a slewing flexible panel.
+
+Works in float64: importing jslew turns on `jax_enable_x64`.
+"""
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from ._atmosphere import Atmosphere as Atmosphere
+from ._controllers import (
+    AbstractController as AbstractController,
+    OutputFeedback as OutputFeedback,
+    TorqueShaping as TorqueShaping,
+)
+from ._drag import drag_force as drag_force
+from ._effects._base import AbstractEffect as AbstractEffect, Signals as Signals
+from ._effects._gear_compliance import GearCompliance as GearCompliance
+from ._effects._motor_inductance import MotorInductance as MotorInductance
+from ._linear import (
+    ModalTable as ModalTable,
+    Mode as Mode,
+    modal_table as modal_table,
+    state_matrix as state_matrix,
+)
+from ._model import Assembled as Assembled, SlewModel as SlewModel, assemble as assemble
+from ._modes import (
+    beta_roots as beta_roots,
+    mode_curvatures as mode_curvatures,
+    mode_shapes as mode_shapes,
+)
+from ._motor import Motor as Motor
+from ._panel import Panel as Panel
+from ._parameters import (
+    get_parameter as get_parameter,
+    parameter_names as parameter_names,
+    set_parameters as set_parameters,
+)
+from ._presets import (
+    CONTROLLER_NAMES as CONTROLLER_NAMES,
+    paper as paper,
+    paper_atmosphere as paper_atmosphere,
+    paper_controller as paper_controller,
+)
+from ._sensors import Sensors as Sensors
+from ._solve import (
+    STATUS as STATUS,
+    Simulation as Simulation,
+    simulate as simulate,
+)
+from ._vector_field import (
+    initial_state as initial_state,
+    mechanical_energy as mechanical_energy,
+    recorded_outputs as recorded_outputs,
+    vector_field as vector_field,
+)

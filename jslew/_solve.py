@@ -1,0 +1,151 @@
+"""Simulation with diffrax: jit-compiled, differentiable, vmappable, with an honest
+status (MODEL-SPEC; the second and third error tiers of STYLE.md)."""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import optimistix as optx
+from jaxtyping import Array, Float, Int, PyTree
+
+from ._model import SlewModel, assemble
+from ._vector_field import initial_state, recorded_outputs, vector_field
+
+#: Status codes of a `Simulation` (`STATUS[code]` is its name).
+STATUS = ("ok", "max_steps_reached", "diverged", "step_size_collapsed", "nonfinite")
+STATUS_MESSAGES = (
+    "",
+    "jslew.simulate: the solver reached max_steps before t_end; raise max_steps or "
+    "loosen rtol/atol",
+    "jslew.simulate: the solution diverged (a state exceeded divergence_bound); the "
+    "closed loop is unstable or the parameters are unphysical",
+    "jslew.simulate: the step size collapsed (the problem is too stiff or singular "
+    "for the solver)",
+    "jslew.simulate: the solution became non-finite (NaN or inf)",
+)
+
+
+class Simulation(eqx.Module):
+    """The result of `simulate`.
+
+    **Fields:**
+
+    - `ts`: sample times, s.
+    - `outputs`: recorded channels (`e_p`, `e_o1`.., `e_a`), V, each `(T,)`.
+    - `states`: the state pytree at `ts` (see `jslew.vector_field`).
+    - `status`: int code, `STATUS[status]` its name; 0 is success. A failed sample's
+      `outputs` and `states` are NaN, never a partial answer.
+    - `num_steps`: accepted solver steps.
+    """
+
+    ts: Float[Array, " T"]
+    outputs: dict[str, Float[Array, " T"]]
+    states: PyTree
+    status: Int[Array, ""]
+    num_steps: Int[Array, ""]
+
+    @property
+    def ok(self):
+        return self.status == 0
+
+
+def _norm_inf(y) -> Float[Array, ""]:
+    return optx.max_norm(y)
+
+
+def simulate(
+    model: SlewModel,
+    ts: Float[Array, " T"],
+    *,
+    slew_deg: float | Float[Array, ""] = 30.0,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    solver: diffrax.AbstractSolver | None = None,
+    max_steps: int = 200_000,
+    throw: bool = True,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    divergence_bound: float = 1e6,
+    y0: PyTree | None = None,
+    dt0: float | None = None,
+) -> Simulation:
+    """Simulate a slew: $\\theta(0) = -S\\pi/180$, all else zero, to `ts[-1]`.
+
+    **Arguments:**
+
+    - `model`: the `SlewModel`.
+    - `ts`: sample times, s, increasing, starting at or after 0.
+    - `slew_deg`: slew $S$, degrees (may be traced: vmap over it).
+    - `rtol`, `atol`: the step-size controller's tolerances (max-norm over states).
+    - `solver`: a diffrax solver; default `diffrax.Dopri8()`.
+    - `max_steps`: solver step limit.
+    - `throw`: raise on failure (eager or jit). Under `jax.vmap` pass `False` and
+      read `status` per sample.
+    - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint` (reverse
+      mode). For `jax.jacfwd` / `jax.jvp` pass `diffrax.ForwardMode()`.
+    - `divergence_bound`: the solve stops as `diverged` when any state's magnitude
+      exceeds this.
+    - `y0`: initial state pytree instead of the slew's (see `initial_state`).
+    - `dt0`: initial step, s; default chosen by the controller.
+
+    **Returns:** a `Simulation`.
+    """
+    ts = jnp.asarray(ts, float)
+    if ts.ndim != 1 or ts.shape[0] < 1:
+        raise ValueError(f"ts has shape {ts.shape}: must be a 1-d array of times")
+    if not isinstance(ts, jax.core.Tracer):
+        import numpy as np
+
+        tsn = np.asarray(ts)
+        if not np.all(np.isfinite(tsn)) or tsn[0] < 0 or np.any(np.diff(tsn) < 0):
+            raise ValueError("ts: sample times must be finite, >= 0 and non-decreasing")
+        if tsn[-1] <= 0:
+            raise ValueError("ts: the last sample time must be > 0")
+    if rtol <= 0 or atol <= 0:
+        raise ValueError(f"rtol = {rtol}, atol = {atol}: tolerances must be > 0")
+    sys = assemble(model)
+    if y0 is None:
+        y0 = initial_state(model, slew_deg)
+    solver = diffrax.Dopri8() if solver is None else solver
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+
+    def diverged(t, y, args, **kwargs):
+        return _norm_inf(y) > divergence_bound
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        solver,
+        t0=0.0,
+        t1=ts[-1],
+        dt0=dt0,
+        y0=y0,
+        args=sys,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_norm_inf),
+        max_steps=max_steps,
+        adjoint=adjoint,
+        event=diffrax.Event(diverged),
+        throw=False,
+    )
+    res = sol.result
+    status = jnp.where(res == diffrax.RESULTS.successful, 0, 4)
+    status = jnp.where(res == diffrax.RESULTS.max_steps_reached, 1, status)
+    status = jnp.where(res == diffrax.RESULTS.event_occurred, 2, status)
+    status = jnp.where(res == diffrax.RESULTS.dt_min_reached, 3, status)
+    finite = jnp.all(
+        jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(sol.ys)])
+    )
+    status = jnp.where((status == 0) & ~finite, 4, status)
+    ok = status == 0
+    states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), sol.ys)
+    outputs = jax.vmap(lambda y: recorded_outputs(sys, y))(states)
+    if throw:
+        outputs = eqx.branched_error_if(outputs, ~ok, status, STATUS_MESSAGES)
+    return Simulation(
+        ts=ts,
+        outputs=outputs,
+        states=states,
+        status=status,
+        num_steps=sol.stats["num_accepted_steps"],
+    )
