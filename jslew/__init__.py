@@ -12,11 +12,17 @@ from ._controllers import (
     AbstractController as AbstractController,
     OutputFeedback as OutputFeedback,
     TorqueShaping as TorqueShaping,
+    controller_name as controller_name,
 )
 from ._drag import drag_force as drag_force
 from ._effects._base import AbstractEffect as AbstractEffect, Signals as Signals
 from ._effects._gear_compliance import GearCompliance as GearCompliance
 from ._effects._motor_inductance import MotorInductance as MotorInductance
+from ._error import (
+    channel_errors as channel_errors,
+    error_figure as error_figure,
+    nrmse as nrmse,
+)
 from ._linear import (
     ModalTable as ModalTable,
     Mode as Mode,
@@ -45,8 +51,18 @@ from ._presets import (
 from ._sensors import Sensors as Sensors
 from ._solve import (
     STATUS as STATUS,
+    STATUS_MESSAGES as STATUS_MESSAGES,
     Simulation as Simulation,
     simulate as simulate,
+)
+from ._traces import (
+    ATMOSPHERES as ATMOSPHERES,
+    CHANNELS as CHANNELS,
+    CONTROLLERS as CONTROLLERS,
+    Trace as Trace,
+    TraceError as TraceError,
+    read_trace as read_trace,
+    write_trace as write_trace,
 )
 from ._vector_field import (
     initial_state as initial_state,

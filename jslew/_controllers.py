@@ -93,3 +93,12 @@ class TorqueShaping(AbstractController):
 
     def state_derivative(self, state, u):
         return jnp.stack([-self.a * state[0] + u])
+
+
+def controller_name(controller: AbstractController) -> str:
+    """The trace-file name of a controller (MODEL-SPEC section 8)."""
+    if isinstance(controller, TorqueShaping):
+        return "torque_shaping"
+    if isinstance(controller, OutputFeedback):
+        return "output_feedback"
+    raise ValueError(f"controller {type(controller).__name__} has no trace-file name")

@@ -10,7 +10,9 @@ import jax.numpy as jnp
 import optimistix as optx
 from jaxtyping import Array, Float, Int, PyTree
 
+from ._controllers import controller_name
 from ._model import SlewModel, assemble
+from ._traces import Trace
 from ._vector_field import initial_state, recorded_outputs, vector_field
 
 #: Status codes of a `Simulation` (`STATUS[code]` is its name).
@@ -49,6 +51,37 @@ class Simulation(eqx.Module):
     @property
     def ok(self):
         return self.status == 0
+
+    def to_trace(
+        self,
+        model: SlewModel,
+        *,
+        slew_deg: float,
+        channels: tuple[str, ...] | None = None,
+        meta: dict[str, str] | None = None,
+    ) -> Trace:
+        """This (eager, successful) simulation as a section 8 `Trace`.
+
+        **Arguments:**
+
+        - `model`: the model simulated (its atmosphere and controller are recorded).
+        - `slew_deg`: the slew simulated, degrees.
+        - `channels`: which channels to keep; default all.
+        - `meta`: extra metadata lines.
+        """
+        import numpy as np
+
+        if int(self.status) != 0:
+            raise ValueError(f"simulation failed ({STATUS[int(self.status)]}): no trace")
+        names = tuple(self.outputs) if channels is None else tuple(channels)
+        return Trace(
+            t=np.asarray(self.ts),
+            channels={k: np.asarray(self.outputs[k]) for k in names},
+            atmosphere=model.atmosphere.name,
+            controller=controller_name(model.controller),
+            slew_deg=float(slew_deg),
+            meta=dict(meta or {}),
+        )
 
 
 def _norm_inf(y) -> Float[Array, ""]:

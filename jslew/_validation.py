@@ -40,10 +40,11 @@ def check(
     v = concrete(value)
     if v is None:
         return
+    shown = v.item() if v.ndim == 0 else v.tolist()
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"{owner}.{name} = {value!r}: must be finite")
+        raise ValueError(f"{owner}.{name} = {shown!r}: must be finite")
     if not np.all(ok(v)):
-        raise ValueError(f"{owner}.{name} = {value!r}: {rule}")
+        raise ValueError(f"{owner}.{name} = {shown!r}: {rule}")
 
 
 def positive(owner: str, name: str, value) -> None:
