@@ -1,0 +1,160 @@
+"""`jslew simulate`, `jslew modes` and `jslew paper`."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+
+from ._atomic import write_json, write_text
+from ._cli_common import add_model_options, model_from_args
+from ._linear import modal_table
+from ._plots import plot_slew
+from ._presets import CONTROLLER_NAMES, paper
+from ._solve import simulate
+from ._traces import write_trace
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a slew and write a noise-free canonical trace",
+        description="Simulate a slew of the preset 'paper' model and write a trace "
+        "(MODEL-SPEC section 8) with channels e_p,e_o1,e_o2,e_o3,e_a.",
+    )
+    add_model_options(p)
+    p.add_argument("--slew-deg", type=float, default=30.0, help="slew S, degrees")
+    p.add_argument("--t-end", type=float, default=20.0, help="duration, s")
+    p.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz")
+    p.add_argument("--rtol", type=float, default=1e-8)
+    p.add_argument("--atol", type=float, default=1e-10)
+    p.add_argument("--out", required=True, help="trace CSV to write")
+    p.add_argument("--plot", help="PNG: angle, root strain and command against time")
+    p.set_defaults(func=run_simulate)
+
+    p = sub.add_parser(
+        "modes",
+        help="print the closed-loop modal table",
+        description="Closed-loop eigenvalues of the model linearised at rest: "
+        "frequency |lambda|/2pi, damping -Re(lambda)/|lambda|, and the share of each "
+        "mode's kinetic energy in the hub rotation.",
+    )
+    add_model_options(p)
+    p.add_argument("--json", help="write the table as JSON rows")
+    p.set_defaults(func=run_modes)
+
+    p = sub.add_parser(
+        "paper",
+        help="the paper's 30 deg slew in air and vacuum with both controllers",
+        description="Simulate the paper's 30 deg slew in air and in vacuum with both "
+        "controllers, print the modal tables and write traces and plots to --out.",
+    )
+    p.add_argument("--out", default="paper-out", help="output folder")
+    p.add_argument("--drag", choices=("full", "reduced"), default="full")
+    p.add_argument("--modes", type=int, default=3)
+    p.add_argument("--t-end", type=float, default=20.0)
+    p.add_argument("--rate", type=float, default=100.0)
+    p.set_defaults(func=run_paper)
+
+
+def sample_times(t_end: float, rate: float) -> np.ndarray:
+    if not t_end > 0:
+        raise ValueError(f"--t-end = {t_end}: must be > 0")
+    if not rate > 0:
+        raise ValueError(f"--rate = {rate}: must be > 0")
+    n = int(round(t_end * rate))
+    if n < 1:
+        raise ValueError(f"--t-end * --rate = {t_end * rate}: need at least 2 samples")
+    return np.arange(n + 1) / rate
+
+
+def _simulate_trace(model, slew_deg, ts, rtol=1e-8, atol=1e-10):
+    sim = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol)
+    meta = {
+        "source": f"jslew simulate (noise-free canonical model, drag={model.drag}, "
+        f"n_modes={model.n_modes}, rtol={rtol:g})"
+    }
+    return sim.to_trace(model, slew_deg=slew_deg, meta=meta)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    model = model_from_args(args)
+    ts = sample_times(args.t_end, args.rate)
+    trace = _simulate_trace(model, args.slew_deg, ts, args.rtol, args.atol)
+    write_trace(args.out, trace)
+    if args.plot:
+        plot_slew([trace], args.plot)
+    peak = np.max(np.abs(trace.channels["e_o1"]))
+    print(
+        f"wrote {args.out}: {len(ts)} samples, {args.atmosphere}, {args.controller}, "
+        f"{args.slew_deg:g} deg, drag={args.drag}; peak |e_o1| = {peak:.4g} V "
+        "(max over the simulated samples)"
+    )
+    return 0
+
+
+def format_table(table, title: str) -> str:
+    lines = [title, " mode  frequency_hz  damping_pct  hub_share"]
+    for m in table.modes:
+        lines.append(
+            f" {m.mode:4d}  {m.frequency_hz:12.4f}  {m.damping_pct:11.3f}"
+            f"  {m.hub_share:9.3f}"
+        )
+    lines.append(
+        " real poles (1/s): " + ", ".join(f"{p:.4g}" for p in table.real_poles)
+    )
+    return "\n".join(lines)
+
+
+def run_modes(args: argparse.Namespace) -> int:
+    model = model_from_args(args)
+    table = modal_table(model)
+    print(
+        format_table(
+            table,
+            f"closed-loop modes, linearised at rest ({args.atmosphere}, "
+            f"{args.controller}, n={args.modes}; quadratic drag has no linear part)",
+        )
+    )
+    if args.json:
+        write_json(args.json, table.rows())
+    return 0
+
+
+def run_paper(args: argparse.Namespace) -> int:
+    ts = sample_times(args.t_end, args.rate)
+    os.makedirs(args.out, exist_ok=True)
+    summary = []
+    for controller in CONTROLLER_NAMES:
+        traces = []
+        for atmosphere in ("air", "vacuum"):
+            model = paper(atmosphere, controller, n_modes=args.modes, drag=args.drag)
+            tr = _simulate_trace(model, 30.0, ts)
+            write_trace(os.path.join(args.out, f"{atmosphere}_{controller}.csv"), tr)
+            traces.append(tr)
+            e = tr.channels["e_o1"]
+            peak = np.max(np.abs(e))
+            above = np.nonzero(np.abs(e) > 0.05 * peak)[0]
+            settle = float(tr.t[above[-1]]) if above.size else 0.0
+            summary.append((atmosphere, controller, peak, settle))
+        plot_slew(traces, os.path.join(args.out, f"slew_{controller}.png"))
+        print(
+            format_table(
+                modal_table(paper("vacuum", controller, n_modes=args.modes)),
+                f"\n{controller}: closed-loop modes in vacuum (linear eigenvalues)",
+            )
+        )
+    lines = [
+        "",
+        "30 deg slew, simulated (noise-free, drag=" + args.drag + "):",
+        " atmosphere  controller        peak|e_o1| V  settling_5%_s",
+    ]
+    for atm, ctrl, peak, settle in summary:
+        lines.append(f" {atm:10s}  {ctrl:16s}  {peak:12.4f}  {settle:13.2f}")
+    lines.append(" settling: last sample with |e_o1| above 5 % of its peak")
+    text = "\n".join(lines)
+    print(text)
+    write_text(os.path.join(args.out, "summary.txt"), text + "\n")
+    print(f"\nwrote traces, plots and summary.txt to {args.out}/")
+    return 0
