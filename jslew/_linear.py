@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -23,17 +24,27 @@ from ._model import SlewModel, assemble
 from ._vector_field import initial_state, vector_field
 
 
-def state_matrix(model: SlewModel):
-    """The closed loop's state matrix $A$ at rest and a function that unflattens a
-    state vector into the state pytree."""
-    sys = assemble(model)
+def _rest(model: SlewModel):
     y0 = jax.tree_util.tree_map(jnp.zeros_like, initial_state(model, 0.0))
-    flat, unravel = ravel_pytree(y0)
+    return ravel_pytree(y0)
+
+
+@eqx.filter_jit
+def _linearise(model: SlewModel):
+    sys = assemble(model)
+    flat, unravel = _rest(model)
 
     def f(x):
         return ravel_pytree(vector_field(0.0, unravel(x), sys))[0]
 
-    return jax.jacfwd(f)(flat), unravel
+    return jax.jacfwd(f)(flat), jnp.linalg.inv(sys.mass_inv)
+
+
+def state_matrix(model: SlewModel):
+    """The closed loop's state matrix $A$ at rest (differentiable, jit-compiled once
+    per model structure) and a function that unflattens a state vector into the
+    state pytree."""
+    return _linearise(model)[0], _rest(model)[1]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,11 +93,10 @@ class ModalTable:
 
 def modal_table(model: SlewModel, *, imag_tol: float = 1e-9) -> ModalTable:
     """Closed-loop eigen-analysis of `model` linearised at rest (eager; numpy)."""
-    a, unravel = state_matrix(model)
-    a = np.asarray(a)
-    lam, vec = np.linalg.eig(a)
-    sys = assemble(model)
-    m_bar = np.linalg.inv(np.asarray(sys.mass_inv))
+    a, m_bar = _linearise(model)
+    unravel = _rest(model)[1]
+    lam, vec = np.linalg.eig(np.asarray(a))
+    m_bar = np.asarray(m_bar)
     modes, real = [], []
     for k in range(lam.size):
         z = lam[k]

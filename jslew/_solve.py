@@ -13,6 +13,7 @@ from jaxtyping import Array, Float, Int, PyTree
 from ._controllers import controller_name
 from ._model import SlewModel, assemble
 from ._traces import Trace
+from ._validation import check
 from ._vector_field import initial_state, recorded_outputs, vector_field
 
 #: Status codes of a `Simulation` (`STATUS[code]` is its name).
@@ -135,8 +136,8 @@ def simulate(
             raise ValueError("ts: sample times must be finite, >= 0 and non-decreasing")
         if tsn[-1] <= 0:
             raise ValueError("ts: the last sample time must be > 0")
-    if rtol <= 0 or atol <= 0:
-        raise ValueError(f"rtol = {rtol}, atol = {atol}: tolerances must be > 0")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        check("simulate", name, tol, "tolerances must be > 0", lambda v: v > 0)
     sys = assemble(model)
     if y0 is None:
         y0 = initial_state(model, slew_deg)

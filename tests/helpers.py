@@ -1,0 +1,33 @@
+"""Shared problems and compiled functions for the tests (few jit compilations)."""
+
+from __future__ import annotations
+
+import functools
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+import jslew
+
+TS_SHORT = np.linspace(0.0, 6.0, 61)  # 6 s at 10 Hz
+
+
+@functools.cache
+def model(atmosphere="air", controller="output_feedback", n_modes=3, drag="full"):
+    return jslew.paper(atmosphere, controller, n_modes=n_modes, drag=drag)
+
+
+@eqx.filter_jit
+def _sim(m, ts, rtol, atol):
+    return jslew.simulate(m, ts, rtol=rtol, atol=atol, throw=False)
+
+
+def sim(m, ts, rtol=1e-8, atol=1e-10):
+    """`jslew.simulate` compiled once per model structure and trace length (the
+    tolerances are traced, so changing them does not recompile)."""
+    return _sim(m, jnp.asarray(ts), jnp.asarray(rtol), jnp.asarray(atol))
+
+
+def fd_eps(x: float) -> float:
+    return float(np.sqrt(np.finfo(float).eps) * max(abs(x), 1e-3))
