@@ -1,0 +1,85 @@
+"""The core CLI contract: `jslew simulate`, `jslew modes`, errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import jslew
+from jslew._cli import main
+
+
+def test_simulate_writes_canonical_trace(tmp_path):
+    out = tmp_path / "air.csv"
+    png = tmp_path / "air.png"
+    rc = main(
+        [
+            "simulate",
+            "--atmosphere",
+            "air",
+            "--controller",
+            "output_feedback",
+            "--slew-deg",
+            "30",
+            "--t-end",
+            "4",
+            "--rate",
+            "10",
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ]
+    )
+    assert rc == 0
+    tr = jslew.read_trace(out)
+    assert tr.channel_names == ("e_p", "e_o1", "e_o2", "e_o3", "e_a")
+    assert (tr.atmosphere, tr.controller, tr.slew_deg) == ("air", "output_feedback", 30.0)
+    assert np.allclose(tr.t, np.arange(41) / 10)
+    assert np.isclose(tr.channels["e_p"][0], -0.17 * np.pi / 6)
+    assert png.stat().st_size > 1000
+
+
+def test_modes_json(tmp_path, capsys):
+    path = tmp_path / "modes.json"
+    assert (
+        main(
+            [
+                "modes",
+                "--atmosphere",
+                "vacuum",
+                "--controller",
+                "torque_shaping",
+                "--json",
+                str(path),
+            ]
+        )
+        == 0
+    )
+    rows = json.loads(path.read_text())
+    assert [r["mode"] for r in rows] == [1, 2, 3]
+    assert {"mode", "frequency_hz", "damping_pct"} <= set(rows[0])
+    assert abs(rows[0]["damping_pct"] - 33.8) < 0.05
+    assert "frequency_hz" in capsys.readouterr().out
+
+
+def test_bad_options_exit_nonzero_with_one_line(tmp_path, capsys):
+    assert main(["modes", "--modes", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--modes = 0: must be >= 1" in err[0]
+    assert main(["simulate", "--t-end", "-1", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "--t-end = -1.0: must be > 0" in capsys.readouterr().err
+    assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize("cmd", [[], ["simulate"], ["modes"], ["paper"]])
+def test_every_command_has_help(cmd):
+    r = subprocess.run(
+        [sys.executable, "-m", "jslew._cli", *cmd, "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0 and "usage: jslew" in r.stdout
