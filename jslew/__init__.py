@@ -15,13 +15,33 @@ from ._controllers import (
     controller_name as controller_name,
 )
 from ._drag import drag_force as drag_force
+from ._effects._added_mass import AddedMass as AddedMass
+from ._effects._backlash import Backlash as Backlash
 from ._effects._base import AbstractEffect as AbstractEffect, Signals as Signals
+from ._effects._bending_drag import BendingDrag as BendingDrag
+from ._effects._coulomb_friction import CoulombFriction as CoulombFriction
 from ._effects._gear_compliance import GearCompliance as GearCompliance
+from ._effects._motor_deadband import MotorDeadband as MotorDeadband
 from ._effects._motor_inductance import MotorInductance as MotorInductance
+from ._effects._registry import (
+    EFFECTS as EFFECTS,
+    describe_effect as describe_effect,
+    make_effect as make_effect,
+)
+from ._effects._sensor_offset import SensorOffset as SensorOffset
 from ._error import (
     channel_errors as channel_errors,
     error_figure as error_figure,
     nrmse as nrmse,
+)
+from ._lab import (
+    LabExperiment as LabExperiment,
+    LabNoise as LabNoise,
+    LabRun as LabRun,
+    LabTruth as LabTruth,
+    lab_traces as lab_traces,
+    read_lab_truth as read_lab_truth,
+    write_lab as write_lab,
 )
 from ._linear import (
     ModalTable as ModalTable,
@@ -54,7 +74,13 @@ from ._solve import (
     STATUS_MESSAGES as STATUS_MESSAGES,
     Simulation as Simulation,
     simulate as simulate,
+    simulate_batch as simulate_batch,
 )
+from ._sweeps._config import SweepConfig as SweepConfig
+from ._sweeps._distributions import draw_samples as draw_samples
+from ._sweeps._run import run_sweep as run_sweep
+from ._sweeps._store import read_sweep as read_sweep
+from ._sweeps._summaries import sweep_function as sweep_function
 from ._traces import (
     ATMOSPHERES as ATMOSPHERES,
     CHANNELS as CHANNELS,

@@ -20,12 +20,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._model import Assembled
+from ._model import Assembled, drag_rule
 
 
-def drag_force(
-    sys: Assembled, w_dot: Float[Array, " n+1"], kappa=None
-) -> Float[Array, " n+1"]:
+def drag_force(sys: Assembled, w_dot: Float[Array, " n+1"], kappa=None) -> Float[Array, " n+1"]:
     """Generalised drag force on $w$.
 
     **Arguments:**
@@ -39,11 +37,16 @@ def drag_force(
     theta_dot = w_dot[0]
     if kappa is None and sys.model.drag == "reduced":
         return linear - sys.quad_drag * theta_dot * jnp.abs(theta_dot)
-    y_dot = sys.drag_phi.T @ w_dot[1:]
+    model = sys.model
+    basis, weights = drag_rule(model.n_modes, *model.drag_quadrature)
+    length = sys.length
+    rates = jnp.concatenate([(length * theta_dot)[None], w_dot[1:]])
     if kappa is not None:
-        y_dot = kappa * y_dot
-    v = sys.drag_x * theta_dot + y_dot
-    load = sys.model.atmosphere.C1 * v * jnp.abs(v) * sys.drag_w
-    q0 = load @ sys.drag_x
-    qi = sys.drag_phi @ load
-    return linear - jnp.concatenate([q0[None], qi])
+        rates = rates * jnp.concatenate([jnp.ones(1), jnp.full(model.n_modes, kappa)])
+    v = rates @ basis  # v(xi) = l theta_dot xi + kappa sum_i q_dot_i phi_i(xi)
+    # Q_0 = -l^2 int_0^1 C1 v|v| xi dxi,  Q_i = -l int_0^1 C1 v|v| phi_i dxi
+    q = basis @ (v * jnp.abs(v) * weights)
+    scale = (model.atmosphere.C1 * length) * jnp.concatenate(
+        [length[None], jnp.ones(model.n_modes)]
+    )
+    return linear - scale * q

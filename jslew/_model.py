@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Literal
 
 import equinox as eqx
@@ -46,25 +47,19 @@ class SlewModel(eqx.Module):
     effects: tuple[AbstractEffect, ...] = ()
     n_modes: int = eqx.field(static=True, default=3)
     drag: DragModel = eqx.field(static=True, default="full")
-    drag_quadrature: tuple[int, int] = eqx.field(static=True, default=(24, 4))
+    drag_quadrature: tuple[int, int] = eqx.field(static=True, default=(12, 4))
     structure_quadrature: tuple[int, int] | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if not isinstance(self.n_modes, (int, np.integer)) or self.n_modes < 1:
-            raise ValueError(
-                f"SlewModel.n_modes = {self.n_modes!r}: must be an integer >= 1"
-            )
+            raise ValueError(f"SlewModel.n_modes = {self.n_modes!r}: must be an integer >= 1")
         if self.drag not in ("full", "reduced"):
-            raise ValueError(
-                f"SlewModel.drag = {self.drag!r}: must be 'full' or 'reduced'"
-            )
+            raise ValueError(f"SlewModel.drag = {self.drag!r}: must be 'full' or 'reduced'")
         composite_gauss_legendre(*self.drag_quadrature)
         if self.structure_quadrature is not None:
             composite_gauss_legendre(*self.structure_quadrature)
         n_gauges = np.shape(self.sensors.gauge_xi)[0]
-        n_gains = (
-            np.shape(self.controller.k_o)[-1] if np.ndim(self.controller.k_o) else 0
-        )
+        n_gains = np.shape(self.controller.k_o)[-1] if np.ndim(self.controller.k_o) else 0
         if n_gains != n_gauges:
             raise ValueError(
                 f"controller.k_o has {n_gains} gains but sensors.gauge_xi has "
@@ -77,8 +72,7 @@ class SlewModel(eqx.Module):
             claim = [e.name for e in self.effects if e.role == role]
             if len(claim) > 1:
                 raise ValueError(
-                    f"SlewModel.effects: {claim} all play the {role} role; "
-                    "at most one may"
+                    f"SlewModel.effects: {claim} all play the {role} role; at most one may"
                 )
 
     def effect(self, name: str) -> AbstractEffect | None:
@@ -120,8 +114,9 @@ class Assembled(eqx.Module):
     - `mass_inv_free`: $m^{-1}$ without it (compliant mesh), or `None`.
     - `linear_drag`: $d_a$ of eq. 14 ($C_2$ terms).
     - `quad_drag`: $f$ of eq. 14 ($C_1$ terms of the reduced drag).
-    - `drag_x`, `drag_w`, `drag_phi`: nodes (m), weights (m) and $\\phi_i$ of the
-      `full` drag rule.
+    - `length`: $l$, m (the `full` drag rule's nodes are $x = l\\xi$; its tables of
+      $\\xi$, weights and $\\phi_i(\\xi)$ are constants, see `drag_rule`, so that they
+      are shared, not copied, across a vmapped batch).
     - `strain`: $c_\\epsilon$ of eq. 16 without $c_s$: $\\phi_i''(x_j)$, `(g, n)`.
     """
 
@@ -131,10 +126,19 @@ class Assembled(eqx.Module):
     mass_inv_free: Float[Array, "n+1 n+1"] | None
     linear_drag: Float[Array, "n+1 n+1"]
     quad_drag: Float[Array, " n+1"]
-    drag_x: Float[Array, " Q"]
-    drag_w: Float[Array, " Q"]
-    drag_phi: Float[Array, "n Q"]
+    length: Float[Array, ""]
     strain: Float[Array, "g n"]
+
+
+@functools.cache
+def drag_rule(n: int, panels: int, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The composite rule for the `full` drag integrals as numpy constants: the basis
+    $[\\xi; \\phi_1(\\xi l); ..; \\phi_n(\\xi l)]$ at the nodes, `(n+1, Q)`, and the
+    weights on [0, 1] (sum 1), `(Q,)`."""
+    xi, w = composite_gauss_legendre(panels, points)
+    basis = np.concatenate([xi[None, :], np.asarray(mode_shapes(n, xi))], axis=0)
+    basis.setflags(write=False)
+    return basis, w
 
 
 def structure_rule(model: SlewModel) -> tuple[int, int]:
@@ -173,7 +177,6 @@ def assemble(model: SlewModel) -> Assembled:
     linear_drag = atm.C2 * (basis * w) @ basis.T
     quad_drag = atm.C1 * (basis * w) @ (x**2)
 
-    dxi, dwq = composite_gauss_legendre(*model.drag_quadrature)
     strain = mode_curvatures(n, model.sensors.gauge_xi).T * curvature_scale(n, length)
     return Assembled(
         model=model,
@@ -182,8 +185,6 @@ def assemble(model: SlewModel) -> Assembled:
         mass_inv_free=mass_inv_free,
         linear_drag=linear_drag,
         quad_drag=quad_drag,
-        drag_x=length * dxi,
-        drag_w=length * dwq,
-        drag_phi=jnp.asarray(mode_shapes(n, dxi)),
+        length=length,
         strain=strain,
     )

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import functools
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -48,29 +49,37 @@ def beta_roots(n: int) -> np.ndarray:
     return np.array(_beta_roots(int(n)))
 
 
-def _parts(beta: np.ndarray, xi: np.ndarray):
-    beta = beta[:, None]
+def _parts(n: int, xi):
+    """Shared pieces of the stable form. numpy in, numpy out (tables of constants
+    that stay constants under jit and vmap); JAX in, JAX out (differentiable)."""
+    xp = jnp if isinstance(xi, jax.Array) else np
+    xi = xp.atleast_1d(xp.asarray(xi, dtype=float))
+    beta = beta_roots(n)[:, None]
     bx = beta * xi[None, :]
-    em = jnp.exp(-beta)
-    s = (jnp.sinh(beta) - jnp.sin(beta)) / (jnp.cosh(beta) + jnp.cos(beta))
-    s = jnp.where(beta > 20, 1.0 - 2 * (em + jnp.cos(beta) + jnp.sin(beta)) * em, s)
+    em = np.exp(-beta)
+    s = np.where(
+        beta > 20,
+        1.0 - 2 * (em + np.cos(beta) + np.sin(beta)) * em,
+        (np.sinh(np.minimum(beta, 20)) - np.sin(beta))
+        / (np.cosh(np.minimum(beta, 20)) + np.cos(beta)),
+    )
     # (1 - s) e^{bx}, computed without cancellation.
-    grow = 2 * jnp.exp(bx - beta) * (em + jnp.cos(beta) + jnp.sin(beta))
-    grow = grow / (1 + em**2 + 2 * em * jnp.cos(beta))
-    decay = (1 + s) * jnp.exp(-bx)
-    return bx, s, grow, decay
+    grow = 2 * xp.exp(bx - beta) * (em + np.cos(beta) + np.sin(beta))
+    grow = grow / (1 + em**2 + 2 * em * np.cos(beta))
+    decay = (1 + s) * xp.exp(-bx)
+    return xp, bx, s, grow, decay
 
 
 def mode_shapes(n: int, xi) -> Float[Array, "n x"]:
     r"""$\phi_i(\xi l)$, $i = 1..n$, at positions `xi`: shape `(n, len(xi))`."""
-    bx, s, grow, decay = _parts(beta_roots(n), jnp.atleast_1d(jnp.asarray(xi, float)))
-    return 0.5 * grow + 0.5 * decay - jnp.cos(bx) + s * jnp.sin(bx)
+    xp, bx, s, grow, decay = _parts(n, xi)
+    return 0.5 * grow + 0.5 * decay - xp.cos(bx) + s * xp.sin(bx)
 
 
 def mode_slopes(n: int, xi) -> Float[Array, "n x"]:
     r"""$l\,\phi_i'(\xi l) / \beta_i$: the slope in units of $b = \beta_i/l$."""
-    bx, s, grow, decay = _parts(beta_roots(n), jnp.atleast_1d(jnp.asarray(xi, float)))
-    return 0.5 * grow - 0.5 * decay + jnp.sin(bx) + s * jnp.cos(bx)
+    xp, bx, s, grow, decay = _parts(n, xi)
+    return 0.5 * grow - 0.5 * decay + xp.sin(bx) + s * xp.cos(bx)
 
 
 def mode_curvatures(n: int, xi) -> Float[Array, "n x"]:
@@ -79,8 +88,8 @@ def mode_curvatures(n: int, xi) -> Float[Array, "n x"]:
     Multiply row $i$ by $(\beta_i/l)^2$ for the curvature in 1/m^2 per metre of
     modal amplitude.
     """
-    bx, s, grow, decay = _parts(beta_roots(n), jnp.atleast_1d(jnp.asarray(xi, float)))
-    return 0.5 * grow + 0.5 * decay + jnp.cos(bx) - s * jnp.sin(bx)
+    xp, bx, s, grow, decay = _parts(n, xi)
+    return 0.5 * grow + 0.5 * decay + xp.cos(bx) - s * xp.sin(bx)
 
 
 def curvature_scale(n: int, length: Float[Array, ""]) -> Float[Array, " n"]:

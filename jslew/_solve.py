@@ -7,6 +7,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int, PyTree
 
@@ -24,8 +25,7 @@ STATUS_MESSAGES = (
     "loosen rtol/atol",
     "jslew.simulate: the solution diverged (a state exceeded divergence_bound); the "
     "closed loop is unstable or the parameters are unphysical",
-    "jslew.simulate: the step size collapsed (the problem is too stiff or singular "
-    "for the solver)",
+    "jslew.simulate: the step size collapsed (the problem is too stiff or singular for the solver)",
     "jslew.simulate: the solution became non-finite (NaN or inf)",
 )
 
@@ -70,8 +70,6 @@ class Simulation(eqx.Module):
         - `channels`: which channels to keep; default all.
         - `meta`: extra metadata lines.
         """
-        import numpy as np
-
         if int(self.status) != 0:
             raise ValueError(f"simulation failed ({STATUS[int(self.status)]}): no trace")
         names = tuple(self.outputs) if channels is None else tuple(channels)
@@ -87,6 +85,31 @@ class Simulation(eqx.Module):
 
 def _norm_inf(y) -> Float[Array, ""]:
     return optx.max_norm(y)
+
+
+def _check_times(ts, rtol, atol):
+    ts = jnp.asarray(ts, float)
+    if ts.ndim != 1 or ts.shape[0] < 1:
+        raise ValueError(f"ts has shape {ts.shape}: must be a 1-d array of times")
+    if not isinstance(ts, jax.core.Tracer):
+        tsn = np.asarray(ts)
+        if not np.all(np.isfinite(tsn)) or tsn[0] < 0 or np.any(np.diff(tsn) < 0):
+            raise ValueError("ts: sample times must be finite, >= 0 and non-decreasing")
+        if tsn[-1] <= 0:
+            raise ValueError("ts: the last sample time must be > 0")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        check("simulate", name, tol, "tolerances must be > 0", lambda v: v > 0)
+    return ts
+
+
+def _status(result, ys):
+    """jslew status code from a diffrax result and the saved states."""
+    status = jnp.where(result == diffrax.RESULTS.successful, 0, 4)
+    status = jnp.where(result == diffrax.RESULTS.max_steps_reached, 1, status)
+    status = jnp.where(result == diffrax.RESULTS.event_occurred, 2, status)
+    status = jnp.where(result == diffrax.RESULTS.dt_min_reached, 3, status)
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(ys)]))
+    return jnp.where((status == 0) & ~finite, 4, status)
 
 
 def simulate(
@@ -125,19 +148,7 @@ def simulate(
 
     **Returns:** a `Simulation`.
     """
-    ts = jnp.asarray(ts, float)
-    if ts.ndim != 1 or ts.shape[0] < 1:
-        raise ValueError(f"ts has shape {ts.shape}: must be a 1-d array of times")
-    if not isinstance(ts, jax.core.Tracer):
-        import numpy as np
-
-        tsn = np.asarray(ts)
-        if not np.all(np.isfinite(tsn)) or tsn[0] < 0 or np.any(np.diff(tsn) < 0):
-            raise ValueError("ts: sample times must be finite, >= 0 and non-decreasing")
-        if tsn[-1] <= 0:
-            raise ValueError("ts: the last sample time must be > 0")
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        check("simulate", name, tol, "tolerances must be > 0", lambda v: v > 0)
+    ts = _check_times(ts, rtol, atol)
     sys = assemble(model)
     if y0 is None:
         y0 = initial_state(model, slew_deg)
@@ -162,15 +173,7 @@ def simulate(
         event=diffrax.Event(diverged),
         throw=False,
     )
-    res = sol.result
-    status = jnp.where(res == diffrax.RESULTS.successful, 0, 4)
-    status = jnp.where(res == diffrax.RESULTS.max_steps_reached, 1, status)
-    status = jnp.where(res == diffrax.RESULTS.event_occurred, 2, status)
-    status = jnp.where(res == diffrax.RESULTS.dt_min_reached, 3, status)
-    finite = jnp.all(
-        jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(sol.ys)])
-    )
-    status = jnp.where((status == 0) & ~finite, 4, status)
+    status = _status(sol.result, sol.ys)
     ok = status == 0
     states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), sol.ys)
     outputs = jax.vmap(lambda y: recorded_outputs(sys, y))(states)
@@ -182,4 +185,105 @@ def simulate(
         states=states,
         status=status,
         num_steps=sol.stats["num_accepted_steps"],
+    )
+
+
+def simulate_batch(
+    models: SlewModel,
+    ts: Float[Array, " T"],
+    *,
+    slew_deg: float | Float[Array, " B"] = 30.0,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    solver: diffrax.AbstractSolver | None = None,
+    max_steps: int = 200_000,
+    divergence_bound: float = 1e6,
+    dt0: float | None = None,
+) -> Simulation:
+    """Simulate a batch of parameter sets as one system stepped in lockstep.
+
+    `jax.vmap(simulate)` gives every member its own adaptive steps, but a vmapped
+    `while` loop masks its whole carry, so saving at `ts` costs O(len(ts)) per
+    saved sample. Here the batch is one ODE whose step size is controlled by the
+    max norm over all members (each meets its tolerance; the batch takes the steps
+    its hardest member needs, which is what a vmapped solve costs anyway) and the
+    save loop is unbatched. A member that diverges (a state beyond
+    `divergence_bound`) or turns non-finite is frozen, so it cannot stall the
+    others, and gets its own status; `max_steps_reached` fails the whole batch.
+
+    **Arguments:**
+
+    - `models`: a `SlewModel` whose array leaves carry a leading batch axis `B`
+      (e.g. `jax.vmap(lambda c: set_parameters(base, {"C1": c}))(c1s)`).
+    - `ts`, `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`, `dt0`: as
+      `simulate`.
+    - `slew_deg`: one slew, or one per member.
+
+    **Returns:** a `Simulation` whose every field has a leading axis `B`.
+    """
+    ts = _check_times(ts, rtol, atol)
+    leaves = jax.tree_util.tree_leaves(eqx.filter(models, eqx.is_array))
+    if not leaves or jnp.ndim(leaves[0]) < 1:
+        raise ValueError("simulate_batch: models must carry a leading batch axis")
+    batch = jnp.shape(leaves[0])[0]
+    sys = jax.vmap(assemble)(models)
+    slew = jnp.broadcast_to(jnp.asarray(slew_deg, float), (batch,))
+    y0 = jax.vmap(initial_state)(models, slew)
+    solver = diffrax.Dopri8() if solver is None else solver
+    one = jax.vmap(vector_field, in_axes=(None, 0, 0))
+
+    def member_max(y):
+        return jnp.max(
+            jnp.stack(
+                [
+                    jnp.max(jnp.abs(x.reshape(batch, -1)), axis=1)
+                    for x in jax.tree_util.tree_leaves(y)
+                ]
+            ),
+            axis=0,
+        )
+
+    def field(t, y, args):
+        dy = one(t, y, args)
+        bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(member_max(dy))
+        return jax.tree_util.tree_map(
+            lambda d: jnp.where(bad.reshape((batch,) + (1,) * (d.ndim - 1)), 0.0, d), dy
+        )
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        solver,
+        t0=0.0,
+        t1=ts[-1],
+        dt0=dt0,
+        y0=y0,
+        args=sys,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_norm_inf),
+        max_steps=max_steps,
+        throw=False,
+    )
+    ys = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), sol.ys)  # (B, T, ...)
+    peak = jax.vmap(member_max)(sol.ys).max(axis=0)
+    finite = jax.vmap(
+        lambda y: jnp.all(
+            jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(y)])
+        )
+    )(ys)
+    status = jnp.broadcast_to(_status(sol.result, 0.0), (batch,))
+    status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
+    status = jnp.where((status == 0) & ~finite, 4, status)
+    ok = status == 0
+
+    def mask(x):
+        return jnp.where(ok.reshape((batch,) + (1,) * (x.ndim - 1)), x, jnp.nan)
+
+    states = jax.tree_util.tree_map(mask, ys)
+    outputs = jax.vmap(lambda s, y: jax.vmap(lambda yy: recorded_outputs(s, yy))(y))(sys, states)
+    return Simulation(
+        ts=jnp.broadcast_to(ts, (batch,) + ts.shape),
+        outputs=outputs,
+        states=states,
+        status=status,
+        num_steps=jnp.broadcast_to(sol.stats["num_accepted_steps"], (batch,)),
     )

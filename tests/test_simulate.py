@@ -19,9 +19,7 @@ TS20 = np.linspace(0.0, 20.0, 401)  # 20 s at 20 Hz
 def test_matches_independent_numpy_model():
     s = sim(model("air", "output_feedback"), TS20, rtol=1e-10, atol=1e-12)
     ref = numpy_model.build(3, "air", "output_feedback", "full")
-    _, out, _, _ = numpy_model.simulate(
-        ref, t_end=20.0, rate=20.0, rtol=1e-11, atol=1e-13
-    )
+    _, out, _, _ = numpy_model.simulate(ref, t_end=20.0, rate=20.0, rtol=1e-11, atol=1e-13)
     for k in ("e_p", "e_o1", "e_o2", "e_o3", "e_a"):
         scale = np.max(np.abs(out[k]))
         assert np.max(np.abs(np.asarray(s.outputs[k]) - out[k])) < 1e-7 * scale, k
@@ -59,12 +57,7 @@ def test_convergence_in_solver_tolerance():
     ref = np.asarray(sim(m, TS_SHORT, rtol=1e-12, atol=1e-14).outputs["e_o1"])
     rtols = [1e-5, 1e-7, 1e-9]
     errs = [
-        np.max(
-            np.abs(
-                np.asarray(sim(m, TS_SHORT, rtol=r, atol=r * 1e-2).outputs["e_o1"])
-                - ref
-            )
-        )
+        np.max(np.abs(np.asarray(sim(m, TS_SHORT, rtol=r, atol=r * 1e-2).outputs["e_o1"]) - ref))
         for r in rtols
     ]
     assert errs[0] > errs[1] > errs[2]
@@ -74,9 +67,7 @@ def test_convergence_in_solver_tolerance():
 
 def test_full_drag_quadrature_converges_across_the_kink():
     m = model("air", "output_feedback")
-    w_dot = (
-        jnp.array([0.1, 0.0, 0.0, 0.0]).at[1].set(-0.3)
-    )  # v changes sign on the span
+    w_dot = jnp.array([0.1, 0.0, 0.0, 0.0]).at[1].set(-0.3)  # v changes sign on the span
 
     def force(panels):
         mm = dataclasses.replace(m, drag_quadrature=(int(panels), 4))
@@ -89,9 +80,7 @@ def test_full_drag_quadrature_converges_across_the_kink():
     slope = np.polyfit(np.log(1 / hs), np.log(errs), 1)[0]
     assert slope > 2.0, (errs, slope)
     # the default rule is converged far below the drag's own size
-    assert np.max(np.abs(force(m.drag_quadrature[0]) - ref)) < 1e-5 * np.max(
-        np.abs(ref)
-    )
+    assert np.max(np.abs(force(m.drag_quadrature[0]) - ref)) < 1e-5 * np.max(np.abs(ref))
 
 
 def test_reduced_equals_full_when_bending_velocity_is_negligible():
@@ -117,10 +106,7 @@ def test_reduced_drag_fails_for_output_feedback_slew():
         figures[ctrl] = np.sqrt(
             np.mean(
                 [
-                    (
-                        np.sqrt(np.mean((r.outputs[c] - f.outputs[c]) ** 2))
-                        / np.std(f.outputs[c])
-                    )
+                    (np.sqrt(np.mean((r.outputs[c] - f.outputs[c]) ** 2)) / np.std(f.outputs[c]))
                     ** 2
                     for c in ("e_o1", "e_o2")
                 ]
@@ -195,9 +181,7 @@ def test_vmap_equals_loop():
     for i in range(3):
         single = one(c1[i], cv[i])
         for k in single.outputs:
-            assert np.allclose(
-                batched.outputs[k][i], single.outputs[k], rtol=1e-10, atol=1e-13
-            )
+            assert np.allclose(batched.outputs[k][i], single.outputs[k], rtol=1e-10, atol=1e-13)
     assert np.all(np.asarray(batched.status) == 0)
 
 
@@ -227,10 +211,29 @@ def test_slew_angle_is_differentiable_and_vmappable():
     m = model("vacuum", "output_feedback")
 
     def peak(s):
-        return jnp.max(
-            jnp.abs(jslew.simulate(m, TS_SHORT, slew_deg=s, throw=False).outputs["e_p"])
-        )
+        return jnp.max(jnp.abs(jslew.simulate(m, TS_SHORT, slew_deg=s, throw=False).outputs["e_p"]))
 
     vals = jax.vmap(peak)(jnp.array([10.0, 20.0]))
     # Vacuum is linear: outputs scale with the slew.
     assert np.isclose(vals[1], 2 * vals[0], rtol=1e-6)
+
+
+def test_lockstep_batch_equals_single_solves_and_isolates_a_diverging_member():
+    base = model("vacuum", "output_feedback")
+    c_v = jnp.array([0.0, 1e-5, 0.0])
+    k_p = jnp.array([-43.48, -43.48, 4000.0])  # the third member is unstable
+
+    @eqx.filter_jit
+    def batch(c_v, k_p):
+        ms = jax.vmap(lambda a, b: jslew.set_parameters(base, {"C_v": a, "k_p": b}))(c_v, k_p)
+        return jslew.simulate_batch(ms, TS_SHORT, rtol=1e-10, atol=1e-12, divergence_bound=1e3)
+
+    out = batch(c_v, k_p)
+    assert [jslew.STATUS[int(s)] for s in out.status] == ["ok", "ok", "diverged"]
+    assert np.all(np.isnan(out.outputs["e_o1"][2]))
+    for i in range(2):
+        m = jslew.set_parameters(base, {"C_v": c_v[i], "k_p": k_p[i]})
+        single = sim(m, TS_SHORT, rtol=1e-10, atol=1e-12)
+        for k in single.outputs:
+            # different (shared) steps: equal to the solver tolerance
+            assert np.allclose(out.outputs[k][i], single.outputs[k], rtol=1e-7, atol=1e-9)
