@@ -29,6 +29,16 @@ from ._effects._registry import (
     make_effect as make_effect,
 )
 from ._effects._sensor_offset import SensorOffset as SensorOffset
+from ._era import (
+    EraMode as EraMode,
+    EraResult as EraResult,
+    StabilisationOrder as StabilisationOrder,
+    choose_order as choose_order,
+    era as era,
+    free_decay_window as free_decay_window,
+    plot_stabilisation as plot_stabilisation,
+    stabilisation as stabilisation,
+)
 from ._error import (
     channel_errors as channel_errors,
     error_figure as error_figure,
