@@ -12,6 +12,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ._model import SlewModel
+from ._validation import as_float
 
 _CORE: dict[str, tuple[Callable, int | None]] = {
     "l": (lambda m: m.panel.length, None),
@@ -58,9 +59,7 @@ def _where(model: SlewModel, name: str) -> tuple[Callable, int | None]:
 def parameter_names(model: SlewModel) -> list[str]:
     """Every parameter name `model` answers to."""
     names = [
-        k
-        for k, (_, i) in _CORE.items()
-        if i is None or i < jnp.shape(model.controller.k_o)[-1]
+        k for k, (_, i) in _CORE.items() if i is None or i < jnp.shape(model.controller.k_o)[-1]
     ]
     if hasattr(model.controller, "a"):
         names.append("a")
@@ -81,7 +80,7 @@ def set_parameters(model: SlewModel, values: Mapping[str, object]) -> SlewModel:
     values may be traced)."""
     for name, value in values.items():
         where, index = _where(model, name)
-        value = jnp.asarray(value, float)
+        value = as_float(value)
         if index is not None:
             value = where(model).at[..., index].set(value)
         model = eqx.tree_at(where, model, value)

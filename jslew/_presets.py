@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
 from ._atmosphere import Atmosphere, AtmosphereName
 from ._controllers import AbstractController, OutputFeedback, TorqueShaping
 from ._effects._base import AbstractEffect
@@ -11,6 +9,7 @@ from ._model import DragModel, SlewModel
 from ._motor import Motor
 from ._panel import Panel
 from ._sensors import Sensors
+from ._validation import as_float
 
 CONTROLLER_NAMES = ("output_feedback", "torque_shaping")
 
@@ -22,25 +21,21 @@ PAPER_AIR = {"rho_a": 1.1595, "C1": 2.78, "C2": 0.0}
 
 def paper_controller(name: str) -> AbstractController:
     """Table 2's gains as `output_feedback` (eq. 17) or `torque_shaping` (eq. 22)."""
-    k_p = jnp.asarray(PAPER_GAINS["k_p"])
-    k_o = jnp.asarray(PAPER_GAINS["k_o"])
+    k_p = as_float(PAPER_GAINS["k_p"])
+    k_o = as_float(PAPER_GAINS["k_o"])
     if name == "output_feedback":
         return OutputFeedback(k_p=k_p, k_o=k_o)
     if name == "torque_shaping":
-        return TorqueShaping(k_p=k_p, k_o=k_o, a=jnp.asarray(PAPER_GAINS["a"]))
-    raise ValueError(
-        f"controller = {name!r}: must be one of {', '.join(CONTROLLER_NAMES)}"
-    )
+        return TorqueShaping(k_p=k_p, k_o=k_o, a=as_float(PAPER_GAINS["a"]))
+    raise ValueError(f"controller = {name!r}: must be one of {', '.join(CONTROLLER_NAMES)}")
 
 
 def paper_atmosphere(name: AtmosphereName) -> Atmosphere:
     """Table 1's air, or vacuum (4 mm Hg: `C1 = C2 = 0`, `rho_a = 0`)."""
     if name == "air":
-        return Atmosphere(
-            name="air", **{k: jnp.asarray(v) for k, v in PAPER_AIR.items()}
-        )
+        return Atmosphere(name="air", **{k: as_float(v) for k, v in PAPER_AIR.items()})
     if name == "vacuum":
-        z = jnp.asarray(0.0)
+        z = as_float(0.0)
         return Atmosphere(name="vacuum", rho_a=z, C1=z, C2=z)
     raise ValueError(f"atmosphere = {name!r}: must be 'air' or 'vacuum'")
 
@@ -63,10 +58,8 @@ def paper(
     - `drag`: `"full"` (default, as fits use) or `"reduced"` (the paper's eqs. 11-12).
     - `effects`: section 7 effects to add.
     """
-    f = jnp.asarray
-    panel = Panel(
-        length=f(3.9), width=f(0.64), EI=f(328.3), rho=f(3.08), thickness=f(0.0065)
-    )
+    f = as_float
+    panel = Panel(length=f(3.9), width=f(0.64), EI=f(328.3), rho=f(3.08), thickness=f(0.0065))
     motor = Motor(
         k_t=f(0.0297),
         k_b=f(0.0296),

@@ -149,15 +149,42 @@ def simulate(
     **Returns:** a `Simulation`.
     """
     ts = _check_times(ts, rtol, atol)
+    f = jnp.asarray
+    return _simulate(
+        model,
+        ts,
+        f(slew_deg, float),
+        f(rtol, float),
+        f(atol, float),
+        solver,
+        int(max_steps),
+        bool(throw),
+        adjoint,
+        f(divergence_bound, float),
+        y0,
+        None if dt0 is None else f(dt0, float),
+    )
+
+
+class _Diverged(eqx.Module):
+    """Event: some state's magnitude exceeds `bound` (a traced field, so a new bound
+    does not recompile)."""
+
+    bound: Float[Array, ""]
+
+    def __call__(self, t, y, args, **kwargs):
+        return _norm_inf(y) > self.bound
+
+
+@eqx.filter_jit
+def _simulate(
+    model, ts, slew_deg, rtol, atol, solver, max_steps, throw, adjoint, divergence_bound, y0, dt0
+):
     sys = assemble(model)
     if y0 is None:
         y0 = initial_state(model, slew_deg)
     solver = diffrax.Dopri8() if solver is None else solver
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
-
-    def diverged(t, y, args, **kwargs):
-        return _norm_inf(y) > divergence_bound
-
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field),
         solver,
@@ -170,7 +197,7 @@ def simulate(
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_norm_inf),
         max_steps=max_steps,
         adjoint=adjoint,
-        event=diffrax.Event(diverged),
+        event=diffrax.Event(_Diverged(divergence_bound)),
         throw=False,
     )
     status = _status(sol.result, sol.ys)

@@ -24,9 +24,7 @@ def concrete(value) -> np.ndarray | None:
         return None
 
 
-def check(
-    owner: str, name: str, value, rule: str, ok: Callable[[np.ndarray], np.ndarray]
-) -> None:
+def check(owner: str, name: str, value, rule: str, ok: Callable[[np.ndarray], np.ndarray]) -> None:
     """Raise `ValueError` unless `ok(value)` holds everywhere (and `value` is finite).
 
     **Arguments:**
@@ -57,3 +55,12 @@ def non_negative(owner: str, name: str, value) -> None:
 
 def finite(owner: str, name: str, value) -> None:
     check(owner, name, value, "must be finite", lambda v: np.ones_like(v, bool))
+
+
+def as_float(x):
+    """A float64 array, not weakly typed: parameters built from Python floats then
+    share one compilation with those `set_parameters` makes (and are dynamic, not
+    static, under `eqx.filter_jit`)."""
+    import jax.numpy as jnp
+
+    return jnp.asarray(x, dtype=float)

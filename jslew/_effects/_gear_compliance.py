@@ -15,10 +15,12 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation as v
+from .._validation import as_float
 from ._base import AbstractEffect, Signals
 
 
@@ -31,8 +33,8 @@ class GearCompliance(AbstractEffect):
     - `c_g`: mesh damping, N m s/rad, output side (acts only when compliant).
     """
 
-    compliance: Float[Array, ""] = 0.0
-    c_g: Float[Array, ""] = 0.0
+    compliance: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
+    c_g: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
 
     name: ClassVar[str] = "gear_compliance"
     parameters: ClassVar[dict[str, str]] = {"1/k_g": "compliance", "c_g": "c_g"}
@@ -57,9 +59,7 @@ class GearCompliance(AbstractEffect):
         return (state[0] - w[0]) / safe + self.c_g * (state[1] - w_dot[0])
 
     def hub_torque(self, state, s: Signals, model):
-        return jnp.where(
-            self.rigid(), s.tau_motor, self.mesh_torque(state, s.w, s.w_dot)
-        )
+        return jnp.where(self.rigid(), s.tau_motor, self.mesh_torque(state, s.w, s.w_dot))
 
     def state_derivative(self, state, s: Signals, model):
         j_m = model.motor.output_inertia

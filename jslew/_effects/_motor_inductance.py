@@ -12,10 +12,12 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Float
+from jaxtyping import Array, Float
 
 from .. import _validation as v
+from .._validation import as_float
 from ._base import AbstractEffect, Signals
 
 
@@ -27,7 +29,7 @@ class MotorInductance(AbstractEffect):
     - `L_a`: armature inductance, H (null 0; Table 1: 0.010).
     """
 
-    L_a: Float = 0.0
+    L_a: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
 
     name: ClassVar[str] = "motor_inductance"
     parameters: ClassVar[dict[str, str]] = {"L_a": "L_a"}
@@ -40,9 +42,7 @@ class MotorInductance(AbstractEffect):
     def motor_torque(self, state, s: Signals, model):
         m = model.motor
         on = self.L_a > 0
-        return jnp.where(
-            on, m.N_g * m.k_t * state[0], m.static_torque(s.e_input, s.omega_m)
-        )
+        return jnp.where(on, m.N_g * m.k_t * state[0], m.static_torque(s.e_input, s.omega_m))
 
     def state_derivative(self, state, s: Signals, model):
         m = model.motor

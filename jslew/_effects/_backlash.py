@@ -1,0 +1,117 @@
+r"""`backlash`: free play in the gear mesh (MODEL-SPEC section 7).
+
+The mesh of `gear_compliance` with a gap of total width $2b$ (output side, rad):
+with the mesh deflection $\delta = \theta_m - \theta$, the spring transmits nothing
+inside the gap and the damper acts only in contact,
+
+$\tau_g = k_g\,\mathrm{dz}_b(\delta) + c_g\,\mathrm{dz}_b'(\delta)\,\dot\delta$,
+$\quad\mathrm{dz}_b(\delta) = \delta - \mathrm{clip}(\delta, -b, b)$,
+
+so $c_g\,\mathrm{dz}_b'\dot\delta = c_g\,\tfrac{d}{dt}\mathrm{dz}_b(\delta)$ damps the
+penetration of the teeth. The motor side obeys
+$J_m\ddot\theta_m = (N_g k_t/R_a)e_a - (k_t k_b/R_a + C_v)N_g^2\dot\theta_m - \tau_g$,
+$J_m = I_m N_g^2$, and $\tau_g$ acts on the beam root. States
+$(\theta_m, \dot\theta_m)$, output-referred; a slew starts centred in the gap
+($\delta = 0$) with the mesh relaxed.
+
+Backlash implies gear compliance, so this one effect holds both (only one effect may
+play the transmission role): the compliance $1/k_g$ and damping $c_g$ are its
+parameters too. A gap needs a compliant mesh: $b > 0$ with $1/k_g = 0$ is refused.
+
+**Smoothing.** The dead zone is smoothed over `width` $\varepsilon$ (rad, a setting):
+$\mathrm{dz}_b(\delta) \approx
+\delta - \tfrac12(|\delta+b|_\varepsilon - |\delta-b|_\varepsilon)$,
+$|z|_\varepsilon = \sqrt{z^2+\varepsilon^2}$ (`jslew._effects._smooth`); the contact
+torque is then within $k_g\varepsilon/2$ of the exact law at the gap's edges and
+$O(k_g\varepsilon^2/|\delta \mp b|)$ elsewhere. Default $\varepsilon = 10^{-5}$ rad.
+
+**Null.** At $b = 0$ the law is exactly `gear_compliance`'s (to the last bit, any
+$\varepsilon$); at $b = 0$ and $1/k_g = 0$ the mesh is rigid and the model is exactly
+the canonical one. The derivative with respect to $b$ at $b = 0$ (compliant mesh) is
+the smoothed $-k_g\,\mathrm{sgn}(\delta)$: finite.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from .. import _validation as v
+from .._validation import as_float
+from ._base import AbstractEffect, Signals
+from ._smooth import dead_zone, dead_zone_slope
+
+
+class Backlash(AbstractEffect):
+    """Free play of total width $2b$ in a compliant gear mesh.
+
+    **Fields:**
+
+    - `b`: half-width of the gap, rad, output side (null 0).
+    - `compliance`: mesh compliance $1/k_g$ in contact, rad/(N m), output side
+      (0: rigid; then `b` must be 0).
+    - `c_g`: mesh damping in contact, N m s/rad, output side.
+    - `width`: smoothing width $\\varepsilon$ of the gap's edges, rad (a setting,
+      not fitted; > 0).
+    """
+
+    b: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
+    compliance: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
+    c_g: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
+    width: Float[Array, ""] = eqx.field(default=1e-5, converter=as_float)
+
+    name: ClassVar[str] = "backlash"
+    parameters: ClassVar[dict[str, str]] = {
+        "b": "b",
+        "1/k_g": "compliance",
+        "c_g": "c_g",
+    }
+    settings: ClassVar[tuple[str, ...]] = ("width",)
+    role: ClassVar[str | None] = "transmission"
+    n_states: ClassVar[int] = 2
+
+    def __check_init__(self):
+        v.non_negative("Backlash", "b", self.b)
+        v.non_negative("Backlash", "compliance", self.compliance)
+        v.non_negative("Backlash", "c_g", self.c_g)
+        v.positive("Backlash", "width", self.width)
+        b, c = v.concrete(self.b), v.concrete(self.compliance)
+        if b is not None and c is not None and np.any((b > 0) & (c <= 0)):
+            raise ValueError(
+                f"Backlash.b = {b.tolist()!r} with compliance = {c.tolist()!r}: a gap "
+                "needs a compliant mesh (compliance > 0), or b must be 0"
+            )
+
+    def initial_state(self, w0, model) -> Array:
+        # Centred in the gap, mesh relaxed: theta_m = theta.
+        return jnp.stack([w0[0], jnp.zeros_like(w0[0])])
+
+    def rigid(self):
+        return self.compliance <= 0
+
+    def motor_speed(self, state, w_dot, model):
+        return state[1]
+
+    def mesh_torque(self, state, w, w_dot):
+        """$\\tau_g$ from the mesh deflection $\\delta = \\theta_m - \\theta$ and its
+        rate (compliant mesh)."""
+        safe = jnp.where(self.rigid(), 1.0, self.compliance)
+        delta = state[0] - w[0]
+        spring = dead_zone(delta, self.b, self.width)
+        contact = dead_zone_slope(delta, self.b, self.width)
+        return spring / safe + self.c_g * contact * (state[1] - w_dot[0])
+
+    def hub_torque(self, state, s: Signals, model):
+        return jnp.where(self.rigid(), s.tau_motor, self.mesh_torque(state, s.w, s.w_dot))
+
+    def state_derivative(self, state, s: Signals, model):
+        j_m = model.motor.output_inertia
+        free = (s.tau_motor - self.mesh_torque(state, s.w, s.w_dot)) / j_m
+        # Rigid: the motor shaft is the root, theta_m follows theta exactly.
+        accel = jnp.where(self.rigid(), s.w_ddot[0], free)
+        rate = jnp.where(self.rigid(), s.w_dot[0], state[1])
+        return jnp.stack([rate, accel])
