@@ -33,8 +33,6 @@ class Atmosphere(eqx.Module):
 
     def __check_init__(self):
         if self.name not in ("air", "vacuum"):
-            raise ValueError(
-                f"Atmosphere.name = {self.name!r}: must be 'air' or 'vacuum'"
-            )
+            raise ValueError(f"Atmosphere.name = {self.name!r}: must be 'air' or 'vacuum'")
         for name in ("rho_a", "C1", "C2"):
             v.non_negative("Atmosphere", name, getattr(self, name))

@@ -13,9 +13,7 @@ def add_model_options(p: argparse.ArgumentParser, *, atmosphere=True, controller
     if atmosphere:
         p.add_argument("--atmosphere", choices=("air", "vacuum"), default="air")
     if controller:
-        p.add_argument(
-            "--controller", choices=CONTROLLER_NAMES, default="output_feedback"
-        )
+        p.add_argument("--controller", choices=CONTROLLER_NAMES, default="output_feedback")
     p.add_argument(
         "--drag",
         choices=("full", "reduced"),

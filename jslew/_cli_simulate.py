@@ -98,12 +98,9 @@ def format_table(table, title: str) -> str:
     lines = [title, " mode  frequency_hz  damping_pct  hub_share"]
     for m in table.modes:
         lines.append(
-            f" {m.mode:4d}  {m.frequency_hz:12.4f}  {m.damping_pct:11.3f}"
-            f"  {m.hub_share:9.3f}"
+            f" {m.mode:4d}  {m.frequency_hz:12.4f}  {m.damping_pct:11.3f}  {m.hub_share:9.3f}"
         )
-    lines.append(
-        " real poles (1/s): " + ", ".join(f"{p:.4g}" for p in table.real_poles)
-    )
+    lines.append(" real poles (1/s): " + ", ".join(f"{p:.4g}" for p in table.real_poles))
     return "\n".join(lines)
 
 

@@ -68,13 +68,10 @@ def nrmse(measured: ArrayLike, model: ArrayLike, *, channel: str = "") -> float:
     yhat = np.asarray(model, dtype=np.float64)
     if y.ndim != 1 or y.size == 0:
         raise ValueError(
-            f"{label}: measured samples must have shape (T,) with T >= 1, got "
-            f"shape {y.shape}"
+            f"{label}: measured samples must have shape (T,) with T >= 1, got shape {y.shape}"
         )
     if yhat.shape != y.shape:
-        raise ValueError(
-            f"{label}: model samples have shape {yhat.shape}, measured {y.shape}"
-        )
+        raise ValueError(f"{label}: model samples have shape {yhat.shape}, measured {y.shape}")
     if not np.all(np.isfinite(y)):
         raise ValueError(f"{label}: measured samples must be finite")
     if not np.all(np.isfinite(yhat)):
@@ -144,14 +141,11 @@ def channel_errors(measured: Trace, model: Trace) -> dict[str, float]:
             f"at t = {measured.t[i]!r} s"
         )
     return {
-        c: nrmse(measured.channels[c], model.channels[c], channel=c)
-        for c in measured.channel_names
+        c: nrmse(measured.channels[c], model.channels[c], channel=c) for c in measured.channel_names
     }
 
 
-def error_figure(
-    measured: Trace | Sequence[Trace], model: Trace | Sequence[Trace]
-) -> float:
+def error_figure(measured: Trace | Sequence[Trace], model: Trace | Sequence[Trace]) -> float:
     r"""The error figure $E$ of a trace or a set of traces (MODEL-SPEC section 9).
 
     $$E = \sqrt{\frac1N \sum_{k} \sum_{c \in C_k} \mathrm{nrmse}_{k,c}^2},
@@ -187,9 +181,7 @@ def error_figure(
         if not measured:
             raise ValueError("measured holds no traces")
         if len(model) != len(measured):
-            raise ValueError(
-                f"{len(measured)} measured traces but {len(model)} model traces"
-            )
+            raise ValueError(f"{len(measured)} measured traces but {len(model)} model traces")
         pairs = list(zip(measured, model, strict=True))
     squares: list[float] = []
     for k, (y, yhat) in enumerate(pairs):

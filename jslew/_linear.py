@@ -113,9 +113,6 @@ def modal_table(model: SlewModel, *, imag_tol: float = 1e-9) -> ModalTable:
         modes.append((abs(z) / (2 * np.pi), -100 * z.real / abs(z), complex(z), share))
     modes.sort(key=lambda m: m[0])
     return ModalTable(
-        modes=[
-            Mode(i + 1, float(f), float(d), z, s)
-            for i, (f, d, z, s) in enumerate(modes)
-        ],
+        modes=[Mode(i + 1, float(f), float(d), z, s) for i, (f, d, z, s) in enumerate(modes)],
         real_poles=sorted(real),
     )

@@ -45,9 +45,7 @@ class Structure(eqx.Module):
     stiffness: Float[Array, "n+1 n+1"]
 
 
-def assemble_structure(
-    length, rho, EI, xi, wq, phi, curv_unit, curv_scale
-) -> Structure:
+def assemble_structure(length, rho, EI, xi, wq, phi, curv_unit, curv_scale) -> Structure:
     r"""Rayleigh-Ritz assembly by quadrature (eq. 14).
 
     **Arguments:**

@@ -80,9 +80,7 @@ class TraceError(ValueError):
 # --------------------------------------------------------------------------- #
 
 
-def _check_choice(
-    value: Any, name: str, known: tuple[str, ...], where: str
-) -> str | None:
+def _check_choice(value: Any, name: str, known: tuple[str, ...], where: str) -> str | None:
     if value is None:
         return None
     if not isinstance(value, str) or value not in known:
@@ -153,14 +151,10 @@ def _as_vector(value: Any, name: str, where: str) -> np.ndarray:
     except (TypeError, ValueError):
         raise TraceError(f"{where}{name} must be an array of numbers") from None
     if out.ndim != 1:
-        raise TraceError(
-            f"{where}{name} must be one-dimensional, got shape {out.shape}"
-        )
+        raise TraceError(f"{where}{name} must be one-dimensional, got shape {out.shape}")
     bad = np.flatnonzero(~np.isfinite(out))
     if bad.size:
-        raise TraceError(
-            f"{where}{name} must be finite, got {out[bad[0]]} at sample {bad[0]}"
-        )
+        raise TraceError(f"{where}{name} must be finite, got {out[bad[0]]} at sample {bad[0]}")
     out.flags.writeable = False
     return out
 
@@ -218,17 +212,14 @@ class Trace:
             raise TraceError(f"{where}a trace needs at least one channel")
         for name in self.channels:
             if name not in CHANNELS:
-                raise TraceError(
-                    f"{where}unknown channel {name!r} (known: {', '.join(CHANNELS)})"
-                )
+                raise TraceError(f"{where}unknown channel {name!r} (known: {', '.join(CHANNELS)})")
         channels: dict[str, np.ndarray] = {}
         for name in CHANNELS:
             if name in self.channels:
                 y = _as_vector(self.channels[name], f"channel {name!r}", where)
                 if y.shape != t.shape:
                     raise TraceError(
-                        f"{where}channel {name!r} has {y.size} samples but t "
-                        f"has {t.size}"
+                        f"{where}channel {name!r} has {y.size} samples but t has {t.size}"
                     )
                 channels[name] = y
         object.__setattr__(self, "t", t)
@@ -305,19 +296,14 @@ class Trace:
         """
         t_start, t_end = float(t_start), float(t_end)
         if not (math.isfinite(t_start) and math.isfinite(t_end)):
-            raise TraceError(
-                f"window bounds must be finite, got [{t_start!r}, {t_end!r}]"
-            )
+            raise TraceError(f"window bounds must be finite, got [{t_start!r}, {t_end!r}]")
         if t_end < t_start:
-            raise TraceError(
-                f"window needs t_start <= t_end, got [{t_start!r}, {t_end!r}]"
-            )
+            raise TraceError(f"window needs t_start <= t_end, got [{t_start!r}, {t_end!r}]")
         keep = (self.t >= t_start) & (self.t <= t_end)
         n = int(np.count_nonzero(keep))
         if n < 2:
             raise TraceError(
-                f"window [{t_start!r}, {t_end!r}] holds {n} sample(s); a trace "
-                "needs at least 2"
+                f"window [{t_start!r}, {t_end!r}] holds {n} sample(s); a trace needs at least 2"
             )
         return Trace(
             t=self.t[keep],
@@ -336,10 +322,7 @@ class Trace:
         return (
             self.channel_names == other.channel_names
             and np.array_equal(self.t, other.t)
-            and all(
-                np.array_equal(y, other.channels[name])
-                for name, y in self.channels.items()
-            )
+            and all(np.array_equal(y, other.channels[name]) for name, y in self.channels.items())
             and self.atmosphere == other.atmosphere
             and self.controller == other.controller
             and self.slew_deg == other.slew_deg
@@ -424,8 +407,7 @@ def read_trace(
         raise TraceError(f"{name}: cannot read trace file: no such file") from None
     except UnicodeDecodeError as e:
         raise TraceError(
-            f"{name}: cannot read trace file: not UTF-8 text ({e.reason} at byte "
-            f"{e.start})"
+            f"{name}: cannot read trace file: not UTF-8 text ({e.reason} at byte {e.start})"
         ) from None
     except OSError as e:
         raise TraceError(f"{name}: cannot read trace file: {e.strerror or e}") from None
@@ -458,9 +440,7 @@ def read_trace(
             if not colon or not key:
                 refuse(f"malformed metadata line {stripped!r}: expected '# key: value'")
             if key in meta:
-                refuse(
-                    f"metadata key {key!r} repeated (first on line {meta_lines[key]})"
-                )
+                refuse(f"metadata key {key!r} repeated (first on line {meta_lines[key]})")
             if key == _VERSION_KEY and value != FORMAT_VERSION:
                 # Checked at once: what follows may be in a format unknown here.
                 refuse(
@@ -512,9 +492,7 @@ def read_trace(
         if column in seen:
             refuse(f"duplicate column {column!r} in header")
         if column not in CHANNELS:
-            refuse(
-                f"unknown channel {column!r} in header (known: {', '.join(CHANNELS)})"
-            )
+            refuse(f"unknown channel {column!r} in header (known: {', '.join(CHANNELS)})")
         seen.add(column)
 
     # Rows.
@@ -534,10 +512,7 @@ def read_trace(
             )
         fields = stripped.split(",")
         if len(fields) != n_fields:
-            refuse(
-                f"row has {len(fields)} fields, header has {n_fields} "
-                f"({','.join(header)})"
-            )
+            refuse(f"row has {len(fields)} fields, header has {n_fields} ({','.join(header)})")
         row = [
             _parse_number(field, refuse, f"field {j + 1} ({header[j]})")
             for j, field in enumerate(fields)
@@ -616,13 +591,9 @@ def write_trace(
     if not isinstance(trace, Trace):
         raise TraceError(f"trace must be a Trace, got {type(trace).__name__}")
     if precision is not None and (
-        isinstance(precision, bool)
-        or not isinstance(precision, int)
-        or not 1 <= precision <= 17
+        isinstance(precision, bool) or not isinstance(precision, int) or not 1 <= precision <= 17
     ):
-        raise ValueError(
-            f"precision must be an int in 1..17 or None, got {precision!r}"
-        )
+        raise ValueError(f"precision must be an int in 1..17 or None, got {precision!r}")
     fmt = _formatter(precision)
     t_text = [fmt(x) for x in trace.t]
     t_back = np.array([float(x) for x in t_text])

@@ -64,9 +64,7 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
 
     trans = model.role("transmission")
     elec = model.role("electrical")
-    omega_m = (
-        w_dot[0] if trans is None else trans.motor_speed(ys[trans.name], w_dot, model)
-    )
+    omega_m = w_dot[0] if trans is None else trans.motor_speed(ys[trans.name], w_dot, model)
     s = Signals(t=t, w=w, w_dot=w_dot, e_command=e_cmd, e_input=e_in, omega_m=omega_m)
     if elec is None:
         tau_em = motor.static_torque(e_in, omega_m)
@@ -108,9 +106,7 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
             tau_motor=tau_m,
             w_ddot=w_ddot,
         )
-        dy["effects"] = {
-            e.name: e.state_derivative(ys[e.name], s, model) for e in model.effects
-        }
+        dy["effects"] = {e.name: e.state_derivative(ys[e.name], s, model) for e in model.effects}
     return dy
 
 
