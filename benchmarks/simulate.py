@@ -91,6 +91,21 @@ def main():
     )
 
     results = {}
+    # tight solves of the first three batch members, for the lockstep accuracy
+    rng = np.random.default_rng(0)
+    c1r = rng.uniform(2.0, 3.5, args.batch)[:3]
+    cvr = (10 ** rng.uniform(-6, -4, args.batch))[:3]
+    sb_ref = {c: [] for c in CHANNELS}
+    for a, b in zip(c1r, cvr, strict=True):
+        r = jslew.simulate(
+            jslew.set_parameters(base, {"C1": a, "C_v": b}),
+            TS,
+            rtol=1e-13,
+            atol=1e-15,
+            max_steps=10**6,
+        )
+        for c in CHANNELS:
+            sb_ref[c].append(np.asarray(r.outputs[c]))
     for name, solver in (("Dopri8", diffrax.Dopri8()), ("Tsit5", diffrax.Tsit5())):
 
         @eqx.filter_jit
@@ -118,11 +133,40 @@ def main():
                 c1, cv
             )
 
+        @eqx.filter_jit
+        def lockstep(c1, cv, solver=solver):
+            models = jax.vmap(lambda a, b: jslew.set_parameters(base, {"C1": a, "C_v": b}))(c1, cv)
+            return jslew.simulate_batch(models, TS, rtol=RTOL, atol=ATOL, solver=solver)
+
+        t0 = time.perf_counter()
+        sl = jax.block_until_ready(lockstep(c1, cv))
+        lcompile = time.perf_counter() - t0
+        lmed, lmin = timed(
+            lambda lockstep=lockstep, c1=c1, cv=cv: lockstep(c1, cv).outputs["e_o1"],
+            max(2, args.repeats // 2),
+        )
+        lerr = max(
+            rel_err(
+                {c: sl.outputs[c][k] for c in CHANNELS},
+                {c: np.asarray(sb_ref[c][k]) for c in CHANNELS},
+            )
+            for k in range(3)
+        )
+        print(
+            f"  lockstep x{args.batch}: {lmed:.2f} s/batch (median, min {lmin:.2f}) = "
+            f"{lmed / args.batch * 1e6:.0f} us/trajectory; "
+            f"{int(np.sum(np.asarray(sl.status) == 0))}/{args.batch} ok; compile+first "
+            f"{lcompile:.1f} s; steps {int(sl.num_steps[0])}; rel. error vs own tight solve "
+            f"(3 members) {lerr:.1e}"
+        )
+        results[name + " lockstep"] = (lmed / args.batch, err, compile_s, lcompile)
+
         t0 = time.perf_counter()
         sb = jax.block_until_ready(batch(c1, cv))
         bcompile = time.perf_counter() - t0
         bmed, bmin = timed(
-            lambda batch=batch: batch(c1, cv).outputs["e_o1"], max(2, args.repeats // 2)
+            lambda batch=batch, c1=c1, cv=cv: batch(c1, cv).outputs["e_o1"],
+            max(2, args.repeats // 2),
         )
         per = bmed / args.batch
         ok = int(np.sum(np.asarray(sb.status) == 0))
@@ -146,12 +190,30 @@ def main():
         f"\nscipy loop over parameter sets: {sp_loop * 1e3:.1f} ms/trajectory "
         f"({args.scipy_loop} timed)"
     )
-    for name, (per, err, c, bc) in results.items():
+    # Equal accuracy: tighten the lockstep batch until its error is at most scipy's.
+    for rtol in (RTOL / 2, RTOL / 4, RTOL / 10):
+
+        @eqx.filter_jit
+        def tuned(c1, cv, rtol=rtol):
+            models = jax.vmap(lambda a, b: jslew.set_parameters(base, {"C1": a, "C_v": b}))(c1, cv)
+            return jslew.simulate_batch(models, TS, rtol=rtol, atol=rtol * 1e-2)
+
+        c1b = jnp.asarray(np.random.default_rng(0).uniform(2.0, 3.5, args.batch))
+        cvb = jnp.asarray(10 ** np.random.default_rng(0).uniform(-6, -4, args.batch))
+        one_err = rel_err(jslew.simulate(base, TS, rtol=rtol, atol=rtol * 1e-2).outputs, ref)
+        jax.block_until_ready(tuned(c1b, cvb))
+        tmed, _ = timed(lambda t=tuned, a=c1b, b=cvb: t(a, b).outputs["e_o1"], 3)
         print(
-            f"ratio scipy/jslew-{name} per trajectory (vmapped x{args.batch}): "
-            f"{sp_loop / per:.0f}x  (jslew error {err:.1e} vs scipy {sp_err:.1e}); "
-            f"single-trajectory ratio {sp_med / (per * args.batch) * args.batch:.1f}x is in the"
-            f" lines above"
+            f"equal accuracy: lockstep Dopri8 at rtol={rtol:.1e}: {tmed / args.batch * 1e6:.0f} "
+            f"us/trajectory, error {one_err:.1e} (scipy {sp_err:.1e}) -> ratio "
+            f"{sp_loop / (tmed / args.batch):.0f}x"
+        )
+        if one_err <= sp_err:
+            break
+    for name, (per, err, _c, _bc) in results.items():
+        print(
+            f"ratio scipy-loop / jslew-{name} per trajectory (x{args.batch}): "
+            f"{sp_loop / per:.0f}x  (jslew error {err:.1e} vs scipy {sp_err:.1e})"
         )
 
 
