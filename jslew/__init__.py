@@ -91,6 +91,18 @@ from ._sweeps._distributions import draw_samples as draw_samples
 from ._sweeps._run import run_sweep as run_sweep
 from ._sweeps._store import read_sweep as read_sweep
 from ._sweeps._summaries import sweep_function as sweep_function
+from ._table3 import (
+    PAPER_TABLE3 as PAPER_TABLE3,
+    EquivalentLinearisation as EquivalentLinearisation,
+    SlewIdentification as SlewIdentification,
+    Table3 as Table3,
+    Table3Row as Table3Row,
+    equivalent_linearisation as equivalent_linearisation,
+    identify_slew as identify_slew,
+    parameter_readings as parameter_readings,
+    slew_window as slew_window,
+    table3 as table3,
+)
 from ._traces import (
     ATMOSPHERES as ATMOSPHERES,
     CHANNELS as CHANNELS,

@@ -15,6 +15,9 @@ import sys
 # Sub-command modules, in the order `jslew --help` lists them.
 COMMAND_MODULES = [
     "jslew._cli_simulate",
+    "jslew._cli_sweep",
+    "jslew._cli_era",
+    "jslew._cli_fit",
 ]
 
 

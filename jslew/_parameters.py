@@ -75,16 +75,21 @@ def get_parameter(model: SlewModel, name: str):
     return value if index is None else value[..., index]
 
 
-def set_parameters(model: SlewModel, values: Mapping[str, object]) -> SlewModel:
+def set_parameters(
+    model: SlewModel, values: Mapping[str, object], *, check: bool = True
+) -> SlewModel:
     """A copy of `model` with the named parameters replaced (differentiable: the
-    values may be traced)."""
+    values may be traced). With `check=False` the construction rules are not re-run:
+    for fit coordinates that may stray outside the physical range (a signed estimate
+    of `C_v` that says "less damping than the motor's own")."""
     for name, value in values.items():
         where, index = _where(model, name)
         value = as_float(value)
         if index is not None:
             value = where(model).at[..., index].set(value)
         model = eqx.tree_at(where, model, value)
-    validate(model)
+    if check:
+        validate(model)
     return model
 
 

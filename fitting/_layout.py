@@ -1,0 +1,222 @@
+r"""A `Problem` packed for the compiled solver, and its residuals.
+
+Experiments whose models have the same structure are a **group**: their models are
+stacked along a leading axis and simulated by one `jax.vmap`-ed `jslew.simulate`, so
+a residual evaluation simulates each experiment once and compiles one solve per
+group, not per experiment. Air and vacuum models differ only in the static
+atmosphere name and the values of `C1`, `C2`, `rho_a`; without effects the core
+never reads the name (only effects such as `added_mass` do), so then the vacuum
+model is stacked with the air one under the air's name, with its own zero drag.
+Traces of different lengths in one group are padded with their last sample at zero
+weight.
+
+Everything numeric is a traced field and the structure is static, so problems of
+the same shape (the same configuration, free parameters and trace lengths) share
+one compilation whatever their data.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+import jslew
+
+from ._transform import Transform
+
+#: nrmse given to every channel of an experiment whose simulation failed: large
+#: against any fit (E ~ 0.01-1), finite so that the trust region can reject the step.
+FAILED_NRMSE = 10.0
+
+
+class Group(eqx.Module):
+    """Experiments simulated together.
+
+    **Fields:**
+
+    - `models`: their `SlewModel`s stacked along axis 0 (`E` members).
+    - `slew`: slews, degrees, `(E,)`.
+    - `ts`: sample times, `(E, T)`, padded by repeating the last.
+    - `y`: measured channels, `(E, C, T)`.
+    - `score_w`: $1/(s_{kc}\\sqrt{T_k})$ on real samples, 0 on padding, `(E, C, T)`:
+      the squared residuals of a channel sum to its nrmse$^2$.
+    - `fit_scale`: $1/\\sqrt{N}$ for fitted experiments, 0 for held-out ones, `(E,)`.
+    - `applies`: which free parameters act in each member, `(E, p)`.
+    - `index`: the members' positions in the problem (static).
+    """
+
+    models: jslew.SlewModel
+    slew: Float[Array, " E"]
+    ts: Float[Array, "E T"]
+    y: Float[Array, "E C T"]
+    score_w: Float[Array, "E C T"]
+    fit_scale: Float[Array, " E"]
+    applies: Bool[Array, "E p"]
+    index: tuple[int, ...] = eqx.field(static=True)
+
+
+class Layout(eqx.Module):
+    """A problem for the compiled residuals: groups plus the static structure."""
+
+    groups: tuple[Group, ...]
+    transforms: tuple[Transform, ...]
+    names: tuple[str, ...] = eqx.field(static=True)
+    channels: tuple[str, ...] = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    solver: diffrax.AbstractSolver | None = eqx.field(static=True)
+    max_ode_steps: int = eqx.field(static=True)
+    n_experiments: int = eqx.field(static=True)
+
+
+def _stackable(model: jslew.SlewModel) -> jslew.SlewModel:
+    if model.effects or model.atmosphere.name == "air":
+        return model
+    atm = model.atmosphere
+    air = jslew.Atmosphere(name="air", rho_a=atm.rho_a, C1=atm.C1, C2=atm.C2)
+    return eqx.tree_at(lambda m: m.atmosphere, model, air)
+
+
+def build_layout(problem) -> Layout:
+    """Pack `problem` (a `fitting.Problem`)."""
+    fitted = [not e.held_out for e in problem.experiments]
+    n_fit_channels = sum(fitted) * len(problem.channels)
+    models = [_stackable(m) for m in problem.models]
+    keys: dict = {}
+    for k, m in enumerate(models):
+        keys.setdefault(jax.tree_util.tree_structure(m), []).append(k)
+    groups = []
+    for members in keys.values():
+        windows = [problem.experiments[k].window for k in members]
+        T = max(int(np.count_nonzero(w)) for w in windows)
+        ts, ys, ws = [], [], []
+        for k, window in zip(members, windows, strict=True):
+            trace = problem.experiments[k].trace
+            t = np.asarray(trace.t, float)[window]
+            n = t.size
+            pad = T - n
+            ts.append(np.concatenate([t, np.full(pad, t[-1])]))
+            y = np.stack([np.asarray(trace.channels[c], float)[window] for c in problem.channels])
+            scale = np.sqrt(np.mean((y - y.mean(axis=1, keepdims=True)) ** 2, axis=1))
+            ys.append(np.concatenate([y, np.zeros((y.shape[0], pad))], axis=1))
+            w = np.zeros((y.shape[0], T))
+            w[:, :n] = 1.0 / (scale[:, None] * np.sqrt(n))
+            ws.append(w)
+        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[models[k] for k in members])
+        groups.append(
+            Group(
+                models=stacked,
+                slew=jnp.asarray([problem.experiments[k].slew_deg for k in members], float),
+                ts=jnp.asarray(np.stack(ts)),
+                y=jnp.asarray(np.stack(ys)),
+                score_w=jnp.asarray(np.stack(ws)),
+                fit_scale=jnp.asarray(
+                    [1.0 / np.sqrt(n_fit_channels) if fitted[k] else 0.0 for k in members]
+                ),
+                applies=jnp.asarray(np.stack([problem.applies(k) for k in members])),
+                index=tuple(members),
+            )
+        )
+    return Layout(
+        groups=tuple(groups),
+        transforms=tuple(problem.transforms),
+        names=tuple(problem.names),
+        channels=tuple(problem.channels),
+        rtol=problem.rtol,
+        atol=problem.atol,
+        solver=problem.solver,
+        max_ode_steps=problem.max_ode_steps,
+        n_experiments=len(problem.experiments),
+    )
+
+
+def values(layout: Layout, u: Float[Array, " p"]) -> Float[Array, " p"]:
+    """Parameter values $v(u)$."""
+    return jnp.stack([t.value(u[j]) for j, t in enumerate(layout.transforms)])
+
+
+def _simulate_group(layout: Layout, group: Group, v: Float[Array, " p"]):
+    def one(model, slew, ts, applies):
+        current = [jslew.get_parameter(model, n) for n in layout.names]
+        own = {n: jnp.where(applies[j], v[j], current[j]) for j, n in enumerate(layout.names)}
+        sim = jslew.simulate(
+            jslew.set_parameters(model, own),
+            ts,
+            slew_deg=slew,
+            rtol=layout.rtol,
+            atol=layout.atol,
+            solver=layout.solver,
+            max_steps=layout.max_ode_steps,
+            throw=False,
+            adjoint=diffrax.ForwardMode(),
+        )
+        return jnp.stack([sim.outputs[c] for c in layout.channels]), sim.status
+
+    return jax.vmap(one)(group.models, group.slew, group.ts, group.applies)
+
+
+def _residuals(u, layout: Layout, fitted: bool):
+    v = values(layout, u)
+    rs, statuses, nrmse2, outputs = [], [], [], []
+    for g in layout.groups:
+        out, status = _simulate_group(layout, g, v)
+        ok = (status == 0)[:, None, None]
+        fail = FAILED_NRMSE * jnp.where(g.score_w > 0, 1.0, 0.0)
+        fail = fail / jnp.sqrt(jnp.sum(g.score_w > 0, axis=-1, keepdims=True))
+        r = jnp.where(ok, (out - g.y) * g.score_w, fail)
+        nrmse2.append(jnp.sum(r**2, axis=-1))
+        if fitted:
+            r = r * g.fit_scale[:, None, None]
+        rs.append(r.ravel())
+        statuses.append(status)
+        outputs.append(out)
+    order = np.argsort(np.concatenate([np.asarray(g.index) for g in layout.groups]))
+    aux = {
+        "status": jnp.concatenate(statuses)[order],
+        "nrmse2": jnp.concatenate(nrmse2)[order],
+        "outputs": tuple(outputs),
+    }
+    return jnp.concatenate(rs), aux
+
+
+def fit_residuals(u, layout: Layout):
+    """The weighted residuals of the fitted experiments (held-out ones are 0):
+    $\\sum r^2 = E^2$ over the fitted channels. Returns `(r, aux)` with `aux` the
+    per-experiment `status`, `nrmse2` `(n_exp, C)` and the groups' `outputs`."""
+    return _residuals(u, layout, True)
+
+
+def score_residuals(u, layout: Layout):
+    """Residuals of every experiment, each channel's squares summing to its
+    nrmse$^2$ (for Jacobians of predictions). Returns `(r, aux)` as `fit_residuals`."""
+    return _residuals(u, layout, False)
+
+
+def rows(layout: Layout) -> list[tuple[int, int, slice]]:
+    """`(experiment, channel, rows)` of the flat residual vector; padding rows are
+    included (their weight is 0)."""
+    out, offset = [], 0
+    for g in layout.groups:
+        E, C, T = g.y.shape
+        for i, k in enumerate(g.index):
+            for c in range(C):
+                start = offset + (i * C + c) * T
+                out.append((k, c, slice(start, start + T)))
+        offset += E * C * T
+    return out
+
+
+def experiment_outputs(layout: Layout, outputs) -> list[np.ndarray]:
+    """Per-experiment `(C, T_k)` model outputs (padding cut) from the groups'
+    outputs, in problem order."""
+    result: list = [None] * layout.n_experiments
+    for g, out in zip(layout.groups, outputs, strict=True):
+        out = np.asarray(out)
+        n = np.asarray(jnp.sum(g.score_w[:, 0, :] > 0, axis=-1))
+        for i, k in enumerate(g.index):
+            result[k] = out[i, :, : int(n[i])]
+    return result

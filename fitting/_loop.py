@@ -1,0 +1,498 @@
+r"""Close the loop (issue 5): fit, look at the residual, trace it to an effect the model
+lacks, add that effect, refit, and report the error before and after.
+
+One round:
+
+1. **Baseline**: fit `C1`, `C2`, `C_v` (signed coordinates for `C2` and `C_v`, so
+   that an estimate on or across zero converges and says so) to every trace.
+2. **Diagnostics** of the residual (`fitting._diagnostics`): whiteness (Ljung-Box,
+   99 % band), cross-correlation with the command `e_a`, spectrum peaks, correlation
+   with $\dot\theta$, $\mathrm{sgn}\,\dot\theta$, `e_a` and a constant, and the
+   frequency / damping shifts of ERA on data against ERA on the model, in air and
+   vacuum.
+3. **Score test** of every candidate at its null (`fitting._score`): one Jacobian of
+   the residuals with respect to every candidate's parameters, by forward mode through
+   the model (all candidates in one model at their nulls, one compilation), with the
+   baseline parameters projected out. Effects whose null is singular (a rigid mesh,
+   $L_a = 0$: the exact null is a `where` with no derivative) are differentiated at a
+   small probe value instead, stated in the report.
+4. **Refit** the best few (one-sided $p$ below $\alpha$ / candidates) with their
+   parameters free, from the score's one-step estimate.
+5. **Keep** the best refit only if significant: likelihood ratio below the
+   Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls.
+
+Rounds repeat until nothing significant remains. Finally the residual is compared
+with the noise floor estimated from the data themselves (second differences): a
+residual well above it is reported as structure the library does not explain, and a
+selected effect that leaves it is labelled a partial candidate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+
+import jax.numpy as jnp
+import numpy as np
+
+import jslew
+from jslew._table3 import slew_window
+
+from . import _diagnostics as diag
+from ._extrapolate import air_to_vacuum
+from ._fit import fit
+from ._layout import score_residuals
+from ._problem import Experiment, FreeParameter, Problem
+from ._result import FitResult
+from ._score import ScoreResult, keep_effect, score_test
+from ._solve import evaluate
+
+#: Baseline free parameters (signed coordinates for those whose truth may be 0).
+BASELINE = (
+    FreeParameter("C1"),
+    FreeParameter("C2", transform="identity", initial=0.0),
+    FreeParameter("C_v", transform="identity", initial=1e-5),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateSpec:
+    """How the loop tests and refits one section 7 effect.
+
+    - `name`: the section 7 name.
+    - `tested`: the parameters the score test differentiates.
+    - `probe`: values at which the Jacobian is taken (0 where the null is regular).
+    - `refit`: the parameters freed when the effect is refitted, with default starts.
+    - `signed`: parameters that may take either sign (two-sided test).
+    - `air_only`: acts in air only (needs an air trace).
+    """
+
+    name: str
+    tested: tuple[str, ...]
+    probe: dict[str, float]
+    refit: dict[str, float]
+    signed: tuple[str, ...] = ()
+    air_only: bool = False
+
+
+def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
+    """The candidate library (MODEL-SPEC section 7) for fits of `channels`."""
+    offsets = tuple(f"offset_{c}" for c in channels)
+    specs = [
+        # Rigid mesh: differentiate at 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz,
+        # first-mode shift 1.7 %, linear in 1/k_g).
+        CandidateSpec("gear_compliance", ("1/k_g",), {"1/k_g": 1e-4}, {"1/k_g": 3e-4, "c_g": 1.0}),
+        CandidateSpec("coulomb_friction", ("T_c",), {"T_c": 0.0}, {"T_c": 0.1}),
+        CandidateSpec("motor_deadband", ("e_0",), {"e_0": 0.0}, {"e_0": 0.02}),
+        CandidateSpec("added_mass", ("mu_a",), {"mu_a": 0.0}, {"mu_a": 0.37}, air_only=True),
+        CandidateSpec(
+            "sensor_offset",
+            offsets,
+            dict.fromkeys(offsets, 0.0),
+            dict.fromkeys(offsets, 0.0),
+            signed=offsets,
+        ),
+        # L_a = 0 has no derivative: differentiate at Table 1's 10 mH.
+        CandidateSpec("motor_inductance", ("L_a",), {"L_a": 0.010}, {"L_a": 0.010}),
+    ]
+    if drag == "reduced":
+        specs.append(CandidateSpec("bending_drag", ("kappa",), {"kappa": 0.0}, {"kappa": 0.5}))
+    return specs
+
+
+# Backlash is tested inside the same model: its gap `b` at 0 with the probe compliance
+# is gear_compliance exactly, so one transmission effect carries both.
+BACKLASH = CandidateSpec("backlash", ("b",), {"b": 0.0}, {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0})
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateReport:
+    effect: str
+    score: float
+    p_value: float
+    dof: int
+    direction: dict[str, float]
+    identifiable: bool
+    error_if_added: float | None
+    error_if_added_method: str
+    refit: FitResult | None = None
+    decision: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class Round:
+    index: int
+    base: FitResult
+    effects: tuple[str, ...]
+    diagnostics: list[str]
+    candidates: list[CandidateReport]
+    chosen: str | None
+    reasons: list[str]
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopResult:
+    """What `close_loop` found. `rounds[0].base` is the baseline fit, `final` the fit
+    with `selected` effects; `noise_floor` the error figure pure noise would give
+    (estimated from second differences of the data); `explained` whether the final
+    error is within 1.5x of it; `verdict` says it in words."""
+
+    rounds: list[Round]
+    selected: tuple[str, ...]
+    final: FitResult
+    baseline: FitResult
+    noise_floor: float
+    explained: bool
+    verdict: str
+    vacuum_from_air: dict | None
+    timings: dict[str, float]
+    problem_config: dict
+
+
+def noise_floor(traces: Sequence[jslew.Trace], channels: Sequence[str]) -> float:
+    r"""The section 9 error a perfect model would have against these noisy data:
+    $\sqrt{\mathrm{mean}_c (\hat\sigma_c / s_c)^2}$ with $\hat\sigma_c^2 =
+    \mathrm{var}(\Delta^2 y_c)/6$ (white noise; the signal is smooth at the sample
+    rate) and $s_c = \mathrm{rms}(y_c - \bar y_c)$."""
+    ratios = []
+    for tr in traces:
+        for c in channels:
+            y = np.asarray(tr.channels[c], float)
+            sigma = np.std(np.diff(y, 2)) / math.sqrt(6.0)
+            ratios.append((sigma / np.std(y)) ** 2)
+    return float(math.sqrt(np.mean(ratios)))
+
+
+def _problem(experiments, free, effects, base: Problem) -> Problem:
+    return base.replace(experiments=experiments, free=tuple(free), effects=tuple(effects))
+
+
+def _effect_values(result: FitResult, names) -> dict[str, float]:
+    return {n: float(result.values[n]) for n in names if n in result.values}
+
+
+def _residual_columns(result: FitResult):
+    ctx = result.context
+    return np.asarray(ctx.score_residuals) * ctx.row_scale, np.asarray(ctx.row_scale)
+
+
+def _diagnostics(result: FitResult, problem: Problem) -> list[str]:
+    """Plain-words diagnostics of a fit's residuals."""
+    out = []
+    for k, ef in enumerate(result.experiments):
+        if ef.model is None or ef.held_out:
+            continue
+        label = ef.experiment.atmosphere
+        t = ef.measured.t
+        dt = float(np.median(np.diff(t)))
+        model = problem.model(k)
+        values = {
+            n: result.values[n]
+            for n, a in zip(problem.names, problem.applies(k), strict=False)
+            if a
+        }
+        model = jslew.set_parameters(model, values, check=False)
+        sim = jslew.simulate(model, t, slew_deg=ef.experiment.slew_deg, throw=False)
+        theta_dot = np.asarray(sim.states["w_dot"][:, 0])
+        e_a = np.asarray(ef.measured.channels.get("e_a", sim.outputs["e_a"]))
+        for c in problem.channels[:2]:
+            r = np.asarray(ef.model.channels[c]) - np.asarray(ef.measured.channels[c])
+            white = diag.whiteness_test(r, 20)
+            cross = diag.cross_correlation(r, e_a, 20)
+            peaks = diag.spectrum_peaks(r, dt, 2)
+            corr = diag.regressor_correlations(r, diag.candidate_regressors(theta_dot, e_a))
+            sentences = diag.describe(
+                whiteness=white, cross=cross, peaks=peaks, correlations=corr, dt=dt
+            )
+            out.extend(f"{label} {c}: {s}" for s in sentences)
+        try:
+            out.extend(f"{label}: {x}" for x in _era_shift(ef, dt))
+        except ValueError as e:
+            out.append(f"{label}: ERA of data against model not possible ({e})")
+    return out
+
+
+def _era_shift(ef, dt: float) -> list[str]:
+    chans = [c for c in ("e_o1", "e_o2") if c in ef.measured.channels]
+    t = ef.measured.t
+    y = np.stack([ef.measured.channels[c] for c in chans], axis=1)
+    m = np.stack([ef.model.channels[c] for c in chans], axis=1)
+    t0, t1, _ = slew_window(t, y)
+    sel = (t >= t0) & (t <= t1)
+    step = max(1, int(round(0.04 / dt)))
+    if np.count_nonzero(sel) // step < 60:
+        raise ValueError("free decay too short")
+    d = jslew.era(y[sel][::step], dt * step, order=6)
+    mm = jslew.era(m[sel][::step], dt * step, order=6)
+    comp = diag.modal_shift(
+        [(x.frequency_hz, x.damping_pct) for x in mm.modes],
+        [(x.frequency_hz, x.damping_pct) for x in d.modes],
+    )
+    return diag.describe_modal_shifts(comp)
+
+
+def _score_all(base_fit: FitResult, base: Problem, selected_effects, selected_values, specs):
+    """Score tests of every candidate from one Jacobian (all candidates in one model)."""
+    fitted = [e for e in base.experiments if not e.held_out]
+    has_air = any(e.atmosphere == "air" for e in fitted)
+    specs = [s for s in specs if (has_air or not s.air_only) and s.name not in selected_effects]
+    selected_transmission = any(n in ("gear_compliance", "backlash") for n in selected_effects)
+    effects = [jslew.make_effect(n, **selected_values.get(n, {})) for n in selected_effects]
+    tested = []
+    for s in specs:
+        if s.name == "gear_compliance":
+            if not selected_transmission:
+                effects.append(jslew.make_effect("backlash", b=0.0, **{"1/k_g": 1e-4}))
+                tested += [s, BACKLASH]
+            continue
+        if s.name == "motor_inductance" and "motor_inductance" in selected_effects:
+            continue
+        effects.append(jslew.make_effect(s.name))
+        tested.append(s)
+    free = list(base.free)
+    for s in tested:
+        for n in s.tested:
+            free.append(FreeParameter(n, transform="identity", initial=s.probe[n]))
+    prob = _problem(base.experiments, free, effects, base)
+    u = prob.coordinates({**base_fit.values, **{f.name: f.initial for f in free[len(base.free) :]}})
+    _, jac, _ = evaluate(score_residuals, jnp.asarray(u), prob.layout())
+    r, scale = _residual_columns(base_fit)
+    jac = np.asarray(jac) * scale[:, None]
+    p = len(base.free)
+    jb = jac[:, :p]
+    sigma2 = float(r @ r) / max(1, r.size - p)
+    out = {}
+    col = p
+    for s in tested:
+        k = len(s.tested)
+        je = jac[:, col : col + k]
+        col += k
+        one_sided = [n not in s.signed for n in s.tested]
+        out[s.name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
+    return out
+
+
+def _refit(
+    base: Problem, spec: CandidateSpec, score: ScoreResult, selected, selected_values, starts: int
+):
+    effects = [jslew.make_effect(n, **selected_values.get(n, {})) for n in selected]
+    effects.append(jslew.make_effect(spec.name))
+    free = list(base.free)
+    step = dict(zip(spec.tested, np.asarray(score.constrained_direction), strict=False))
+    for n, default in spec.refit.items():
+        if n in spec.signed:
+            free.append(FreeParameter(n, transform="identity", initial=float(step.get(n, default))))
+            continue
+        guess = float(step.get(n, 0.0))
+        start = guess if guess > 0 and math.isfinite(guess) else default
+        free.append(FreeParameter(n, initial=start))
+    prob = _problem(base.experiments, free, effects, base)
+    return prob, fit(prob, starts=starts, throw=False)
+
+
+def close_loop(
+    traces: Sequence[jslew.Trace | Experiment],
+    *,
+    n_modes: int = 3,
+    drag: str = "full",
+    channels: Sequence[str] | None = None,
+    alpha: float = 0.01,
+    max_rounds: int = 3,
+    refit_top: int = 3,
+    starts: int = 2,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    vacuum_from_air: bool = True,
+) -> LoopResult:
+    """Run the loop on measured traces (air and/or vacuum, any controller).
+
+    **Arguments:**
+
+    - `traces`: `jslew.Trace`s (or `fitting.Experiment`s) whose metadata say their
+      atmosphere, controller and slew.
+    - `n_modes`, `drag`, `channels`, `rtol`, `atol`: the fit model (default `full`
+      drag, as MODEL-SPEC section 2 says fits must).
+    - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
+    - `max_rounds`: at most this many effects are added.
+    - `refit_top`: how many candidates (by score p-value) are refitted per round.
+    - `starts`: multistart count of every fit.
+    - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
+      before and after.
+    """
+    timings = {}
+    t_all = time.perf_counter()
+    base = Problem(
+        list(traces), BASELINE, n_modes=n_modes, drag=drag, channels=channels, rtol=rtol, atol=atol
+    )
+    specs = candidate_specs(base.channels, drag)
+    t0 = time.perf_counter()
+    current = fit(base, starts=starts, throw=False)
+    timings["baseline fit"] = time.perf_counter() - t0
+    if not current.converged:
+        raise ValueError(f"the baseline fit did not converge ({current.status}): no loop")
+    baseline = current
+    problem = base
+    selected: list[str] = []
+    selected_values: dict[str, dict[str, float]] = {}
+    rounds = []
+    for index in range(max_rounds):
+        t0 = time.perf_counter()
+        diagnostics = _diagnostics(current, problem)
+        timings[f"round {index + 1} diagnostics"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        scores = _score_all(current, base, selected, selected_values, specs)
+        timings[f"round {index + 1} score tests"] = time.perf_counter() - t0
+        n_cand = len(scores)
+        alpha_c = alpha / max(1, n_cand)
+        ranked = sorted(scores.items(), key=lambda kv: (kv[1][1].p_value, -kv[1][1].statistic))
+        e0 = current.error
+        reports, reasons = [], []
+        best = None
+        t0 = time.perf_counter()
+        for rank, (name, (spec, sc)) in enumerate(ranked):
+            predicted = math.sqrt(max(e0**2 - sc.expected_drop, 0.0))
+            refit = None
+            error, method, decision = (
+                predicted,
+                "predicted from the score test's one-step estimate (no refit)",
+                "",
+            )
+            if rank < refit_top and sc.p_value < alpha_c and sc.identifiable:
+                prob, refit = _refit(problem, spec, sc, selected, selected_values, starts)
+                if refit.converged:
+                    error, method = refit.error, "refitted with its parameters free"
+                    r_alt, _ = _residual_columns(refit)
+                    rho = _lag1(refit)
+                    n_eff = _n_eff(refit.n_obs, rho)
+                    k_extra = len(refit.names) - len(current.names)
+                    dec = keep_effect(
+                        current.cost,
+                        refit.cost,
+                        n_eff,
+                        k_extra,
+                        len(current.names),
+                        n_candidates=n_cand,
+                        alpha=alpha,
+                        n_one_sided=len([n for n in spec.refit if n not in spec.signed]),
+                        name=name,
+                    )
+                    decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
+                    if dec.keep and (best is None or refit.cost < best[2].cost):
+                        best = (name, prob, refit, spec)
+                else:
+                    decision = f"refit did not converge ({refit.status}): not a result"
+                    error, method = None, "refit did not converge"
+            elif sc.p_value >= alpha_c:
+                decision = f"not refitted: p = {sc.p_value:.2g} >= {alpha_c:.2g}"
+            elif not sc.identifiable:
+                decision = "not refitted: not identifiable beside the baseline parameters"
+            else:
+                decision = f"not refitted: ranked {rank + 1} (only the top {refit_top} are)"
+            reports.append(
+                CandidateReport(
+                    effect=name,
+                    score=float(sc.statistic),
+                    p_value=float(sc.p_value),
+                    dof=int(sc.dof),
+                    direction={
+                        n: float(d)
+                        for n, d in zip(spec.tested, np.asarray(sc.direction), strict=False)
+                    },
+                    identifiable=bool(sc.identifiable),
+                    error_if_added=error,
+                    error_if_added_method=method,
+                    refit=refit,
+                    decision=decision,
+                )
+            )
+        timings[f"round {index + 1} refits"] = time.perf_counter() - t0
+        top = ranked[0][0] if ranked else None
+        if best is None:
+            reasons.append(
+                "no candidate is significant: the loop stops"
+                + (f" (top score: {top}, p = {ranked[0][1][1].p_value:.2g})" if top else "")
+            )
+            rounds.append(
+                Round(index, current, tuple(selected), diagnostics, reports, None, reasons)
+            )
+            break
+        name, prob, refit, spec = best
+        reasons.append(
+            f"score test ranks {top} first; {name} refitted: error {current.error:.4g} -> "
+            f"{refit.error:.4g}; kept"
+        )
+        rounds.append(Round(index, current, tuple(selected), diagnostics, reports, name, reasons))
+        selected.append(name)
+        selected_values[name] = _effect_values(refit, spec.refit)
+        problem, current = prob, refit
+    timings["loop"] = time.perf_counter() - t_all
+    fitted_traces = [e.trace for e in base.experiments if not e.held_out]
+    floor = noise_floor(fitted_traces, base.channels)
+    explained = current.error <= 1.5 * floor
+    if explained:
+        verdict = (
+            f"the final error {current.error:.4g} is within 1.5x the noise floor {floor:.4g} "
+            "(estimated from second differences of the data): the residual is explained"
+        )
+    elif selected:
+        verdict = (
+            f"partial: {', '.join(selected)} reduce the error {baseline.error:.4g} -> "
+            f"{current.error:.4g}, but it stays {current.error / floor:.1f}x the noise floor "
+            f"{floor:.4g}: residual structure remains that the library does not explain"
+        )
+    else:
+        verdict = (
+            f"no library effect is significant, yet the error {current.error:.4g} is "
+            f"{current.error / floor:.1f}x the noise floor {floor:.4g}: residual structure "
+            "the library does not explain"
+        )
+    vfa = None
+    if vacuum_from_air and {"air", "vacuum"} <= {e.atmosphere for e in base.experiments}:
+        t0 = time.perf_counter()
+        before = air_to_vacuum(base, preset=False, starts=starts, throw=False)
+        after = (
+            before
+            if problem is base
+            else air_to_vacuum(problem, preset=False, starts=starts, throw=False)
+        )
+        vfa = {
+            "error_before": before.error,
+            "error_after": after.error,
+            "converged_before": before.fit.converged,
+            "converged_after": after.fit.converged,
+        }
+        timings["vacuum from air"] = time.perf_counter() - t0
+    return LoopResult(
+        rounds=rounds,
+        selected=tuple(selected),
+        final=current,
+        baseline=baseline,
+        noise_floor=floor,
+        explained=explained,
+        verdict=verdict,
+        vacuum_from_air=vfa,
+        timings=timings,
+        problem_config=problem.describe(),
+    )
+
+
+def _lag1(result: FitResult) -> float:
+    rhos = []
+    for ef in result.experiments:
+        if ef.model is None or ef.held_out:
+            continue
+        for c in ef.measured.channels:
+            r = np.asarray(ef.model.channels[c]) - np.asarray(ef.measured.channels[c])
+            r = r - r.mean()
+            den = float(r @ r)
+            if den > 0:
+                rhos.append(float(r[1:] @ r[:-1]) / den)
+    return float(np.mean(rhos)) if rhos else 0.0
+
+
+def _n_eff(n: int, rho: float) -> float:
+    """Bartlett's effective sample size of an AR(1)-like residual."""
+    rho = min(max(rho, 0.0), 0.99)
+    return max(n * (1 - rho) / (1 + rho), n / 100)

@@ -1,0 +1,132 @@
+"""Reports of a fit: JSON and plots, each written atomically (a temporary file in the
+target's folder, then `os.replace`: a reader sees the old file or the whole new one)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from ._result import FitResult, _clean
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike):
+    """Yield a temporary path beside `path`; on success give it the mode a new file
+    gets (or the old file's) and move it over `path`; on error remove it."""
+    target = os.path.abspath(os.fspath(path))
+    folder = os.path.dirname(target)
+    os.makedirs(folder, exist_ok=True)
+    name = os.path.basename(target)
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=os.path.splitext(name)[1], dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        try:
+            mode = os.stat(target).st_mode & 0o7777
+        except FileNotFoundError:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        raise
+
+
+def write_report(path: str | os.PathLike, report: dict) -> None:
+    """Write `report` as JSON atomically (NaN and inf as `null`)."""
+    text = json.dumps(_clean(report), indent=2, allow_nan=False) + "\n"
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+def save_figure(fig, path: str | os.PathLike) -> None:
+    """Save a matplotlib figure atomically (format from the suffix, PNG by default)."""
+    fmt = os.path.splitext(os.fspath(path))[1].lstrip(".").lower() or "png"
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=fmt, dpi=110)
+
+
+def plot_fit(result: FitResult, path: str | os.PathLike, *, extrapolation=None) -> None:
+    """Measured vs fitted per channel and the residuals, one column per experiment.
+
+    **Arguments:**
+
+    - `result`: a trace `FitResult`.
+    - `path`: the image file (format from its suffix, PNG by default).
+    - `extrapolation`: an `Extrapolation`; its vacuum prediction from the air fit is
+      drawn dashed in the vacuum columns.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    exps = [e for e in result.experiments if e.measured is not None]
+    if not exps:
+        raise ValueError("plot_fit: the result has no experiments to plot")
+    channels = list(exps[0].measured.channel_names)
+    predicted = {}
+    if extrapolation is not None:
+        for p in extrapolation.predictions:
+            predicted[p.experiment.label] = p
+    nrow, ncol = 2 * len(channels), len(exps)
+    fig = Figure(figsize=(4.8 * ncol, 1.6 * nrow + 0.6))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrow, ncol, sharex="col", squeeze=False)
+    for j, e in enumerate(exps):
+        t = e.measured.t
+        label = e.experiment.label
+        if e.experiment.trace.source:
+            label = f"{e.experiment.atmosphere}: {os.path.basename(e.experiment.trace.source)}"
+        label += " (held out)" if e.held_out else ""
+        axes[0, j].set_title(f"{label}\nerror {e.error:.4g}", fontsize=9)
+        pred = predicted.get(e.experiment.label)
+        for i, c in enumerate(channels):
+            ax, axr = axes[2 * i, j], axes[2 * i + 1, j]
+            y = e.measured.channels[c]
+            ax.plot(t, y, ".", ms=2, color="0.45", label="measured")
+            if e.model is not None:
+                yhat = e.model.channels[c]
+                ax.plot(t, yhat, "-", lw=1.1, color="C0", label="fitted")
+                axr.plot(t, yhat - y, "-", lw=0.8, color="C0")
+            if pred is not None and pred.model is not None and pred is not e:
+                ax.plot(t, pred.model.channels[c], "--", lw=1.0, color="C3", label="from air")
+            err = e.channel_errors.get(c, math.nan)
+            ax.set_ylabel(f"{c}, V", fontsize=8)
+            axr.set_ylabel("resid.", fontsize=8)
+            ax.text(0.99, 0.95, f"nrmse {err:.3g}", transform=ax.transAxes, ha="right",
+                    va="top", fontsize=7)  # fmt: skip
+            axr.axhline(0.0, color="0.7", lw=0.6)
+            for a in (ax, axr):
+                a.tick_params(labelsize=7)
+        axes[-1, j].set_xlabel("t, s", fontsize=8)
+    for j in range(ncol):
+        axes[0, j].legend(fontsize=7, loc="best")
+    values = ", ".join(f"{n} = {result.values[n]:.4g}" for n in result.names)
+    fig.suptitle(f"jslew fit: {values}", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def plot_profile(prof, path: str | os.PathLike) -> None:
+    """A profile likelihood's delta chi^2 against the parameter."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4.5, 3.2))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ok = np.asarray(prof.converged)
+    ax.plot(prof.values[ok], prof.delta_chi2[ok], "o-", ms=3)
+    ax.axhline(3.84, color="0.6", lw=0.8, ls="--")
+    ax.axvline(prof.estimate, color="0.6", lw=0.8)
+    ax.set_xlabel(prof.name)
+    ax.set_ylabel("delta chi^2")
+    fig.tight_layout()
+    save_figure(fig, path)

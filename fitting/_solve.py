@@ -1,0 +1,269 @@
+r"""The compiled least-squares solver: optimistix from many starts at once.
+
+- **Solvers.** `levenberg_marquardt` (default), `gauss_newton`, `dogleg`, or `bfgs`
+  (a minimiser of the sum of squares), or any optimistix least-squares solver or
+  minimiser.
+- **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
+  `jax.jacfwd` through diffrax (`diffrax.ForwardMode`): a Jacobian costs one solve with
+  `p` tangents, and `jax.linearize` (which optimistix uses with `jac="fwd"`) keeps
+  that Jacobian instead of re-running the ODE for each column. The rule covers the fit
+  coordinates only: the residuals are not differentiable with respect to the data.
+- **Multi-start.** The starts are `jax.vmap`-ed through one compiled solve; the best
+  *converged* start is kept (lowest cost). A start converged only if optimistix says
+  so, every simulation at its end succeeded, and its cost is finite: a failed fit is
+  reported as failed, never as a result.
+- **One compilation** per problem shape serves the fit, every start and the profile
+  likelihood: a profile point is the same solve with one coordinate pinned by an
+  extra residual whose weight is 0 in a plain fit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jax.custom_derivatives import SymbolicZero
+from jaxtyping import Array, Float
+
+SOLVERS: dict[str, type] = {
+    "levenberg_marquardt": optx.LevenbergMarquardt,
+    "gauss_newton": optx.GaussNewton,
+    "dogleg": optx.Dogleg,
+    "bfgs": optx.BFGS,
+}
+
+_RESULT_NAMES = {int(item._value): name for name, item in optx.RESULTS._name_to_item.items()}
+
+
+class FitError(ValueError):
+    """A fit that did not converge (raised by `fit(..., throw=True)`)."""
+
+
+def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
+    """An optimistix solver from its name in `SOLVERS` (or an instance, returned)."""
+    if isinstance(solver, str):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
+        return SOLVERS[solver](rtol=rtol, atol=atol)
+    if isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
+        return solver
+    raise ValueError(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
+
+
+def solver_name(solver) -> str:
+    for name, cls in SOLVERS.items():
+        if type(solver) is cls:
+            return name
+    return type(solver).__name__
+
+
+def result_name(code: int) -> str:
+    return _RESULT_NAMES.get(int(code), f"result {int(code)}")
+
+
+class Pin(eqx.Module):
+    """An extra residual $w\\,(u \\cdot e - \\text{target})$ that pins one coordinate
+    (weight 0: no pin)."""
+
+    onehot: Float[Array, " p"]
+    weight: Float[Array, ""]
+
+
+def no_pin(p: int) -> Pin:
+    return Pin(onehot=jnp.zeros(p, float), weight=jnp.zeros((), float))
+
+
+def _dup(x):
+    return x, x
+
+
+@functools.cache
+def linearised(fn):
+    """`u, args -> fn(u, args)[0]` with a forward-mode JVP rule built on one
+    `jax.jacfwd` (the Jacobian is computed once per point and kept)."""
+
+    @jax.custom_jvp
+    def residual(u, args):
+        return fn(u, args)[0]
+
+    def jvp(primals, tangents):
+        u, args = primals
+        du, dargs = tangents
+        if not all(
+            isinstance(t, SymbolicZero)
+            for t in jax.tree_util.tree_leaves(dargs, is_leaf=lambda x: isinstance(x, SymbolicZero))
+        ):
+            raise NotImplementedError(
+                "fitting residuals are differentiable with respect to the fit coordinates "
+                "only, not the data"
+            )
+        jac, r = jax.jacfwd(lambda v: _dup(fn(v, args)[0]), has_aux=True)(u)
+        if isinstance(du, SymbolicZero):
+            return r, jnp.zeros_like(r)
+        return r, jac @ du
+
+    residual.defjvp(jvp, symbolic_zeros=True)
+    return residual
+
+
+@eqx.filter_jit
+def multistart(fn, solver, u0s, targets, pin: Pin, args, max_steps: int):
+    """Solve from every row of `u0s` at once (vmapped). `fn(u, args) -> (r, aux)`.
+
+    Returns a dict of per-start arrays: `u`, `result` (optimistix code), `steps`,
+    `cost` and `cost0` ($\\sum r^2$ at the end and the start, pin excluded), and `aux`,
+    `aux0` (the residual function's aux there)."""
+    lin = linearised(fn)
+
+    def lane(u0, target):
+        def residual(u, a):
+            r = lin(u, a)
+            return jnp.concatenate([r, (pin.weight * (jnp.dot(u, pin.onehot) - target))[None]])
+
+        sol = optx.least_squares(residual, solver, u0, args, max_steps=max_steps, throw=False)
+        # Start and end in one (vmapped) evaluation: one more ODE solve to compile, not two.
+        r, aux = jax.vmap(fn, in_axes=(0, None))(jnp.stack([u0, sol.value]), args)
+        cost = jnp.sum(r**2, axis=1)
+        return {
+            "u": sol.value,
+            "result": sol.result._value,
+            "steps": sol.stats["num_steps"],
+            "cost": cost[1],
+            "cost0": cost[0],
+            "aux": jax.tree_util.tree_map(lambda x: x[1], aux),
+            "aux0": jax.tree_util.tree_map(lambda x: x[0], aux),
+        }
+
+    return jax.vmap(lane)(u0s, targets)
+
+
+@eqx.filter_jit
+def evaluate(fn, u, args):
+    """`(r, jac, aux)` of `fn` at `u`, the Jacobian by `jax.jacfwd`."""
+    jac, (r, aux) = jax.jacfwd(lambda v: (lambda o: (o[0], o))(fn(v, args)), has_aux=True)(u)
+    return r, jac, aux
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Solved:
+    """What the compiled solver found, as numpy.
+
+    - `u0s`, `u`: starts and ends, `(S, p)`; `result`, `steps`: optimistix's code and
+      step count per start; `cost`, `cost0`: $\\sum r^2$ at end and start.
+    - `status`, `status0`: the simulations' statuses per start, `(S, n_exp)`.
+    - `aux`, `aux0`: the residual function's aux per start (numpy pytrees).
+    - `converged`: per start; `best`: the index kept (the lowest converged cost, else
+      the lowest cost); `ok`: whether `best` converged.
+    """
+
+    u0s: np.ndarray
+    u: np.ndarray
+    result: np.ndarray
+    steps: np.ndarray
+    cost: np.ndarray
+    cost0: np.ndarray
+    status: np.ndarray
+    status0: np.ndarray
+    aux: dict
+    aux0: dict
+    converged: np.ndarray
+    best: int
+    ok: bool
+
+    def reason(self, i: int) -> str:
+        """Why start `i` did (not) converge, in words."""
+        if self.converged[i]:
+            return "converged"
+        parts = []
+        if self.result[i] != 0:
+            parts.append(f"optimistix: {result_name(self.result[i])}")
+        bad = np.flatnonzero(self.status[i] != 0)
+        if bad.size:
+            import jslew
+
+            parts.append(
+                "simulation failed at the end point ("
+                + ", ".join(f"experiment {k}: {jslew.STATUS[int(self.status[i][k])]}" for k in bad)
+                + ")"
+            )
+        if not math.isfinite(self.cost[i]):
+            parts.append("non-finite cost")
+        return "; ".join(parts) or "not converged"
+
+
+def run_starts(fn, solver, u0s, args, max_steps, *, targets=None, pin=None) -> Solved:
+    """`multistart` on the host: numpy out, the best start chosen."""
+    u0s = jnp.asarray(np.atleast_2d(np.asarray(u0s, float)))
+    S, p = u0s.shape
+    targets = jnp.zeros(S) if targets is None else jnp.asarray(targets, float)
+    pin = no_pin(p) if pin is None else pin
+    out = jax.device_get(multistart(fn, solver, u0s, targets, pin, args, int(max_steps)))
+    result = np.asarray(out["result"])
+    status = np.asarray(out["aux"]["status"]).reshape(S, -1)
+    cost = np.asarray(out["cost"], float)
+    converged = (result == 0) & np.all(status == 0, axis=1) & np.isfinite(cost)
+    if converged.any():
+        best = int(np.flatnonzero(converged)[np.argmin(cost[converged])])
+    else:
+        finite = np.where(np.isfinite(cost), cost, np.inf)
+        best = int(np.argmin(finite))
+    return Solved(
+        u0s=np.asarray(u0s),
+        u=np.asarray(out["u"]),
+        result=result,
+        steps=np.asarray(out["steps"]),
+        cost=cost,
+        cost0=np.asarray(out["cost0"], float),
+        status=status,
+        status0=np.asarray(out["aux0"]["status"]).reshape(S, -1),
+        aux=out["aux"],
+        aux0=out["aux0"],
+        converged=converged,
+        best=best,
+        ok=bool(converged[best]),
+    )
+
+
+def _halton(n: int, dim: int) -> np.ndarray:
+    """`n` points of the Halton sequence in `[0, 1)^dim` (the first, 0, skipped)."""
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71]
+    out = np.empty((n, dim))
+    for d in range(dim):
+        base = primes[d % len(primes)] if d < len(primes) else primes[-1] + 2 * d
+        for i in range(n):
+            k, f, x = i + 1, 1.0, 0.0
+            while k > 0:
+                f /= base
+                x += f * (k % base)
+                k //= base
+            out[i, d] = x
+    return out
+
+
+def spread_starts(u0: np.ndarray, transforms, n: int, spread: float = 1.0) -> np.ndarray:
+    """`n` starts: `u0` first, then a Halton design around it: log coordinates within
+    `spread` decades, identity ones within `spread * 50 %` of their value, bounded
+    ones anywhere in their central range (`|u| <= 3 spread`)."""
+    u0 = np.asarray(u0, float)
+    if n < 1:
+        raise ValueError(f"starts = {n}: need at least 1")
+    rows = [u0]
+    if n > 1:
+        z = 2 * _halton(n - 1, u0.size) - 1
+        for zi in z:
+            u = u0.copy()
+            for j, t in enumerate(transforms):
+                if t.kind == "log":
+                    u[j] = u0[j] + spread * math.log(10) * zi[j]
+                elif t.kind == "bounded":
+                    u[j] = 3 * spread * zi[j]
+                else:
+                    u[j] = u0[j] + spread * 0.5 * (abs(u0[j]) or 1.0) * zi[j]
+            rows.append(u)
+    return np.stack(rows)

@@ -1,0 +1,383 @@
+"""Monte Carlo sweeps (issue 6): sampling, config errors, the local chunked run,
+resume, failed samples, sharded == unsharded, Dask == local, sensitivities.
+
+Every sweep here is tiny (3 s at 10 Hz, 2 modes, rtol 1e-6) and the local tests
+share one compiled chunk program (`chunk_runner` caches it per process).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import pytest
+
+import jslew
+from jslew._cli import main
+from jslew._sweeps._config import SweepConfig, tomllib
+from jslew._sweeps._distributions import (
+    LogUniform,
+    Normal,
+    TruncatedNormal,
+    Uniform,
+    draw_samples,
+    unit_design,
+)
+from jslew._sweeps._run import chunk_runner, run_sweep
+from jslew._sweeps._store import SweepStore, sensitivity_column
+from jslew._sweeps._summaries import (
+    SUMMARIES,
+    build_model,
+    first_mode,
+    sensitivity_key,
+    settling,
+)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+TINY = textwrap.dedent(
+    """
+    [model]
+    atmosphere = "air"
+    n_modes = 2
+
+    [simulation]
+    t_end = 3.0
+    rate = 10.0
+    rtol = 1e-6
+    atol = 1e-8
+
+    [sampling]
+    n_samples = 6
+    method = "latin_hypercube"
+    seed = 3
+
+    [parameters]
+    C1 = { dist = "uniform", low = 2.0, high = 3.5 }
+    k_p = { dist = "normal", mean = -43.48, std = 3.0 }
+
+    [output]
+    trace_channels = ["e_o1"]
+    trace_every = 1
+
+    [run]
+    chunk_size = 4
+    plots = true
+    """
+)
+DIVERGING = 4  # this sample gets a positive-feedback angle gain: it diverges
+
+
+def tiny_config(**changes) -> SweepConfig:
+    cfg = SweepConfig.from_dict(tomllib.loads(TINY), source="tiny.toml")
+    return cfg.replace(**changes) if changes else cfg
+
+
+def tiny_samples() -> np.ndarray:
+    cfg = tiny_config()
+    s = draw_samples(cfg.parameters, cfg.n_samples, method=cfg.method, seed=cfg.seed)
+    s[DIVERGING, 1] = 1e5
+    return s
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    """The reference: the tiny sweep run here, on one device."""
+    out = tmp_path_factory.mktemp("local")
+    df = run_sweep(tiny_config(), out, samples=tiny_samples(), progress=False)
+    return out, df
+
+
+def assert_same_table(a: pd.DataFrame, b: pd.DataFrame, rtol: float = 0.0):
+    """Same columns; integers, flags and names exactly; floats to `rtol` (0: bit for
+    bit)."""
+    assert list(a.columns) == list(b.columns)
+    for c in a.columns:
+        if a[c].dtype.kind == "f":
+            x, y = a[c].to_numpy(), b[c].to_numpy()
+            np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=c)
+            np.testing.assert_allclose(x, y, rtol=rtol, atol=0, err_msg=c)
+        else:
+            assert (a[c].astype(str) == b[c].astype(str)).all(), c
+
+
+# -- sampling -----------------------------------------------------------------------
+
+
+def test_designs_are_stratified_and_reproducible():
+    u = unit_design(64, 3, "latin_hypercube", seed=1)
+    for j in range(3):  # one point in each of the 64 strata of every axis
+        assert sorted(np.floor(u[:, j] * 64).astype(int)) == list(range(64))
+    s = unit_design(64, 3, "sobol", seed=1)
+    np.testing.assert_array_equal(s, unit_design(64, 3, "sobol", seed=1))
+    assert not np.array_equal(s, unit_design(64, 3, "sobol", seed=2))
+    assert np.all((s > 0) & (s < 1)) and abs(s.mean() - 0.5) < 0.02
+
+
+def test_distributions_map_the_unit_interval():
+    dists = {
+        "a": Uniform(2.0, 3.5),
+        "b": LogUniform(1e-5, 1e-3),
+        "c": Normal(1.0, 0.5),
+        "d": TruncatedNormal(0.0, 1.0, -0.5, 2.0),
+    }
+    x = draw_samples(dists, 4096, method="sobol", seed=0)
+    assert x.shape == (4096, 4)
+    assert 2.0 <= x[:, 0].min() and x[:, 0].max() <= 3.5
+    assert 1e-5 <= x[:, 1].min() and x[:, 1].max() <= 1e-3
+    assert abs(np.median(np.log10(x[:, 1])) + 4) < 0.01  # log-uniform: median 1e-4
+    assert abs(x[:, 2].mean() - 1.0) < 0.01 and abs(x[:, 2].std() - 0.5) < 0.01
+    assert -0.5 <= x[:, 3].min() and x[:, 3].max() <= 2.0
+
+
+# -- config errors name the key -----------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "edit, key",
+    [
+        (lambda d: d.update(simulaton={}), "'simulaton'"),
+        (lambda d: d["simulation"].update(tend=3), "'simulation.tend'"),
+        (lambda d: d["simulation"].update(rtol=-1.0), "'simulation.rtol'"),
+        (lambda d: d["sampling"].pop("n_samples"), "'sampling.n_samples'"),
+        (lambda d: d["sampling"].update(method="halton"), "'sampling.method'"),
+        (lambda d: d["parameters"]["C1"].update(dist="gauss"), "'parameters.C1.dist'"),
+        (lambda d: d["parameters"]["C1"].update(mean=1.0), "'parameters.C1.mean'"),
+        (lambda d: d["parameters"]["C1"].update(high=1.0), "'parameters.C1.high'"),
+        (
+            lambda d: d["parameters"].update(C_v={"dist": "loguniform", "low": 0, "high": 1}),
+            "'parameters.C_v.low'",
+        ),
+        (lambda d: d["parameters"].update(C_v={"dist": "uniform"}), "'parameters.C_v.low'"),
+        (lambda d: d.update(fixed={"k_1": "six"}), "'fixed.k_1'"),
+        (lambda d: d["output"].update(trace_every=0), "'output.trace_every'"),
+        (lambda d: d["run"].update(sharding="gspmd"), "'run.sharding'"),
+    ],
+)
+def test_bad_config_names_the_key(edit, key):
+    d = tomllib.loads(TINY)
+    edit(d)
+    with pytest.raises(ValueError, match=f"tiny.toml: key {key}"):
+        build_model(SweepConfig.from_dict(d, source="tiny.toml"))
+
+
+@pytest.mark.parametrize(
+    "edit, key",
+    [
+        (
+            lambda d: d["parameters"].update(warp={"dist": "uniform", "low": 0, "high": 1}),
+            "'parameters.warp'",
+        ),
+        (
+            lambda d: d["parameters"].update(C_v={"dist": "uniform", "low": -1, "high": 1}),
+            "'parameters.C_v.low'",
+        ),
+        (lambda d: d["model"].update(effects={"warp_drive": {}}), "'model.effects.warp_drive'"),
+        (lambda d: d["model"].update(effects={"backlash": {"zz": 1.0}}), "'model.effects.backlash"),
+        (lambda d: d["output"].update(trace_channels=["e_o9"]), "'output.trace_channels'"),
+        (lambda d: d.update(fixed={"k_9": 1.0}), "'fixed.k_9'"),
+    ],
+)
+def test_bad_model_names_the_key(edit, key):
+    d = tomllib.loads(TINY)
+    edit(d)
+    with pytest.raises(ValueError, match=f"tiny.toml: key {key}"):
+        build_model(SweepConfig.from_dict(d, source="tiny.toml"))
+
+
+def test_cli_bad_config_exits_2_naming_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.replace("rate = 10.0", "rate = -10.0"))
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "key 'simulation.rate'" in err and "must be > 0" in err
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[model\n")
+    assert main(["sweep", str(broken), "--out", str(tmp_path / "o")]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+
+
+def test_config_round_trips_through_toml():
+    cfg = tiny_config(effects={"gear_compliance": {"1/k_g": 1e-4}}, fixed={"k_3": 0.0})
+    back = SweepConfig.from_dict(tomllib.loads(cfg.to_toml()))
+    assert back == cfg and back.fingerprint() == cfg.fingerprint()
+    assert tiny_config(plots=False).fingerprint() == tiny_config().fingerprint()
+    assert tiny_config(rtol=1e-7).fingerprint() != tiny_config().fingerprint()
+
+
+def test_example_configs_are_valid():
+    folder = os.path.join(ROOT, "examples", "sweeps")
+    names = sorted(f for f in os.listdir(folder) if f.endswith(".toml"))
+    assert len(names) >= 2
+    for name in names:
+        build_model(SweepConfig.from_toml(os.path.join(folder, name)))
+
+
+# -- summaries ---------------------------------------------------------------------
+
+
+def test_settling_time_interpolates_the_last_crossing():
+    ts = jnp.linspace(0.0, 4.0, 5)
+    e = jnp.array([0.0, -1.0, 0.5, 0.03, 0.0])  # threshold 0.05: crossed in (2, 3)
+    peak, t, settled = settling(ts, e)
+    assert float(peak) == 1.0 and bool(settled)
+    assert float(t) == pytest.approx(2.0 + (0.5 - 0.05) / (0.5 - 0.03))
+    peak, t, settled = settling(ts, jnp.array([0.0, 1.0, 0.0, 0.0, 0.9]))
+    assert not bool(settled) and float(t) == 4.0
+
+
+def test_first_mode_host_eig_matches_native_with_derivatives():
+    m = jslew.paper("vacuum", "torque_shaping", n_modes=2)
+
+    def f(c_v, eig):
+        return jnp.stack(first_mode(jslew.set_parameters(m, {"C_v": c_v}), eig))
+
+    def value_and_slope(eig):
+        jvp = jax.vmap(lambda c: jax.jvp(lambda c: f(c, eig), (c,), (jnp.ones_like(c),)))
+        return jax.jit(jvp)(jnp.array([0.0, 2e-4]))
+
+    native, host = value_and_slope("native"), value_and_slope("host")
+    np.testing.assert_allclose(host[0], native[0], rtol=1e-10)
+    np.testing.assert_allclose(host[1], native[1], rtol=1e-7)
+    assert np.all(np.abs(native[1][:, 0]) > 1e3)  # C_v moves the first mode's damping
+    table = jslew.modal_table(m).modes[0]
+    assert float(native[0][0, 0]) == pytest.approx(table.damping_pct, rel=1e-10)
+    assert float(native[0][0, 1]) == pytest.approx(table.frequency_hz, rel=1e-10)
+
+
+# -- the local sweep ---------------------------------------------------------------
+
+
+def test_local_sweep_table(local):
+    out, df = local
+    assert len(df) == 6 and list(df["sample"]) == list(range(6))
+    np.testing.assert_array_equal(df[["C1", "k_p"]].to_numpy(), tiny_samples())
+    # 2 chunks of 4: the last is padded with 2 rows that are never written.
+    store = SweepStore(out)
+    assert store.finished() == {0, 1}
+    assert store.read_chunk(1)[0].tolist() == [4, 5]
+    # The failed sample is recorded with its status, NaN summaries, not dropped.
+    bad = df.loc[DIVERGING]
+    assert bad["status"] == jslew.STATUS.index("diverged") and bad["status_name"] == "diverged"
+    assert np.isnan(bad["peak_root_strain"]) and np.isnan(bad["drag_energy"])
+    assert not bad["settled"]
+    assert np.isfinite(bad["first_mode_damping_pct"])  # from the linear model
+    ok = df.drop(index=DIVERGING)
+    assert (ok["status"] == 0).all() and (ok["status_name"] == "ok").all()
+    assert np.all(np.isfinite(ok[list(SUMMARIES)].to_numpy()))
+    assert (ok["drag_energy"] > 0).all() and (ok["settling_time"] <= 3.0).all()
+    # Peak = max |e_o1| of the (undecimated) trace; first mode = modal_table.
+    traces = pd.read_parquet(out / "traces.parquet")
+    peaks = traces.groupby("sample")["e_o1"].apply(lambda e: e.abs().max())
+    np.testing.assert_allclose(ok["peak_root_strain"], peaks.drop(index=DIVERGING), rtol=0)
+    m = jslew.set_parameters(jslew.paper("air", n_modes=2), {"C1": df.C1[0], "k_p": df.k_p[0]})
+    assert df.first_mode_damping_pct[0] == pytest.approx(
+        jslew.modal_table(m).modes[0].damping_pct, rel=1e-9
+    )
+    # One line for a pandas user; the config travels with the table.
+    back = pd.read_parquet(out / "sweep.parquet")
+    assert_same_table(back, df)
+    cfg = SweepConfig.from_dict(back.attrs["jslew"]["config"])
+    assert cfg == tiny_config()
+    assert back.attrs["jslew"]["units"]["settling_time"] == "s"
+    with open(out / "plots" / "summaries.png", "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_resume_skips_finished_chunks(local, tmp_path):
+    _, ref = local
+    out = tmp_path / "sweep"
+    cfg = tiny_config()
+    assert run_sweep(cfg, out, samples=tiny_samples(), max_chunks=1, progress=False) is None
+    store = SweepStore(out)
+    assert store.finished() == {0} and not store.table_path.exists()
+    # A write killed half-way leaves a temporary file: never read.
+    (out / "chunks" / ".tmp-deadbeef.npz").write_bytes(b"half a chunk")
+    before = os.stat(store.chunk_path(0))
+    with pytest.raises(ValueError, match="holds a sweep already"):
+        run_sweep(cfg, out, progress=False)
+    with pytest.raises(ValueError, match="key 'simulation.rtol' differs"):
+        run_sweep(cfg.replace(rtol=1e-7), out, resume=True, progress=False)
+    df = run_sweep(cfg.replace(plots=False), out, resume=True, progress=False)
+    after = os.stat(store.chunk_path(0))
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+    assert_same_table(df, ref)
+
+
+def test_sharded_equals_unsharded(local, tmp_path):
+    """Two host devices (XLA flag, in a subprocess): sample for sample equal."""
+    _, ref = local
+    cfg_path = tmp_path / "tiny.toml"
+    cfg_path.write_text(TINY)
+    np.save(tmp_path / "samples.npy", tiny_samples())
+    script = textwrap.dedent(
+        f"""
+        import jax, numpy as np
+        from jslew._sweeps._run import run_sweep, chunk_runner
+        from jslew._sweeps._config import SweepConfig
+        assert jax.local_device_count() == 2, jax.devices()
+        cfg = SweepConfig.from_toml({str(cfg_path)!r})
+        run_sweep(cfg, {str(tmp_path / "sharded")!r}, progress=False,
+                  samples=np.load({str(tmp_path / "samples.npy")!r}))
+        print(chunk_runner(cfg, 4).sharding)
+        """
+    )
+    env = dict(
+        os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.strip().splitlines()[-1] == "shard_map"
+    # Same steps and statuses; floats to rounding: XLA's CPU kernels vectorise a
+    # batch of 2 per device differently from a batch of 4 (seen: 5e-15 relative).
+    assert_same_table(pd.read_parquet(tmp_path / "sharded" / "sweep.parquet"), ref, 1e-12)
+
+
+def test_dask_local_cluster_equals_local(local, tmp_path):
+    """A real LocalCluster, two worker processes on loopback: the same table."""
+    distributed = pytest.importorskip("distributed")
+    _, ref = local
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            processes=True,
+            threads_per_worker=1,
+            host="127.0.0.1",
+            dashboard_address=None,
+            worker_dashboard_address=None,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        df = run_sweep(
+            tiny_config(plots=False),
+            tmp_path / "dask",
+            scheduler=client,
+            samples=tiny_samples(),
+            progress=False,
+        )
+        workers = client.run(os.getpid)
+    assert len(workers) == 2
+    assert_same_table(df, ref)
+
+
+def test_sensitivities_match_finite_differences(local):
+    cfg = tiny_config(sensitivities=True, chunk_size=2, trace_channels=())
+    p0 = np.array([2.78, -43.48])
+    res = chunk_runner(cfg, 2)(np.stack([p0, p0 + [0.3, 1.0]]))
+    sens = np.stack([res[sensitivity_key(s)] for s in SUMMARIES], axis=1)
+    assert sens.shape == (2, len(SUMMARIES), 2)
+    h = np.array([1e-5 * 2.78, 1e-5 * 43.48])
+    rows = np.stack([p0 + [h[0], 0], p0 - [h[0], 0], p0 + [0, h[1]], p0 - [0, h[1]]])
+    plain = chunk_runner(tiny_config(), 4)(rows)  # the local fixture's program
+    for i, s in enumerate(SUMMARIES):
+        fd = [(plain[s][0] - plain[s][1]) / (2 * h[0]), (plain[s][2] - plain[s][3]) / (2 * h[1])]
+        np.testing.assert_allclose(sens[0, i], fd, rtol=1e-4, atol=1e-9, err_msg=s)
+    assert sensitivity_column("settling_time", "C1") == "d(settling_time)/d(C1)"
