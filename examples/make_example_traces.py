@@ -25,6 +25,8 @@ import jslew
 # (0.378 -> 0.34 Hz), with a light mesh damper; everything else canonical.
 COMPLIANCE = 7e-4  # 1/k_g, rad/(N m), output side
 MESH_DAMPING = 2.0  # c_g, N m s/rad, output side
+# Gear-train drag the fit must find: C_v N_g^2 = 18 N m s/rad, ~9 % of the back-EMF's.
+C_V = 2e-5  # N m s/rad, motor side
 N_MODES = 5
 NOISE = jslew.LabNoise(relative=0.005)
 SEED = 20240605
@@ -43,7 +45,7 @@ EXPERIMENTS = tuple(
 
 def truth() -> jslew.LabTruth:
     effect = jslew.make_effect("gear_compliance", **{"1/k_g": COMPLIANCE, "c_g": MESH_DAMPING})
-    return jslew.LabTruth(effects=(effect,), n_modes=N_MODES, drag="full")
+    return jslew.LabTruth(effects=(effect,), parameters={"C_v": C_V}, n_modes=N_MODES, drag="full")
 
 
 def main(argv=None) -> None:

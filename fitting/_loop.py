@@ -22,7 +22,7 @@ One round:
    Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls.
 
 Rounds repeat until nothing significant remains. Finally the residual is compared
-with the noise floor estimated from the data themselves (second differences): a
+with the noise floor estimated from the data themselves (fourth differences): a
 residual well above it is reported as structure the library does not explain, and a
 selected effect that leaves it is labelled a partial candidate.
 """
@@ -75,6 +75,7 @@ class CandidateSpec:
     refit: dict[str, float]
     signed: tuple[str, ...] = ()
     air_only: bool = False
+    upper: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
@@ -95,7 +96,10 @@ def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
             signed=offsets,
         ),
         # L_a = 0 has no derivative: differentiate at Table 1's 10 mH.
-        CandidateSpec("motor_inductance", ("L_a",), {"L_a": 0.010}, {"L_a": 0.010}),
+        # Bounded at 0.1 H (ten times Table 1's): a larger one is no armature.
+        CandidateSpec(
+            "motor_inductance", ("L_a",), {"L_a": 0.010}, {"L_a": 0.010}, upper={"L_a": 0.1}
+        ),
     ]
     if drag == "reduced":
         specs.append(CandidateSpec("bending_drag", ("kappa",), {"kappa": 0.0}, {"kappa": 0.5}))
@@ -136,7 +140,7 @@ class Round:
 class LoopResult:
     """What `close_loop` found. `rounds[0].base` is the baseline fit, `final` the fit
     with `selected` effects; `noise_floor` the error figure pure noise would give
-    (estimated from second differences of the data); `explained` whether the final
+    (estimated from fourth differences of the data); `explained` whether the final
     error is within 1.5x of it; `verdict` says it in words."""
 
     rounds: list[Round]
@@ -154,13 +158,14 @@ class LoopResult:
 def noise_floor(traces: Sequence[jslew.Trace], channels: Sequence[str]) -> float:
     r"""The section 9 error a perfect model would have against these noisy data:
     $\sqrt{\mathrm{mean}_c (\hat\sigma_c / s_c)^2}$ with $\hat\sigma_c^2 =
-    \mathrm{var}(\Delta^2 y_c)/6$ (white noise; the signal is smooth at the sample
-    rate) and $s_c = \mathrm{rms}(y_c - \bar y_c)$."""
+    \mathrm{var}(\Delta^4 y_c)/70$ (white noise: the fourth difference has variance
+    $70\sigma^2$, while a signal smooth at the sample rate is suppressed by
+    $(\omega\Delta t)^4$) and $s_c = \mathrm{rms}(y_c - \bar y_c)$."""
     ratios = []
     for tr in traces:
         for c in channels:
             y = np.asarray(tr.channels[c], float)
-            sigma = np.std(np.diff(y, 2)) / math.sqrt(6.0)
+            sigma = np.std(np.diff(y, 4)) / math.sqrt(70.0)
             ratios.append((sigma / np.std(y)) ** 2)
     return float(math.sqrt(np.mean(ratios)))
 
@@ -233,44 +238,59 @@ def _era_shift(ef, dt: float) -> list[str]:
     return diag.describe_modal_shifts(comp)
 
 
-def _score_all(base_fit: FitResult, base: Problem, selected_effects, selected_values, specs):
-    """Score tests of every candidate from one Jacobian (all candidates in one model)."""
+def _composite(base: Problem, specs, selected_values):
+    """One model holding every candidate: selected ones at their fitted values, the
+    rest at their nulls (or probes). Its structure is the same in every round, so its
+    Jacobian compiles once. Returns the effects and the extra free parameters (every
+    candidate parameter, in a fixed order, as identity coordinates)."""
     fitted = [e for e in base.experiments if not e.held_out]
     has_air = any(e.atmosphere == "air" for e in fitted)
-    specs = [s for s in specs if (has_air or not s.air_only) and s.name not in selected_effects]
-    selected_transmission = any(n in ("gear_compliance", "backlash") for n in selected_effects)
-    effects = [jslew.make_effect(n, **selected_values.get(n, {})) for n in selected_effects]
-    tested = []
+    specs = [s for s in specs if has_air or not s.air_only]
+    effects, extra = [], {}
     for s in specs:
         if s.name == "gear_compliance":
-            if not selected_transmission:
-                effects.append(jslew.make_effect("backlash", b=0.0, **{"1/k_g": 1e-4}))
-                tested += [s, BACKLASH]
+            chosen = selected_values.get("backlash") or selected_values.get("gear_compliance")
+            # A damped probe mesh (c_g = 100 N m s/rad, ~27 % of critical), so the
+            # Jacobian is not dominated by an undamped 57 Hz mesh ringing; b = 0 with
+            # a compliance is gear_compliance exactly.
+            values = {"b": 0.0, "1/k_g": 1e-4, "c_g": 100.0, **(chosen or {})}
+            effects.append(jslew.make_effect("backlash", **values))
+            extra.update(values)
             continue
-        if s.name == "motor_inductance" and "motor_inductance" in selected_effects:
-            continue
-        effects.append(jslew.make_effect(s.name))
-        tested.append(s)
-    free = list(base.free)
-    for s in tested:
-        for n in s.tested:
-            free.append(FreeParameter(n, transform="identity", initial=s.probe[n]))
+        values = {**s.probe, **selected_values.get(s.name, {})}
+        effects.append(jslew.make_effect(s.name, **values))
+        extra.update(values)
+    specs_by_name = {s.name: s for s in specs}
+    if "gear_compliance" in specs_by_name:
+        specs_by_name["backlash"] = BACKLASH
+    return effects, extra, specs_by_name
+
+
+def _score_all(current: FitResult, base: Problem, selected, selected_values, specs):
+    """Score tests of every candidate not yet selected, from one Jacobian."""
+    effects, extra, by_name = _composite(base, specs, selected_values)
+    free = list(base.free) + [
+        FreeParameter(n, transform="identity", initial=v) for n, v in extra.items()
+    ]
     prob = _problem(base.experiments, free, effects, base)
-    u = prob.coordinates({**base_fit.values, **{f.name: f.initial for f in free[len(base.free) :]}})
+    values = {f.name: f.initial for f in free}
+    values.update({n: v for n, v in current.values.items() if n in values})
+    u = prob.coordinates(values)
     _, jac, _ = evaluate(score_residuals, jnp.asarray(u), prob.layout())
-    r, scale = _residual_columns(base_fit)
+    r, scale = _residual_columns(current)
     jac = np.asarray(jac) * scale[:, None]
-    p = len(base.free)
-    jb = jac[:, :p]
-    sigma2 = float(r @ r) / max(1, r.size - p)
+    column = {f.name: j for j, f in enumerate(free)}
+    nuisance = [column[n] for n in current.names if n in column]
+    jb = jac[:, nuisance]
+    sigma2 = float(r @ r) / max(1, r.size - len(nuisance))
     out = {}
-    col = p
-    for s in tested:
-        k = len(s.tested)
-        je = jac[:, col : col + k]
-        col += k
+    transmission = any(n in ("gear_compliance", "backlash") for n in selected)
+    for name, s in by_name.items():
+        if name in selected or (transmission and name in ("gear_compliance", "backlash")):
+            continue
+        je = jac[:, [column[n] for n in s.tested]]
         one_sided = [n not in s.signed for n in s.tested]
-        out[s.name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
+        out[name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
     return out
 
 
@@ -287,7 +307,12 @@ def _refit(
             continue
         guess = float(step.get(n, 0.0))
         start = guess if guess > 0 and math.isfinite(guess) else default
-        free.append(FreeParameter(n, initial=start))
+        upper = spec.upper.get(n)
+        if upper is not None:
+            start = min(start, 0.5 * upper)
+            free.append(FreeParameter(n, initial=start, lower=0.0, upper=upper))
+        else:
+            free.append(FreeParameter(n, initial=start))
     prob = _problem(base.experiments, free, effects, base)
     return prob, fit(prob, starts=starts, throw=False)
 
@@ -300,7 +325,7 @@ def close_loop(
     channels: Sequence[str] | None = None,
     alpha: float = 0.01,
     max_rounds: int = 3,
-    refit_top: int = 3,
+    refit_top: int = 4,
     starts: int = 2,
     rtol: float = 1e-8,
     atol: float = 1e-10,
@@ -375,7 +400,7 @@ def close_loop(
                         len(current.names),
                         n_candidates=n_cand,
                         alpha=alpha,
-                        n_one_sided=len([n for n in spec.refit if n not in spec.signed]),
+                        n_one_sided=_one_sided_count(spec, k_extra),
                         name=name,
                     )
                     decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
@@ -434,7 +459,7 @@ def close_loop(
     if explained:
         verdict = (
             f"the final error {current.error:.4g} is within 1.5x the noise floor {floor:.4g} "
-            "(estimated from second differences of the data): the residual is explained"
+            "(estimated from fourth differences of the data): the residual is explained"
         )
     elif selected:
         verdict = (
@@ -496,3 +521,10 @@ def _n_eff(n: int, rho: float) -> float:
     """Bartlett's effective sample size of an AR(1)-like residual."""
     rho = min(max(rho, 0.0), 0.99)
     return max(n * (1 - rho) / (1 + rho), n / 100)
+
+
+def _one_sided_count(spec: CandidateSpec, k_extra: int) -> int:
+    """One-sided parameters for the likelihood ratio's chi-bar-square: exact for one;
+    with more, the plain chi-square on `k_extra` dof (conservative)."""
+    one_sided = [n for n in spec.refit if n not in spec.signed]
+    return 1 if len(one_sided) == 1 and k_extra == 1 else 0

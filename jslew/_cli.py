@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "jslew._cli_sweep",
     "jslew._cli_era",
     "jslew._cli_fit",
+    "jslew._cli_closeloop",
 ]
 
 

@@ -1,0 +1,109 @@
+"""Close the loop on data holding an effect the data do not declare (issue 5).
+
+Each case: virtual-lab traces (truth: 4 modes, full drag, C_v = 2e-5, 0.5 % noise)
+holding one section 7 effect; the loop, on a 3-mode model, must select that effect
+and no other, bring the error to within 1.5x the noise floor (the error of the
+noise-free truth against the noisy data) from at least 3x it, and recover C1 and C_v
+within 10 %. The magnitudes are chosen so that the effect is visible (error before
+>= 3x the floor, asserted) yet physical. Compiled functions are shared by every case
+(same trace shapes, one composite model for the score tests).
+"""
+
+import numpy as np
+import pytest
+
+import jslew
+from fitting import close_loop
+
+TRUTH_C_V = 2e-5
+EXPERIMENTS = tuple(
+    jslew.LabExperiment(
+        atmosphere=atm,
+        controller="output_feedback",
+        slew_deg=30.0,
+        duration=8.0,
+        rate=50.0,
+        channels=("e_p", "e_o1", "e_o2", "e_a"),
+    )
+    for atm in ("air", "vacuum")
+)
+
+CASES = {
+    "gear_compliance": {"1/k_g": 7e-4, "c_g": 2.0},
+    "backlash": {"b": 4e-3, "1/k_g": 2e-4, "c_g": 2.0},
+    "coulomb_friction": {"T_c": 3.0},
+    "motor_deadband": {"e_0": 0.4},
+    "added_mass": {"mu_a": 0.37},
+    "sensor_offset": {"offset_e_p": 0.004, "offset_e_o1": 0.004},
+    "motor_inductance": {"L_a": 0.05},
+}
+
+
+def lab(effects, seed=1, parameters=None):
+    truth = jslew.LabTruth(
+        effects=tuple(effects),
+        parameters={"C_v": TRUTH_C_V, **(parameters or {})},
+        n_modes=4,
+        drag="full",
+    )
+    run = jslew.lab_traces(EXPERIMENTS, truth, noise=jslew.LabNoise(relative=0.005), seed=seed)
+    traces = list(run.traces.values())
+    floor = jslew.error_figure(traces, list(run.clean.values()))
+    return traces, floor
+
+
+def loop(traces, drag="full"):
+    return close_loop(
+        traces, drag=drag, max_rounds=2, starts=1, refit_top=2, vacuum_from_air=False
+    )
+
+
+def check_recovered(res, floor, effect):
+    assert res.selected == (effect,), [r.reasons for r in res.rounds]
+    assert res.baseline.error >= 3 * floor, (res.baseline.error, floor)
+    assert res.final.error <= 1.5 * floor, (res.final.error, floor)
+    assert res.explained
+    assert abs(res.final.values["C1"] / 2.78 - 1) < 0.10, res.final.values
+    assert abs(res.final.values["C_v"] / TRUTH_C_V - 1) < 0.10, res.final.values
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("effect", list(CASES))
+def test_loop_finds_the_undeclared_effect(effect):
+    traces, floor = lab([jslew.make_effect(effect, **CASES[effect])])
+    check_recovered(loop(traces), floor, effect)
+
+
+@pytest.mark.slow
+def test_loop_finds_bending_drag_for_a_reduced_drag_model():
+    """The truth's drag is `full`; a `reduced` fit model lacks the bending velocity in
+    the quadratic drag: `bending_drag` (kappa ~ 1) is what it misses."""
+    traces, floor = lab([])
+    res = loop(traces, drag="reduced")
+    check_recovered(res, floor, "bending_drag")
+    assert abs(res.final.values["kappa"] - 1) < 0.2
+
+
+@pytest.mark.slow
+def test_control_without_effect_selects_nothing():
+    traces, floor = lab([], seed=2)
+    res = loop(traces)
+    assert res.selected == ()
+    assert res.final.error <= 1.5 * floor
+    assert abs(res.final.values["C1"] / 2.78 - 1) < 0.10
+    assert abs(res.final.values["C_v"] / TRUTH_C_V - 1) < 0.10
+
+
+@pytest.mark.slow
+def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
+    """A heavier panel (rho + 15 %, in air and vacuum alike: no library effect is
+    that) must come out as unexplained structure or a labelled partial candidate."""
+    traces, floor = lab([], seed=3, parameters={"rho": 3.08 * 1.15})
+    res = loop(traces)
+    assert not res.explained
+    assert res.final.error > 1.5 * floor
+    if res.selected:
+        assert res.verdict.startswith("partial")
+    else:
+        assert "does not explain" in res.verdict
+    assert np.isfinite(res.noise_floor)
