@@ -42,8 +42,9 @@ def initial_state(model: SlewModel, slew_deg) -> PyTree:
     y = {"w": w0, "w_dot": jnp.zeros(n + 1)}
     if model.controller.n_states:
         y["controller"] = jnp.zeros(model.controller.n_states)
-    if model.effects:
-        y["effects"] = {e.name: e.initial_state(w0, model) for e in model.effects}
+    stateful = [e for e in model.effects if e.n_states]
+    if stateful:
+        y["effects"] = {e.name: e.initial_state(w0, model) for e in stateful}
     return y
 
 
@@ -53,7 +54,9 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
     motor = model.motor
     ctrl = model.controller
     w, w_dot = y["w"], y["w_dot"]
-    ys = y.get("effects", {})
+    ys = dict(y.get("effects", {}))
+    for e in model.effects:  # stateless effects carry no (zero-size) state leaf
+        ys.setdefault(e.name, jnp.zeros((0,)))
 
     e_p, e_o = sensor_signals(sys, w)
     u = ctrl.feedback(e_p, e_o)
@@ -95,7 +98,7 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
     dy = {"w": w_dot, "w_dot": w_ddot}
     if ctrl.n_states:
         dy["controller"] = ctrl.state_derivative(y["controller"], u)
-    if model.effects:
+    if "effects" in y:
         s = Signals(
             t=t,
             w=w,
@@ -106,7 +109,9 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
             tau_motor=tau_m,
             w_ddot=w_ddot,
         )
-        dy["effects"] = {e.name: e.state_derivative(ys[e.name], s, model) for e in model.effects}
+        dy["effects"] = {
+            e.name: e.state_derivative(ys[e.name], s, model) for e in model.effects if e.n_states
+        }
     return dy
 
 
