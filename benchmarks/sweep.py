@@ -20,7 +20,7 @@ Sections (each prints a markdown table; figures in benchmarks/README.md, "sweep"
 Times are the minimum of repeats after compiling; compile times are printed
 separately. Run:
 
-    python benchmarks/sweep.py [--quick] [--cap-s 20] [--sections batch,dask]
+    python benchmarks/sweep.py [--quick] [--cap-s 30] [--sections batch,dask]
 """
 
 from __future__ import annotations
@@ -107,9 +107,11 @@ def section_batch(modes, sizes, cap_s):
                 continue
             runner = chunk_runner(cfg, b, sharding="none", devices=dev)
             p = samples(cfg, b)
-            out = runner(p)  # warm
-            first = best_of(lambda r=runner, p=p: r(p), 1)
-            t = first if first > 2 else min(first, best_of(lambda r=runner, p=p: r(p), 2))
+            t0 = time.perf_counter()
+            out = runner(p)  # compiled ahead of time: the first call is steady state
+            t = time.perf_counter() - t0
+            if t < 2:
+                t = min(t, best_of(lambda r=runner, p=p: r(p), 3))
             rate = b / t
             s = out["num_steps"]
             print(
@@ -190,6 +192,19 @@ def section_baselines(batch: int, n_scipy: int):
             err(out["peak_root_strain"], out["residual_angle"]),
         )
     ]
+    lock = chunk_runner(
+        cfg.replace(batching="lockstep"), batch, sharding="none", devices=jax.local_devices()[:1]
+    )
+    out_l = lock(p)
+    t_lock = best_of(lambda: lock(p), 2)
+    rows.append(
+        (
+            "jslew sweep chunk, batching = lockstep (simulate_batch)",
+            lock.compile_s,
+            batch / t_lock,
+            err(out_l["peak_root_strain"], out_l["residual_angle"]),
+        )
+    )
     t0 = time.perf_counter()
     sc = np.array([scipy_run(th, RTOL, ATOL) for th in p[:n_scipy]])
     t_scipy = (time.perf_counter() - t0) / n_scipy
@@ -225,7 +240,10 @@ t0 = time.perf_counter()
 df = run_sweep(cfg, {out!r}, progress=False)
 wall = time.perf_counter() - t0
 m = json.load(open({out!r} + "/manifest.json"))
-rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+# VmHWM, not ru_maxrss: Linux carries ru_maxrss over from the forking parent.
+hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM")]
+maxrss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+rss = int(hwm[0].split()[1]) / 1024 if hwm else maxrss / 1024
 failed = int((df.status != 0).sum())
 print(json.dumps({{"rss_mb": rss, "wall_s": wall, "chunk": m["chunk_size"], "failed": failed}}))
 """
@@ -354,7 +372,7 @@ def main():
     ap.add_argument(
         "--cap-s",
         type=float,
-        default=20.0,
+        default=30.0,
         help="skip a batch predicted to take longer than this (s)",
     )
     ap.add_argument("--sections", default=",".join(SECTIONS))
@@ -370,7 +388,7 @@ def main():
     )
     q = args.quick
     if "batch" in sections:
-        sizes = [1, 16, 256] if q else [1, 16, 256, 4096, 65536]
+        sizes = [1, 16, 256] if q else [1, 16, 256, 1024, 4096, 65536]
         section_batch([3] if q else [3, 5, 8], sizes, args.cap_s)
     if "baselines" in sections:
         section_baselines(64 if q else 256, 4 if q else 16)

@@ -15,7 +15,7 @@ def register(subparsers) -> None:
             "Sample the [parameters] of CONFIG.toml, simulate every sample (vmapped, "
             "in chunks, sharded across local devices or as Dask tasks), and write "
             "DIR/sweep.parquet with the samples, the summaries (peak root strain, "
-            "5 %% settling time, residual angle, first-mode damping, drag energy), "
+            "5 % settling time, residual angle, first-mode damping, drag energy), "
             "statuses and the configuration."
         ),
     )

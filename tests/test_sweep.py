@@ -381,3 +381,35 @@ def test_sensitivities_match_finite_differences(local):
         fd = [(plain[s][0] - plain[s][1]) / (2 * h[0]), (plain[s][2] - plain[s][3]) / (2 * h[1])]
         np.testing.assert_allclose(sens[0, i], fd, rtol=1e-4, atol=1e-9, err_msg=s)
     assert sensitivity_column("settling_time", "C1") == "d(settling_time)/d(C1)"
+
+
+def test_cli_sweep_runs_stops_and_resumes(local, tmp_path, capsys):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    out = tmp_path / "cli"
+    argv = ["sweep", str(cfg), "--out", str(out), "--no-progress"]
+    assert main([*argv, "--max-chunks", "1"]) == 0
+    assert "continue with --resume" in capsys.readouterr().out
+    assert main(argv) == 2  # a sweep is there: resume it or choose another folder
+    assert "--resume" in capsys.readouterr().err
+    assert main([*argv, "--resume"]) == 0
+    printed = capsys.readouterr()
+    assert "6 samples, 0 failed" in printed.out and "settling_time" in printed.out
+    assert "resuming, 1 of 2 chunks done" in printed.err
+    df = jslew.read_sweep(out)
+    assert len(df) == 6 and (df.status == 0).all()
+
+
+def test_lockstep_batching_agrees_with_vmap(local):
+    """`batching = "lockstep"` (jslew.simulate_batch): the same summaries to the
+    solver's tolerance, and a diverging member fails alone."""
+    _, ref = local
+    runner = chunk_runner(tiny_config(batching="lockstep"), 4)
+    parts = [runner(tiny_samples()[:4]), runner(tiny_samples()[4:])]
+    res = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    assert res["status"].tolist() == ref["status"].tolist()
+    ok = ref["status"].to_numpy() == 0
+    for s in SUMMARIES:
+        np.testing.assert_allclose(res[s][ok], ref[s].to_numpy()[ok], rtol=1e-4, err_msg=s)
+    with pytest.raises(ValueError, match="key 'simulation.batching'"):
+        tiny_config(batching="lockstep", sensitivities=True)

@@ -19,6 +19,7 @@ atol = 1e-10
 max_steps = 100000
 divergence_bound = 1e6
 solver = "Dopri8"            # any diffrax explicit solver by class name
+batching = "vmap"            # vmap (own steps per sample) | lockstep (faster)
 
 [sampling]
 n_samples = 4096
@@ -73,6 +74,7 @@ else:  # pragma: no cover - the `tomli` dependency is declared for 3.10 only
     import tomli as tomllib
 
 SHARDINGS = ("auto", "shard_map", "jit", "none")
+BATCHINGS = ("vmap", "lockstep")
 EIGS = ("auto", "native", "host")
 SOLVERS = ("Dopri8", "Dopri5", "Tsit5", "Bosh3", "Ralston", "Heun")  # adaptive
 
@@ -167,6 +169,7 @@ _SCHEMA: dict[str, dict[str, tuple[str, Any, Any]]] = {
         ),
         "divergence_bound": ("divergence_bound", _positive, 1e6),
         "solver": ("solver", _choice(SOLVERS), "Dopri8"),
+        "batching": ("batching", _choice(BATCHINGS), "vmap"),
     },
     "sampling": {
         "n_samples": (
@@ -216,7 +219,9 @@ class SweepConfig:
     - `[model]` `atmosphere`, `controller`, `n_modes`, `drag`: the preset
       `jslew.paper`; `effects`: effect name -> {section-7 parameter: value}.
     - `[simulation]` `t_end` (s), `rate` (Hz, the summary grid), `slew_deg`,
-      `rtol`, `atol`, `max_steps`, `divergence_bound`, `solver`.
+      `rtol`, `atol`, `max_steps`, `divergence_bound`, `solver`, `batching`
+      (`vmap`: each sample its own adaptive steps; `lockstep`: a chunk is one
+      system, `jslew.simulate_batch`).
     - `[sampling]` `n_samples`, `method` (`random | latin_hypercube | sobol`),
       `seed`.
     - `[parameters]`: name -> distribution (`uniform`, `loguniform`, `normal`,
@@ -243,6 +248,7 @@ class SweepConfig:
     max_steps: int = 100_000
     divergence_bound: float = 1e6
     solver: str = "Dopri8"
+    batching: str = "vmap"
     method: str = "sobol"
     seed: int = 0
     fixed: dict[str, float] = dataclasses.field(default_factory=dict)
@@ -306,6 +312,12 @@ class SweepConfig:
         kwargs["effects"] = _effects(source, data.get("model", {}).get("effects", {}))
         kwargs["parameters"] = _parameters(source, data.get("parameters", {}))
         kwargs["fixed"] = _fixed(source, data.get("fixed", {}))
+        if kwargs.get("batching") == "lockstep" and kwargs.get("sensitivities"):
+            _fail(
+                source,
+                "simulation.batching",
+                "= 'lockstep' has no sensitivities; use 'vmap' with output.sensitivities = true",
+            )
         both = set(kwargs["parameters"]) & set(kwargs["fixed"])
         for name in sorted(both):
             _fail(source, f"fixed.{name}", "is also swept in [parameters]")

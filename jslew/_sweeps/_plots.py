@@ -11,6 +11,7 @@ from .._atomic import atomic_path
 from ._summaries import SUMMARIES, SUMMARY_UNITS
 
 _LOG_SCALE_RATIO = 50.0
+_SCATTER_MAX = 20_000
 
 
 def _log_axis(x: np.ndarray) -> bool:
@@ -21,7 +22,8 @@ def _log_axis(x: np.ndarray) -> bool:
 def plot_summaries(df, parameters: list[str], path: str | Path) -> Path:
     """A grid of scatter plots, one row per summary and one column per swept
     parameter, successful samples in blue and failed ones as red ticks on the
-    lower edge. Written to `path` (PNG) atomically."""
+    lower edge (above 20 000 samples, hexagonal-bin densities instead of points).
+    Written to `path` (PNG) atomically."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -38,7 +40,19 @@ def plot_summaries(df, parameters: list[str], path: str | Path) -> Path:
             ax = axes[i, j]
             y = df[s].to_numpy()
             good = ok & np.isfinite(y)
-            ax.scatter(x[good], y[good], s=size, alpha=0.6, lw=0, rasterized=True)
+            if n > _SCATTER_MAX:  # a density: a scatter of 1e5 points costs ~0.5 GB
+                ax.hexbin(
+                    x[good],
+                    y[good],
+                    gridsize=50,
+                    bins="log",
+                    mincnt=1,
+                    xscale="log" if _log_axis(x) else "linear",
+                    cmap="Blues",
+                    linewidths=0,
+                )
+            else:
+                ax.scatter(x[good], y[good], s=size, alpha=0.6, lw=0, rasterized=True)
             if np.any(~ok):
                 ax.plot(
                     x[~ok],

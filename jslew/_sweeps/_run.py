@@ -11,7 +11,7 @@ program, locally or as Dask tasks, each chunk persisted as it finishes.
   outputs (XLA partitions one program; the loop's stopping test becomes a
   cross-device reduction, so every device steps until the slowest sample of the
   whole chunk is done). `sharding = "auto"` takes `shard_map`, the faster in
-  `benchmarks/README.md`.
+  median and the steadier in `benchmarks/README.md`.
 - **Dask.** Chunks need no communication, so each is one task
   (`client.submit`, `retries=config.retries`); a worker compiles the program once
   per process, computes, writes the chunk file into the shared output folder and
@@ -22,6 +22,7 @@ program, locally or as Dask tasks, each chunk persisted as it finishes.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 import socket
 import sys
@@ -38,11 +39,15 @@ from ._distributions import draw_samples
 from ._store import SweepStore
 from ._summaries import resolve_eig, summary_grid, sweep_function
 
-#: The fastest sharding on a multi-device host (benchmarks/README.md, "sweep").
+#: The sharding `auto` takes on several devices: the faster in median and the
+#: steadier on a busy host (benchmarks/README.md, "sweep").
 DEFAULT_SHARDING = "shard_map"
-#: Largest chunk `memory_mb` may choose: beyond it throughput no longer grows
-#: (benchmarks/README.md) and a chunk takes long enough that progress is coarse.
-MAX_AUTO_CHUNK = 4096
+#: Largest chunk per device that `memory_mb` may choose, by platform. On CPU the
+#: throughput of a vmapped solve peaks near 256 samples and falls beyond (the
+#: batch's states leave the cache: benchmarks/README.md); accelerators want wide
+#: batches (a guess, not measured here: no GPU was at hand).
+MAX_AUTO_CHUNK = {"cpu": 256}
+MAX_AUTO_CHUNK_OTHER = 16384
 
 
 def _state_size(config: SweepConfig) -> int:
@@ -72,15 +77,17 @@ def local_devices() -> list:
     return list(jax.local_devices())
 
 
-def choose_chunk_size(config: SweepConfig, n_devices: int) -> int:
+def choose_chunk_size(config: SweepConfig, n_devices: int, platform: str = "cpu") -> int:
     """`config.chunk_size`, or the most samples that fit `memory_mb` (at most
-    `MAX_AUTO_CHUNK`), a multiple of `n_devices`, no bigger than the sweep needs."""
+    `MAX_AUTO_CHUNK` per device), a multiple of `n_devices`, no bigger than the
+    sweep needs."""
     n = config.n_samples
     if config.chunk_size:
         size = config.chunk_size
     else:
+        cap = MAX_AUTO_CHUNK.get(platform, MAX_AUTO_CHUNK_OTHER) * n_devices
         size = int(config.memory_mb * 2**20 // bytes_per_sample(config))
-        size = max(1, min(size, MAX_AUTO_CHUNK))
+        size = max(1, min(size, cap))
     size = min(size, -(-n // n_devices) * n_devices)
     return max(n_devices, size // n_devices * n_devices)
 
@@ -139,7 +146,10 @@ def chunk_runner(
     """Compile (once per process and setting) the vmapped per-sample function for
     chunks of `chunk_size` samples, split across `devices` (default: every local
     device) by `sharding` (default `config.sharding`)."""
-    devices = local_devices() if devices is None else list(devices)
+    if devices is None:  # as many local devices as divide the chunk evenly
+        devices = local_devices()
+        devices = devices[: max(k for k in range(1, len(devices) + 1) if chunk_size % k == 0)]
+    devices = list(devices)
     sharding = resolve_sharding(config.sharding if sharding is None else sharding, len(devices))
     if sharding == "none":
         devices = devices[:1]
@@ -162,12 +172,18 @@ def chunk_runner(
         return _RUNNERS[key]
     n_par = len(config.parameters)
     one = SingleDeviceSharding(devices[0])
+
+    def batched(part):
+        if config.batching == "lockstep":
+            return sweep_function(config, eig=eig, part=part, batch=True)
+        return jax.vmap(sweep_function(config, eig=eig, part=part))
+
     if sharding == "none":
-        jobs = [(jax.jit(jax.vmap(sweep_function(config, eig=eig))), one)]
+        jobs = [(jax.jit(batched("all")), one)]
     else:
         mesh = Mesh(np.asarray(devices), ("batch",))
         split = NamedSharding(mesh, PartitionSpec("batch"))
-        solve = jax.vmap(sweep_function(config, eig=eig, part="trajectory"))
+        solve = batched("trajectory")
         if sharding == "shard_map":
             spec = PartitionSpec("batch")
             solve = jax.shard_map(solve, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
@@ -229,7 +245,7 @@ def _progress(total: int, initial: int, progress: bool | None):
     )
 
 
-def _open(config, store, resume, samples, n_devices, log):
+def _open(config, store, resume, samples, devices, log):
     if store.exists():
         if not resume:
             raise ValueError(
@@ -259,7 +275,7 @@ def _open(config, store, resume, samples, n_devices, log):
         want = (config.n_samples, len(config.parameters))
         if samples.shape != want:
             raise ValueError(f"samples has shape {samples.shape}: must be {want}")
-    chunk_size = choose_chunk_size(config, n_devices)
+    chunk_size = choose_chunk_size(config, len(devices), devices[0].platform)
     manifest = store.create(config, samples, chunk_size)
     log(
         f"sweep: {config.n_samples} samples of {', '.join(config.parameter_names)} "
@@ -308,7 +324,7 @@ def run_sweep(
         config = SweepConfig.from_toml(config)
     store = SweepStore(out_dir)
     devices = local_devices()
-    config, manifest, samples = _open(config, store, resume, samples, len(devices), log)
+    config, manifest, samples = _open(config, store, resume, samples, devices, log)
     n, cs, fp = manifest["n_samples"], manifest["chunk_size"], manifest["fingerprint"]
     done = store.finished()
     todo = [c for c in range(manifest["n_chunks"]) if c not in done]
@@ -377,7 +393,9 @@ def _run_local(runner, store, samples, todo, fp, bar) -> int:
     return failed
 
 
-def dask_chunk_task(root: str, config: dict, chunk_size: int, chunk: int, index, params):
+def dask_chunk_task(
+    root: str, config: dict, fingerprint: str, chunk_size: int, chunk: int, index, params
+):
     """One Dask task: compute chunk `chunk` and write its file under `root`
     (skipped when it exists). Returns a small dict of figures."""
     store = SweepStore(root)
@@ -385,10 +403,15 @@ def dask_chunk_task(root: str, config: dict, chunk_size: int, chunk: int, index,
     if store.chunk_path(chunk).exists():
         return {"chunk": chunk, "n": n, "failed": 0, "skipped": True}
     cfg = SweepConfig.from_dict(config, source=f"{root}/manifest.json")
+    if cfg.fingerprint() != fingerprint:
+        raise RuntimeError(
+            f"worker {socket.gethostname()}:{os.getpid()} reads the sweep config "
+            "differently from the client: install the same jslew version everywhere"
+        )
     runner = chunk_runner(cfg, chunk_size)
     t0 = time.perf_counter()
     res = runner(params)
-    store.write_chunk(chunk, cfg.fingerprint(), index, res)
+    store.write_chunk(chunk, fingerprint, index, res)
     return {
         "chunk": chunk,
         "n": n,
@@ -424,6 +447,9 @@ def _run_dask(config, store, samples, todo, cs, fp, bar, scheduler, log) -> int:
     try:
         cfg = config.to_dict()
         n = samples.shape[0]
+        # Keys name the sweep and its folder: the same config sent twice to one
+        # cluster for two folders must not share results.
+        tag = hashlib.sha256(f"{fp}:{store.root}".encode()).hexdigest()[:16]
         futures = []
         for chunk in todo:
             index = _chunk_indices(chunk, cs, n)
@@ -432,11 +458,12 @@ def _run_dask(config, store, samples, todo, cs, fp, bar, scheduler, log) -> int:
                     dask_chunk_task,
                     str(store.root),
                     cfg,
+                    fp,
                     cs,
                     chunk,
                     index,
                     samples[index],
-                    key=f"jslew-sweep-{fp[:16]}-chunk-{chunk:06d}",
+                    key=f"jslew-sweep-{tag}-chunk-{chunk:06d}",
                     retries=config.retries,
                 )
             )

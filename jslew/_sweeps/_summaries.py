@@ -59,7 +59,7 @@ from .._linear import state_matrix
 from .._model import SlewModel, assemble
 from .._parameters import parameter_names, set_parameters
 from .._presets import paper
-from .._solve import simulate
+from .._solve import simulate, simulate_batch
 from .._vector_field import initial_state, recorded_outputs
 from ._config import SweepConfig
 
@@ -280,7 +280,9 @@ def sensitivity_key(summary: str) -> str:
     return f"d:{summary}"
 
 
-def sweep_function(config: SweepConfig, *, eig: str | None = None, part: str = "all"):
+def sweep_function(
+    config: SweepConfig, *, eig: str | None = None, part: str = "all", batch: bool = False
+):
     """The per-sample function of `config`: swept parameter values, shape `(P,)`
     in the order of `config.parameters`, -> dict of summaries (see the module
     docstring), `"traces"` `(channels, T')` when traces are kept and, when
@@ -288,7 +290,12 @@ def sweep_function(config: SweepConfig, *, eig: str | None = None, part: str = "
     traceable: `jax.vmap` it over samples.
 
     `part` splits the work: `"trajectory"` (the solve and what comes of it),
-    `"linear"` (the first mode, from the linearised model) or `"all"` (both)."""
+    `"linear"` (the first mode, from the linearised model) or `"all"` (both).
+
+    `batch=True` returns instead a function of a whole chunk `(B, P)` that solves
+    it with `jslew.simulate_batch` (`[simulation] batching = "lockstep"`: one
+    system stepped in lockstep, each member meeting its tolerance; no
+    sensitivities)."""
     if part not in ("all", "trajectory", "linear"):
         raise ValueError(f"part = {part!r}: must be 'all', 'trajectory' or 'linear'")
     model = build_model(config)
@@ -311,20 +318,7 @@ def sweep_function(config: SweepConfig, *, eig: str | None = None, part: str = "
         damping, freq = first_mode(parameters(theta)[0], eig)
         return {"first_mode_damping_pct": damping, "first_mode_hz": freq}
 
-    def trajectory(theta):
-        m, slew = parameters(theta)
-        sim = simulate(
-            m,
-            ts,
-            slew_deg=slew,
-            rtol=config.rtol,
-            atol=config.atol,
-            solver=solver,
-            max_steps=config.max_steps,
-            throw=False,
-            adjoint=adjoint,
-            divergence_bound=config.divergence_bound,
-        )
+    def reduce(m, sim):
         ok = sim.status == 0
         nan = jnp.nan
         peak, t_settle, settled = settling(ts, sim.outputs["e_o1"])
@@ -340,6 +334,47 @@ def sweep_function(config: SweepConfig, *, eig: str | None = None, part: str = "
         if channels:
             out["traces"] = jnp.stack([sim.outputs[c][::every] for c in channels])
         return out
+
+    def trajectory(theta):
+        m, slew = parameters(theta)
+        sim = simulate(
+            m,
+            ts,
+            slew_deg=slew,
+            rtol=config.rtol,
+            atol=config.atol,
+            solver=solver,
+            max_steps=config.max_steps,
+            throw=False,
+            adjoint=adjoint,
+            divergence_bound=config.divergence_bound,
+        )
+        return reduce(m, sim)
+
+    if batch:
+        if config.sensitivities:
+            raise ValueError("batch=True (lockstep) has no sensitivities")
+
+        def lockstep(thetas):
+            ms, slews = jax.vmap(parameters)(thetas)
+            out = {}
+            if part != "linear":
+                sims = simulate_batch(
+                    ms,
+                    ts,
+                    slew_deg=slews,
+                    rtol=config.rtol,
+                    atol=config.atol,
+                    solver=solver,
+                    max_steps=config.max_steps,
+                    divergence_bound=config.divergence_bound,
+                )
+                out.update(jax.vmap(reduce)(ms, sims))
+            if part != "trajectory":
+                out.update(jax.vmap(linear)(thetas))
+            return out
+
+        return lockstep
 
     def summaries(theta):
         out = {}
