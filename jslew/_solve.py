@@ -226,6 +226,7 @@ def simulate_batch(
     max_steps: int = 200_000,
     divergence_bound: float = 1e6,
     dt0: float | None = None,
+    adjoint: diffrax.AbstractAdjoint | None = None,
 ) -> Simulation:
     """Simulate a batch of parameter sets as one system stepped in lockstep.
 
@@ -242,8 +243,8 @@ def simulate_batch(
 
     - `models`: a `SlewModel` whose array leaves carry a leading batch axis `B`
       (e.g. `jax.vmap(lambda c: set_parameters(base, {"C1": c}))(c1s)`).
-    - `ts`, `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`, `dt0`: as
-      `simulate`.
+    - `ts`, `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`, `dt0`,
+      `adjoint`: as `simulate` (`diffrax.ForwardMode()` for forward-mode derivatives).
     - `slew_deg`: one slew, or one per member.
 
     **Returns:** a `Simulation` whose every field has a leading axis `B`.
@@ -288,6 +289,7 @@ def simulate_batch(
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_norm_inf),
         max_steps=max_steps,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         throw=False,
     )
     ys = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), sol.ys)  # (B, T, ...)
