@@ -53,9 +53,7 @@ def lab(effects, seed=1, parameters=None):
 
 
 def loop(traces, drag="full"):
-    return close_loop(
-        traces, drag=drag, max_rounds=2, starts=1, refit_top=2, vacuum_from_air=False
-    )
+    return close_loop(traces, drag=drag, max_rounds=2, starts=1, refit_top=2, vacuum_from_air=False)
 
 
 def check_recovered(res, floor, effect):
@@ -107,3 +105,56 @@ def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
     else:
         assert "does not explain" in res.verdict
     assert np.isfinite(res.noise_floor)
+
+
+@pytest.mark.slow
+def test_cli_closeloop_writes_the_report_contract(tmp_path, capsys):
+    import json
+
+    from jslew._cli import main
+
+    run = jslew.lab_traces(
+        EXPERIMENTS,
+        jslew.LabTruth(parameters={"C_v": TRUTH_C_V}, n_modes=4),
+        noise=jslew.LabNoise(relative=0.005),
+        seed=4,
+    )
+    paths = jslew.write_lab(tmp_path / "lab", run)
+    air, vac = (str(tmp_path / "lab" / f"{e.name}.csv") for e in EXPERIMENTS)
+    assert paths  # the truth went to its own file, which the loop never reads
+    out = tmp_path / "report"
+    rc = main(
+        [
+            "closeloop",
+            "--air",
+            air,
+            "--vacuum",
+            vac,
+            "--out",
+            str(out),
+            "--starts",
+            "1",
+            "--max-rounds",
+            "1",
+        ]
+    )
+    assert rc == 0
+    rep = json.loads((out / "report.json").read_text())
+    for key in (
+        "error_before",
+        "error_after",
+        "selected_effects",
+        "params_before",
+        "params_after",
+        "candidates",
+        "vacuum_from_air",
+    ):
+        assert key in rep
+    assert {"C1", "C2", "C_v"} <= set(rep["params_after"])
+    assert {"effect", "score", "p_value", "error_if_added"} <= set(rep["candidates"][0])
+    assert {"error_before", "error_after"} <= set(rep["vacuum_from_air"])
+    assert rep["selected_effects"] == []
+    for f in ("report.md", "fit_before.png", "fit_after.png", "candidates.png"):
+        assert (out / f).stat().st_size > 0
+    assert main(["closeloop", "--air", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
+    assert "missing.csv" in capsys.readouterr().err
