@@ -11,7 +11,7 @@ The data: the 30 deg `output_feedback` slew in air and in vacuum, `full` drag, n
 at C1 = 2.78, C2 = 0.5, C_v = 2e-5, simulated by jslew at rtol 1e-11 with 0.5 % noise
 per channel (seeded), channels e_p, e_o1, e_o2, e_a.
 
-    python benchmarks/fit.py [--t-end 10] [--rate 50] [--repeats 3]
+    python benchmarks/fit.py [--t-end 10] [--rate 50] [--repeats 5] [--scipy-repeats 3]
 """
 
 from __future__ import annotations
@@ -28,9 +28,8 @@ import scipy.optimize
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import jslew  # noqa: E402
-
 import fitting  # noqa: E402
+import jslew  # noqa: E402
 from benchmarks import numpy_model as nm  # noqa: E402
 
 TRUTH = {"C1": 2.78, "C2": 0.5, "C_v": 2e-5}
@@ -43,7 +42,9 @@ RTOL, ATOL = 1e-8, 1e-10
 def machine() -> str:
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        name = next(line.split(":", 1)[1].strip() for line in out.splitlines() if "Model name" in line)
+        name = next(
+            line.split(":", 1)[1].strip() for line in out.splitlines() if "Model name" in line
+        )
     except (OSError, subprocess.CalledProcessError, StopIteration):
         name = platform.processor() or "unknown CPU"
     return f"{name}, {os.cpu_count()} cores"
@@ -85,7 +86,7 @@ def jslew_fit(traces, repeats: int):
     return result, first, min(times), times
 
 
-def scipy_fit(traces, t_end: float, rate: float):
+def scipy_fit(traces, t_end: float, rate: float, repeats: int):
     ys, ws = [], []
     for atm in ("air", "vacuum"):
         y = np.stack([traces[atm].channels[c] for c in CHANNELS])
@@ -106,21 +107,26 @@ def scipy_fit(traces, t_end: float, rate: float):
         return np.concatenate(out)
 
     x0 = np.log([START[n] for n in FREE])
-    t0 = time.perf_counter()
-    sol = scipy.optimize.least_squares(
-        residuals, x0, jac="2-point", method="trf", xtol=1e-10, ftol=1e-10, gtol=1e-10
-    )
-    return sol, time.perf_counter() - t0, calls["simulations"]
+    times = []
+    for _ in range(repeats):
+        calls["simulations"] = 0
+        t0 = time.perf_counter()
+        sol = scipy.optimize.least_squares(
+            residuals, x0, jac="2-point", method="trf", xtol=1e-10, ftol=1e-10, gtol=1e-10
+        )
+        times.append(time.perf_counter() - t0)
+    return sol, min(times), times, calls["simulations"]
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--t-end", type=float, default=10.0)
     p.add_argument("--rate", type=float, default=50.0)
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5, help="jslew repeats after compiling")
+    p.add_argument("--scipy-repeats", type=int, default=3)
     args = p.parse_args()
 
-    print(f"machine: {machine()}; load average {os.getloadavg()[0]:.2f}")
+    print(f"machine: {machine()}; load average {os.getloadavg()[0]:.2f} (start)")
     print(
         f"joint fit of C1, C2, C_v: air + vacuum, {args.t_end:g} s at {args.rate:g} Hz, "
         f"rtol {RTOL:g} / atol {ATOL:g}, start {START}"
@@ -139,16 +145,17 @@ def main() -> None:
     )
     print("  values", {n: f"{v:.6g}" for n, v in result.values.items()})
 
-    sol, wall, sims = scipy_fit(traces, args.t_end, args.rate)
+    sol, wall, stimes, sims = scipy_fit(traces, args.t_end, args.rate, args.scipy_repeats)
     cost = float(sol.fun @ sol.fun)
     print(
         f"scipy least_squares (trf, 2-point FD over solve_ivp DOP853): status {sol.status} "
         f"({sol.message}), {sol.nfev} residual evaluations + {sol.njev} Jacobians "
         f"({sims} ODE solves), cost {cost:.10e}"
     )
-    print(f"  wall {wall:.2f} s")
+    print(f"  wall {wall:.2f} s (min of {len(stimes)}: {', '.join(f'{t:.2f}' for t in stimes)})")
     print("  values", {n: f"{v:.6g}" for n, v in zip(FREE, np.exp(sol.x), strict=True)})
 
+    print(f"load average {os.getloadavg()[0]:.2f} (end)")
     rel = abs(cost - result.cost) / cost
     print(f"final costs agree to {rel:.1e} (relative)")
     print(

@@ -104,7 +104,10 @@ def air_to_vacuum(problem: Problem, *, preset: bool = True, **fit_kwargs) -> Ext
     ctx = result.context
     vacuum = [k for k, e in enumerate(held.experiments) if e.held_out]
     preds = [result.experiments[k] for k in vacuum]
-    channel_errors = {p.experiment.label: dict(p.channel_errors) for p in preds}
+    labels = [p.experiment.label for p in preds]
+    if len(preds) == 1:
+        labels = ["vacuum"]
+    channel_errors = {k: dict(p.channel_errors) for k, p in zip(labels, preds, strict=True)}
     if any(p.model is None for p in preds):
         error, se = math.nan, math.nan
     else:

@@ -5,15 +5,20 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import jax.numpy as jnp
 import numpy as np
 
 import jslew
 
-from ._layout import Layout, experiment_outputs, fit_residuals, rows, score_residuals
+from ._layout import (
+    Layout,
+    experiment_outputs,
+    row_scale as layout_row_scale,
+    rows,
+    score_residuals,
+)
 from ._problem import Problem
 from ._result import METHOD, ExperimentFit, FitResult, StartSummary, analyse
-from ._solve import FitError, Solved, evaluate, make_solver, run_starts, solver_name, spread_starts
+from ._solve import FitError, Solved, make_solver, run_starts, solver_name, spread_starts
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -22,6 +27,7 @@ class FitContext:
     arguments, the solver, and the score residuals and Jacobian at the estimate."""
 
     fn: object
+    scale_fn: object
     args: object
     solver: object
     max_steps: int
@@ -79,17 +85,13 @@ def fit(
     layout = problem.layout()
     optimiser = make_solver(solver, rtol, atol)
     u0s = starts_for(problem, starts, spread)
-    solved = run_starts(fit_residuals, optimiser, u0s, layout, max_steps)
+    solved = run_starts(score_residuals, layout_row_scale, optimiser, u0s, layout, max_steps)
     return build_result(problem, layout, optimiser, solved, max_steps, throw=throw)
 
 
 def row_scale(layout: Layout) -> np.ndarray:
     """Factor from score rows to fit rows: $1/\\sqrt{N}$ fitted, 0 held out."""
-    out = []
-    for g in layout.groups:
-        E, C, T = g.y.shape
-        out.append(np.repeat(np.asarray(g.fit_scale), C * T))
-    return np.concatenate(out)
+    return np.asarray(layout_row_scale(layout))
 
 
 def build_result(
@@ -101,8 +103,8 @@ def build_result(
         reasons = "; ".join(f"start {i}: {solved.reason(i)}" for i in range(len(solved.cost)))
         raise FitError(f"fit did not converge from any of {len(solved.cost)} starts ({reasons})")
     u = solved.u[best]
-    r, jac, aux = evaluate(score_residuals, jnp.asarray(u), layout)
-    r, jac = np.asarray(r), np.asarray(jac)
+    aux = solved.at(best)
+    r, jac = np.asarray(aux["score"]), np.asarray(aux["jac"])
     scale = row_scale(layout)
     n_obs = sum(
         int(np.count_nonzero(e.window)) * len(problem.channels)
@@ -189,7 +191,8 @@ def build_result(
         experiments=tuple(experiments),
         method=dict(METHOD),
         context=FitContext(
-            fn=fit_residuals,
+            fn=score_residuals,
+            scale_fn=layout_row_scale,
             args=layout,
             solver=optimiser,
             max_steps=int(max_steps),

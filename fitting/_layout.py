@@ -1,18 +1,17 @@
 r"""A `Problem` packed for the compiled solver, and its residuals.
 
-Experiments whose models have the same structure are a **group**: their models are
-stacked along a leading axis and simulated by one `jax.vmap`-ed `jslew.simulate`, so
-a residual evaluation simulates each experiment once and compiles one solve per
-group, not per experiment. Air and vacuum models differ only in the static
-atmosphere name and the values of `C1`, `C2`, `rho_a`; without effects the core
-never reads the name (only effects such as `added_mass` do), so then the vacuum
-model is stacked with the air one under the air's name, with its own zero drag.
-Traces of different lengths in one group are padded with their last sample at zero
-weight.
+Experiments whose models have the same structure and that are sampled at the same
+times are a **group**: their models are stacked along a leading axis and simulated
+as one ODE in lockstep (`fitting._lockstep`), so a residual evaluation simulates
+each experiment once, in one unbatched solve per group. Air and vacuum models differ
+only in the static atmosphere name and the values of `C1`, `C2`, `rho_a`; without
+effects the core never reads the name (only effects such as `added_mass` do), so then
+the vacuum model is stacked with the air one under the air's name, with its own zero
+drag.
 
 Everything numeric is a traced field and the structure is static, so problems of
-the same shape (the same configuration, free parameters and trace lengths) share
-one compilation whatever their data.
+the same shape (the same configuration, free parameters and time grids) share one
+compilation whatever their data.
 """
 
 from __future__ import annotations
@@ -26,6 +25,7 @@ from jaxtyping import Array, Bool, Float
 
 import jslew
 
+from ._lockstep import simulate_lockstep
 from ._transform import Transform
 
 #: nrmse given to every channel of an experiment whose simulation failed: large
@@ -40,10 +40,10 @@ class Group(eqx.Module):
 
     - `models`: their `SlewModel`s stacked along axis 0 (`E` members).
     - `slew`: slews, degrees, `(E,)`.
-    - `ts`: sample times, `(E, T)`, padded by repeating the last.
+    - `ts`: the shared sample times, `(T,)`.
     - `y`: measured channels, `(E, C, T)`.
-    - `score_w`: $1/(s_{kc}\\sqrt{T_k})$ on real samples, 0 on padding, `(E, C, T)`:
-      the squared residuals of a channel sum to its nrmse$^2$.
+    - `score_w`: $1/(s_{kc}\\sqrt{T})$, `(E, C, T)`: the squared residuals of a channel
+      sum to its nrmse$^2$.
     - `fit_scale`: $1/\\sqrt{N}$ for fitted experiments, 0 for held-out ones, `(E,)`.
     - `applies`: which free parameters act in each member, `(E, p)`.
     - `index`: the members' positions in the problem (static).
@@ -51,7 +51,7 @@ class Group(eqx.Module):
 
     models: jslew.SlewModel
     slew: Float[Array, " E"]
-    ts: Float[Array, "E T"]
+    ts: Float[Array, " T"]
     y: Float[Array, "E C T"]
     score_w: Float[Array, "E C T"]
     fit_scale: Float[Array, " E"]
@@ -86,36 +86,32 @@ def build_layout(problem) -> Layout:
     fitted = [not e.held_out for e in problem.experiments]
     n_fit_channels = sum(fitted) * len(problem.channels)
     models = [_stackable(m) for m in problem.models]
+    times = [np.asarray(e.trace.t, float)[e.window] for e in problem.experiments]
     keys: dict = {}
     for k, m in enumerate(models):
-        keys.setdefault(jax.tree_util.tree_structure(m), []).append(k)
+        key = (jax.tree_util.tree_structure(m), times[k].size, times[k].tobytes())
+        keys.setdefault(key, []).append(k)
     groups = []
     for members in keys.values():
-        windows = [problem.experiments[k].window for k in members]
-        T = max(int(np.count_nonzero(w)) for w in windows)
-        ts, ys, ws = [], [], []
-        for k, window in zip(members, windows, strict=True):
-            trace = problem.experiments[k].trace
-            t = np.asarray(trace.t, float)[window]
-            n = t.size
-            pad = T - n
-            ts.append(np.concatenate([t, np.full(pad, t[-1])]))
-            y = np.stack([np.asarray(trace.channels[c], float)[window] for c in problem.channels])
+        ys, ws = [], []
+        for k in members:
+            e = problem.experiments[k]
+            y = np.stack(
+                [np.asarray(e.trace.channels[c], float)[e.window] for c in problem.channels]
+            )
             scale = np.sqrt(np.mean((y - y.mean(axis=1, keepdims=True)) ** 2, axis=1))
-            ys.append(np.concatenate([y, np.zeros((y.shape[0], pad))], axis=1))
-            w = np.zeros((y.shape[0], T))
-            w[:, :n] = 1.0 / (scale[:, None] * np.sqrt(n))
-            ws.append(w)
+            ys.append(y)
+            ws.append(np.broadcast_to(1.0 / (scale[:, None] * np.sqrt(y.shape[1])), y.shape))
         stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[models[k] for k in members])
         groups.append(
             Group(
                 models=stacked,
                 slew=jnp.asarray([problem.experiments[k].slew_deg for k in members], float),
-                ts=jnp.asarray(np.stack(ts)),
+                ts=jnp.asarray(times[members[0]]),
                 y=jnp.asarray(np.stack(ys)),
                 score_w=jnp.asarray(np.stack(ws)),
                 fit_scale=jnp.asarray(
-                    [1.0 / np.sqrt(n_fit_channels) if fitted[k] else 0.0 for k in members]
+                    [1.0 / np.sqrt(n_fit_channels) if fitted[k] else 0.0 for k in members], float
                 ),
                 applies=jnp.asarray(np.stack([problem.applies(k) for k in members])),
                 index=tuple(members),
@@ -140,37 +136,36 @@ def values(layout: Layout, u: Float[Array, " p"]) -> Float[Array, " p"]:
 
 
 def _simulate_group(layout: Layout, group: Group, v: Float[Array, " p"]):
-    def one(model, slew, ts, applies):
+    def own(model, applies):
         current = [jslew.get_parameter(model, n) for n in layout.names]
-        own = {n: jnp.where(applies[j], v[j], current[j]) for j, n in enumerate(layout.names)}
-        sim = jslew.simulate(
-            jslew.set_parameters(model, own),
-            ts,
-            slew_deg=slew,
-            rtol=layout.rtol,
-            atol=layout.atol,
-            solver=layout.solver,
-            max_steps=layout.max_ode_steps,
-            throw=False,
-            adjoint=diffrax.ForwardMode(),
-        )
-        return jnp.stack([sim.outputs[c] for c in layout.channels]), sim.status
+        values = {n: jnp.where(applies[j], v[j], current[j]) for j, n in enumerate(layout.names)}
+        return jslew.set_parameters(model, values)
 
-    return jax.vmap(one)(group.models, group.slew, group.ts, group.applies)
+    models = jax.vmap(own)(group.models, group.applies)
+    outputs, status = simulate_lockstep(
+        models,
+        group.ts,
+        group.slew,
+        rtol=layout.rtol,
+        atol=layout.atol,
+        solver=layout.solver,
+        max_steps=layout.max_ode_steps,
+    )
+    return jnp.stack([outputs[c] for c in layout.channels], axis=1), status
 
 
-def _residuals(u, layout: Layout, fitted: bool):
+def score_residuals(u, layout: Layout):
+    """Residuals of every experiment, each channel's squares summing to its nrmse$^2$
+    (held-out experiments included). Returns `(r, aux)`, `aux` the per-experiment
+    `status` `(n_exp,)`, `nrmse2` `(n_exp, C)` and the groups' `outputs` `(E, C, T)`."""
     v = values(layout, u)
     rs, statuses, nrmse2, outputs = [], [], [], []
     for g in layout.groups:
         out, status = _simulate_group(layout, g, v)
         ok = (status == 0)[:, None, None]
-        fail = FAILED_NRMSE * jnp.where(g.score_w > 0, 1.0, 0.0)
-        fail = fail / jnp.sqrt(jnp.sum(g.score_w > 0, axis=-1, keepdims=True))
+        fail = FAILED_NRMSE / jnp.sqrt(g.y.shape[-1])
         r = jnp.where(ok, (out - g.y) * g.score_w, fail)
         nrmse2.append(jnp.sum(r**2, axis=-1))
-        if fitted:
-            r = r * g.fit_scale[:, None, None]
         rs.append(r.ravel())
         statuses.append(status)
         outputs.append(out)
@@ -183,17 +178,19 @@ def _residuals(u, layout: Layout, fitted: bool):
     return jnp.concatenate(rs), aux
 
 
+def row_scale(layout: Layout):
+    """Factor from score rows to fit rows: $1/\\sqrt{N}$ fitted, 0 held out, so that
+    the fit residuals' $\\sum r^2 = E^2$ over the fitted channels."""
+    return jnp.concatenate(
+        [jnp.repeat(g.fit_scale, g.y.shape[1] * g.y.shape[2]) for g in layout.groups]
+    )
+
+
 def fit_residuals(u, layout: Layout):
     """The weighted residuals of the fitted experiments (held-out ones are 0):
-    $\\sum r^2 = E^2$ over the fitted channels. Returns `(r, aux)` with `aux` the
-    per-experiment `status`, `nrmse2` `(n_exp, C)` and the groups' `outputs`."""
-    return _residuals(u, layout, True)
-
-
-def score_residuals(u, layout: Layout):
-    """Residuals of every experiment, each channel's squares summing to its
-    nrmse$^2$ (for Jacobians of predictions). Returns `(r, aux)` as `fit_residuals`."""
-    return _residuals(u, layout, False)
+    $\\sum r^2 = E^2$. Returns `(r, aux)` as `score_residuals`."""
+    r, aux = score_residuals(u, layout)
+    return r * row_scale(layout), aux
 
 
 def rows(layout: Layout) -> list[tuple[int, int, slice]]:
@@ -211,12 +208,11 @@ def rows(layout: Layout) -> list[tuple[int, int, slice]]:
 
 
 def experiment_outputs(layout: Layout, outputs) -> list[np.ndarray]:
-    """Per-experiment `(C, T_k)` model outputs (padding cut) from the groups'
-    outputs, in problem order."""
+    """Per-experiment `(C, T)` model outputs from the groups' outputs, in problem
+    order."""
     result: list = [None] * layout.n_experiments
     for g, out in zip(layout.groups, outputs, strict=True):
         out = np.asarray(out)
-        n = np.asarray(jnp.sum(g.score_w[:, 0, :] > 0, axis=-1))
         for i, k in enumerate(g.index):
-            result[k] = out[i, :, : int(n[i])]
+            result[k] = out[i]
     return result

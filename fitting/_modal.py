@@ -34,7 +34,7 @@ import jslew
 from ._fit import FitContext, _values
 from ._problem import AIR_PARAMETERS, DEFAULT_INITIAL, FreeParameter
 from ._result import METHOD, FitResult, StartSummary, _clean, analyse
-from ._solve import FitError, evaluate, make_solver, run_starts, solver_name, spread_starts
+from ._solve import FitError, make_solver, run_starts, solver_name, spread_starts
 from ._transform import Transform
 
 #: The paper's Table 3: `(rows, controller, atmosphere) -> [(frequency Hz, damping %)]`
@@ -151,6 +151,11 @@ def modal_residuals(u, layout: ModalLayout):
         "status": jnp.stack(status),
         "predicted": jnp.concatenate(predicted),
     }
+
+
+def modal_scale(layout: ModalLayout):
+    """The modal residuals are fitted as they are."""
+    return jnp.ones(sum(w.size for w in layout.weights))
 
 
 class ModalProblem:
@@ -352,8 +357,8 @@ def fit_modal(
     starts=4,
     spread: float = 1.0,
     max_steps: int = 200,
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
     throw: bool = True,
 ) -> ModalFit:
     """Fit `problem`'s free parameters to its modal targets (arguments as
@@ -365,13 +370,13 @@ def fit_modal(
     else:
         u0s = np.stack([problem.coordinates(s) for s in starts])
     layout = problem.layout
-    solved = run_starts(modal_residuals, optimiser, u0s, layout, max_steps)
+    solved = run_starts(modal_residuals, modal_scale, optimiser, u0s, layout, max_steps)
     if not solved.ok and throw:
         reasons = "; ".join(f"start {i}: {solved.reason(i)}" for i in range(len(solved.cost)))
         raise FitError(f"modal fit did not converge from any start ({reasons})")
     u = solved.u[solved.best]
-    r, jac, aux = evaluate(modal_residuals, jnp.asarray(u), layout)
-    r, jac = np.asarray(r), np.asarray(jac)
+    aux = solved.at(solved.best)
+    r, jac = np.asarray(aux["score"]), np.asarray(aux["jac"])
     keep = np.asarray(jnp.concatenate([w.ravel() for w in layout.weights])) > 0
     stats = analyse(problem.names, problem.transforms, u, jac[keep], r[keep], problem.n_obs)
     warnings = stats.pop("warnings")
@@ -414,6 +419,7 @@ def fit_modal(
         method=method,
         context=FitContext(
             fn=modal_residuals,
+            scale_fn=modal_scale,
             args=layout,
             solver=optimiser,
             max_steps=int(max_steps),

@@ -331,13 +331,14 @@ class Problem:
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ValueError(f"free parameter(s) {', '.join(dup)} given twice")
-        known = jslew.parameter_names(self.models[0])
         for p in out:
-            if p.name not in known:
-                raise ValueError(
-                    f"free parameter {p.name!r} does not exist in this model; known: "
-                    + ", ".join(known)
-                )
+            for e, model in zip(self.experiments, self.models, strict=True):
+                known = jslew.parameter_names(model)
+                if p.name not in known:
+                    raise ValueError(
+                        f"free parameter {p.name!r} does not exist in the model of {e.label} "
+                        f"({e.controller}); known: " + ", ".join(known)
+                    )
             if p.name in self.fixed:
                 raise ValueError(f"parameter {p.name!r} is both free and fixed")
             owner = p.owner()

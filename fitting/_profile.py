@@ -99,7 +99,9 @@ def profile(result, name: str, *, points: int | None = None, width: float = 3.0,
         n = 2 * ctx.batch if points is None else int(points)
         if n < 2:
             raise ValueError(f"profile: points = {n}: need at least 2")
-        half = width * se if math.isfinite(se) and se > 0 else math.log(10)
+        half = width * se if math.isfinite(se) else math.log(10)
+        if not half > 1e-6 * max(1.0, abs(u_hat[k])):  # noise-free data: s^2 ~ 0
+            half = 0.05 * max(1.0, abs(u_hat[k])) if transform.kind == "identity" else 0.05
         targets = u_hat[k] + np.linspace(-half, half, n)
     jac = ctx.score_jacobian * ctx.row_scale[:, None]
     weight = 1e3 * math.sqrt(max(float(jac[:, k] @ jac[:, k]), 1e-30))
@@ -114,7 +116,7 @@ def profile(result, name: str, *, points: int | None = None, width: float = 3.0,
         u0s = np.tile(u_hat, (batch, 1))
         u0s[:, k] = padded
         solved = run_starts(
-            ctx.fn, ctx.solver, u0s, ctx.args, ctx.max_steps, targets=padded, pin=pin
+            ctx.fn, ctx.scale_fn, ctx.solver, u0s, ctx.args, ctx.max_steps, targets=padded, pin=pin
         )
         m = chunk.size
         reached.extend(solved.u[:m, k])

@@ -242,7 +242,7 @@ METHOD = {
 def _combination(names, kinds, vec) -> str:
     big = np.abs(vec) >= 0.1 * np.max(np.abs(vec))
     idx = [int(i) for i in np.flatnonzero(big)]
-    idx.sort(key=lambda i: -abs(vec[i]))
+    idx.sort(key=lambda i: (-round(abs(float(vec[i])), 2), i))  # ties: in `names` order
     lead = vec[idx[0]]
     coef = {i: vec[i] / lead for i in idx}
     terms = []

@@ -83,14 +83,29 @@ def _dup(x):
     return x, x
 
 
+def _zero_tangent(x):
+    x = jnp.asarray(x)
+    if jnp.issubdtype(x.dtype, jnp.inexact):
+        return jnp.zeros_like(x)
+    return np.zeros(x.shape, dtype=jax.dtypes.float0)
+
+
 @functools.cache
-def linearised(fn):
-    """`u, args -> fn(u, args)[0]` with a forward-mode JVP rule built on one
-    `jax.jacfwd` (the Jacobian is computed once per point and kept)."""
+def linearised(fn, scale_fn):
+    """`u, args -> (r_fit, aux)` with a forward-mode JVP rule built on one `jax.jacfwd`
+    of the score residuals `fn(u, args) -> (r, aux)`: the Jacobian is computed once per
+    point, kept by `jax.linearize`, and returned in `aux` (`"score"`: $r$, `"jac"`:
+    $\\partial r/\\partial u$) with $r_{fit} = r \\cdot$ `scale_fn(args)`."""
+
+    def full(u, args):
+        jac, (r, aux) = jax.jacfwd(lambda v: (lambda o: (o[0], o))(fn(v, args)), has_aux=True)(u)
+        scale = scale_fn(args)
+        return r * scale, jac * scale[:, None], {**aux, "score": r, "jac": jac}
 
     @jax.custom_jvp
     def residual(u, args):
-        return fn(u, args)[0]
+        r, _, aux = full(u, args)
+        return r, aux
 
     def jvp(primals, tangents):
         u, args = primals
@@ -103,43 +118,60 @@ def linearised(fn):
                 "fitting residuals are differentiable with respect to the fit coordinates "
                 "only, not the data"
             )
-        jac, r = jax.jacfwd(lambda v: _dup(fn(v, args)[0]), has_aux=True)(u)
-        if isinstance(du, SymbolicZero):
-            return r, jnp.zeros_like(r)
-        return r, jac @ du
+        r, jac, aux = full(u, args)
+        dr = jnp.zeros_like(r) if isinstance(du, SymbolicZero) else jac @ du
+        return (r, aux), (dr, jax.tree_util.tree_map(_zero_tangent, aux))
 
     residual.defjvp(jvp, symbolic_zeros=True)
     return residual
 
 
+def _lsq_scale(r_size: int) -> float:
+    # optimistix's damped Newton starts at damping 1: with the residuals in units where
+    # sum r^2 = E^2 that would be steepest descent for many steps. Scaling them by
+    # sqrt(n) (a constant: the estimate does not change) puts J^T J at O(n).
+    return float(np.sqrt(max(r_size, 1)))
+
+
 @eqx.filter_jit
-def multistart(fn, solver, u0s, targets, pin: Pin, args, max_steps: int):
-    """Solve from every row of `u0s` at once (vmapped). `fn(u, args) -> (r, aux)`.
+def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: int):
+    """Solve from every row of `u0s` at once (vmapped; one start runs unbatched).
+    `fn(u, args) -> (r, aux)` gives the score residuals, `scale_fn(args)` the factor
+    from score to fit residuals.
 
     Returns a dict of per-start arrays: `u`, `result` (optimistix code), `steps`,
-    `cost` and `cost0` ($\\sum r^2$ at the end and the start, pin excluded), and `aux`,
-    `aux0` (the residual function's aux there)."""
-    lin = linearised(fn)
+    `cost` and `cost0` ($\\sum r_{fit}^2$ at the end and the start, pin excluded),
+    `aux` (the residual function's aux at the end, with the score residuals `score`
+    and their Jacobian `jac`) and `status0` (the statuses at the start)."""
+    lin = linearised(fn, scale_fn)
+    scale = scale_fn(args)
+    c = _lsq_scale(scale.shape[0])
 
     def lane(u0, target):
         def residual(u, a):
-            r = lin(u, a)
-            return jnp.concatenate([r, (pin.weight * (jnp.dot(u, pin.onehot) - target))[None]])
+            r, aux = lin(u, a)
+            pinned = pin.weight * (jnp.dot(u, pin.onehot) - target)
+            return c * jnp.concatenate([r, pinned[None]]), aux
 
-        sol = optx.least_squares(residual, solver, u0, args, max_steps=max_steps, throw=False)
-        # Start and end in one (vmapped) evaluation: one more ODE solve to compile, not two.
-        r, aux = jax.vmap(fn, in_axes=(0, None))(jnp.stack([u0, sol.value]), args)
-        cost = jnp.sum(r**2, axis=1)
+        r0, aux0 = fn(u0, args)
+        sol = optx.least_squares(
+            residual, solver, u0, args, has_aux=True, max_steps=max_steps, throw=False
+        )
+        aux = getattr(sol.state, "aux", None)
+        if aux is None:  # a solver that keeps no aux of its accepted point
+            aux = lin(sol.value, args)[1]
         return {
             "u": sol.value,
             "result": sol.result._value,
             "steps": sol.stats["num_steps"],
-            "cost": cost[1],
-            "cost0": cost[0],
-            "aux": jax.tree_util.tree_map(lambda x: x[1], aux),
-            "aux0": jax.tree_util.tree_map(lambda x: x[0], aux),
+            "cost": jnp.sum((aux["score"] * scale) ** 2),
+            "cost0": jnp.sum((r0 * scale) ** 2),
+            "aux": aux,
+            "status0": aux0["status"],
         }
 
+    if u0s.shape[0] == 1:  # unbatched: a vmapped while loop masks its whole carry
+        return jax.tree_util.tree_map(lambda x: x[None], lane(u0s[0], targets[0]))
     return jax.vmap(lane)(u0s, targets)
 
 
@@ -157,7 +189,8 @@ class Solved:
     - `u0s`, `u`: starts and ends, `(S, p)`; `result`, `steps`: optimistix's code and
       step count per start; `cost`, `cost0`: $\\sum r^2$ at end and start.
     - `status`, `status0`: the simulations' statuses per start, `(S, n_exp)`.
-    - `aux`, `aux0`: the residual function's aux per start (numpy pytrees).
+    - `aux`: the residual function's aux at each end (numpy), with `score` (the score
+      residuals) and `jac` (their Jacobian).
     - `converged`: per start; `best`: the index kept (the lowest converged cost, else
       the lowest cost); `ok`: whether `best` converged.
     """
@@ -171,7 +204,6 @@ class Solved:
     status: np.ndarray
     status0: np.ndarray
     aux: dict
-    aux0: dict
     converged: np.ndarray
     best: int
     ok: bool
@@ -196,14 +228,18 @@ class Solved:
             parts.append("non-finite cost")
         return "; ".join(parts) or "not converged"
 
+    def at(self, i: int) -> dict:
+        """The aux of start `i`."""
+        return jax.tree_util.tree_map(lambda x: np.asarray(x)[i], self.aux)
 
-def run_starts(fn, solver, u0s, args, max_steps, *, targets=None, pin=None) -> Solved:
+
+def run_starts(fn, scale_fn, solver, u0s, args, max_steps, *, targets=None, pin=None) -> Solved:
     """`multistart` on the host: numpy out, the best start chosen."""
     u0s = jnp.asarray(np.atleast_2d(np.asarray(u0s, float)))
     S, p = u0s.shape
-    targets = jnp.zeros(S) if targets is None else jnp.asarray(targets, float)
+    targets = jnp.zeros(S, float) if targets is None else jnp.asarray(targets, float)
     pin = no_pin(p) if pin is None else pin
-    out = jax.device_get(multistart(fn, solver, u0s, targets, pin, args, int(max_steps)))
+    out = jax.device_get(multistart(fn, scale_fn, solver, u0s, targets, pin, args, int(max_steps)))
     result = np.asarray(out["result"])
     status = np.asarray(out["aux"]["status"]).reshape(S, -1)
     cost = np.asarray(out["cost"], float)
@@ -221,9 +257,8 @@ def run_starts(fn, solver, u0s, args, max_steps, *, targets=None, pin=None) -> S
         cost=cost,
         cost0=np.asarray(out["cost0"], float),
         status=status,
-        status0=np.asarray(out["aux0"]["status"]).reshape(S, -1),
+        status0=np.asarray(out["status0"]).reshape(S, -1),
         aux=out["aux"],
-        aux0=out["aux0"],
         converged=converged,
         best=best,
         ok=bool(converged[best]),

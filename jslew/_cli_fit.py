@@ -21,7 +21,7 @@ def register(sub) -> None:
         help="fit C1, C2, C_v (or other parameters) to air and/or vacuum traces",
         description="Fit the free parameters of the preset 'paper' model to measured "
         "traces (MODEL-SPEC section 8) by least squares weighted as the section 9 error "
-        "figure, with standard errors, 95 %% intervals, correlations and identifiability "
+        "figure, with standard errors, 95 % intervals, correlations and identifiability "
         "warnings. With both an air and a vacuum trace: the joint fit, and a fit on the "
         "air trace alone that predicts the vacuum trace (vacuum_from_air). C1, C2 belong "
         "to the air (0 in vacuum); the other parameters are shared.",
@@ -90,6 +90,7 @@ def _names(text: str | None, option: str) -> list[str] | None:
 def run(args: argparse.Namespace) -> int:
     import fitting
     import jslew
+    from fitting._problem import AIR_PARAMETERS
     from fitting._report import plot_fit, plot_profile, write_report
 
     if not args.air and not args.vacuum:
@@ -110,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
 
     free = _names(args.free, "free")
     if free is None:
-        free = [n for n in DEFAULT_FREE if args.air or n not in fitting._problem.AIR_PARAMETERS]
+        free = [n for n in DEFAULT_FREE if args.air or n not in AIR_PARAMETERS]
         if not args.air:
             notes.append("no air trace: C1, C2 (the air's) are not fitted; C_v alone is free")
     initial = _pairs(args.initial, "initial")
@@ -183,7 +184,7 @@ def _fit_section(result) -> dict:
         "correlations": d["correlations"],
         "error": d["error"],
         "error_before": d["error_before"],
-        "channel_errors": {e["name"]: e["channel_errors"] for e in d["experiments"]},
+        "channel_errors": {e["atmosphere"]: e["channel_errors"] for e in d["experiments"]},
         "warnings": d["warnings"],
         "solver": {
             "name": d["solver"],
@@ -229,7 +230,7 @@ def _print(result, extrapolation, profiles, notes) -> None:
             + (f" (literal preset: {x.preset_error:.4g})" if x.preset_error is not None else "")
         )
     for name, prof in profiles.items():
-        lo, hi = prof.interval
-        print(f"profile {name}: 95 % interval {lo} .. {hi}")
+        lo, hi = (f"{x:.5g}" if x is not None else "(beyond the grid)" for x in prof.interval)
+        print(f"profile {name}: 95 % interval {lo} .. {hi} (delta chi^2 = 3.84)")
     for n in notes:
         print(f"note: {n}")

@@ -154,6 +154,19 @@ def test_multistart_rescues_a_bad_start(problem, noisy_fit):
     assert rescued.starts[0].cost > 20 * rescued.cost
 
 
+def test_failed_fit_is_not_a_result(problem):
+    # C_v = 1 makes the hub pole -1.4e4 1/s: the explicit solver needs ~2e4 steps, more
+    # than max_ode_steps = 4096, so every simulation from these starts fails and the
+    # solver cannot move (the failure's residual is flat). Reported, never a result.
+    bad = {"C1": 2.0, "C2": 0.2, "C_v": 1.0}
+    with pytest.raises(fitting.FitError) as info:
+        fitting.fit(problem, starts=[bad] * 4)
+    message = str(info.value)
+    assert "did not converge from any of 4 starts" in message
+    assert message.count("simulation failed at the end point") == 4
+    assert "max_steps_reached" in message
+
+
 def test_profile_likelihood(noisy_fit):
     prof = noisy_fit.profile("C1")
     assert prof.values.size == 8 and prof.converged.all()

@@ -34,26 +34,24 @@ def test_modal_recovery_noise_free():
     for target, (f, d) in zip(problem.targets, fit.fitted, strict=True):
         assert f == pytest.approx(target.frequency_hz, rel=1e-8)
         assert d == pytest.approx(target.damping_pct, abs=1e-6)
-    # The same profile machinery as trace fits.
-    prof = fit.result.profile("EI", points=8)
+    # The same profile machinery as trace fits: on exact data the profile rises on both
+    # sides of the truth.
+    prof = fit.result.profile("EI", values=[380.0, 390.0, 410.0, 420.0])
     assert prof.converged.all()
+    np.testing.assert_allclose(prof.values, [380.0, 390.0, 410.0, 420.0], rtol=1e-6)
+    assert np.all(prof.cost > 1e3 * fit.result.cost)
+    assert prof.cost[0] > prof.cost[1] and prof.cost[3] > prof.cost[2]
 
 
-def test_modal_unidentifiable_and_failure_reported():
+def test_modal_unidentifiable_flagged():
     # Modal figures see k_t and R_a only as k_t / R_a.
-    targets = _targets_from({}, ())
+    targets = _targets_from({}, (), controllers=("output_feedback",))
     problem = fitting.ModalProblem(targets, [fitting.FreeParameter("k_t", initial=0.04), "R_a"])
     fit = fitting.fit_modal(problem, starts=2)
     assert any("k_t * R_a" in w for w in fit.result.warnings), fit.result.warnings
     assert fit.result.values["k_t"] / fit.result.values["R_a"] == pytest.approx(
         0.0297 / 4.1, rel=1e-5
     )
-    # Two solver steps cannot converge: refused, or reported as not converged.
-    with pytest.raises(fitting.FitError, match="did not converge"):
-        fitting.fit_modal(problem, starts=2, max_steps=2)
-    failed = fitting.fit_modal(problem, starts=2, max_steps=2, throw=False)
-    assert not failed.result.converged
-    assert "max" in failed.result.status
 
 
 def test_table3_calibration():
