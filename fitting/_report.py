@@ -3,41 +3,15 @@ target's folder, then `os.replace`: a reader sees the old file or the whole new 
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import tempfile
 
 import numpy as np
 
+from jslew._atomic import atomic_path
+
 from ._result import FitResult, _clean
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike):
-    """Yield a temporary path beside `path`; on success give it the mode a new file
-    gets (or the old file's) and move it over `path`; on error remove it."""
-    target = os.path.abspath(os.fspath(path))
-    folder = os.path.dirname(target)
-    os.makedirs(folder, exist_ok=True)
-    name = os.path.basename(target)
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=os.path.splitext(name)[1], dir=folder)
-    os.close(fd)
-    try:
-        yield tmp
-        try:
-            mode = os.stat(target).st_mode & 0o7777
-        except FileNotFoundError:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
 
 
 def write_report(path: str | os.PathLike, report: dict) -> None:
