@@ -17,12 +17,20 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[str]:
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
+    name = os.path.basename(path)
     fd, tmp = tempfile.mkstemp(
-        prefix=".tmp-", suffix=suffix or os.path.splitext(path)[1], dir=folder
+        prefix=f".{name}.", suffix=suffix or os.path.splitext(path)[1], dir=folder
     )
     os.close(fd)
     try:
         yield tmp
+        try:  # the old file's mode, or what a new file gets (mkstemp makes 0600)
+            mode = os.stat(path).st_mode & 0o7777
+        except FileNotFoundError:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
