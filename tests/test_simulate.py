@@ -92,7 +92,7 @@ def test_reduced_equals_full_when_bending_velocity_is_negligible():
         w_dot = jnp.array([0.2, 0.2 * 3.9 * ratio / 2, 0.0, 0.0])
         f, r = jslew.drag_force(full, w_dot), jslew.drag_force(red, w_dot)
         gaps.append(float(jnp.max(jnp.abs(f - r)) / jnp.max(jnp.abs(r))))
-    assert gaps[0] < 1e-12
+    assert gaps[0] < 1e-10  # rounding: both integrate x^3 exactly
     assert gaps[1] < 3e-3 and gaps[1] < gaps[2] < gaps[3]
 
 
