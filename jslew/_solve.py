@@ -83,10 +83,6 @@ class Simulation(eqx.Module):
         )
 
 
-def _norm_inf(y) -> Float[Array, ""]:
-    return optx.max_norm(y)
-
-
 def _check_times(ts, rtol, atol):
     ts = jnp.asarray(ts, float)
     if ts.ndim != 1 or ts.shape[0] < 1:
@@ -173,7 +169,7 @@ class _Diverged(eqx.Module):
     bound: Float[Array, ""]
 
     def __call__(self, t, y, args, **kwargs):
-        return _norm_inf(y) > self.bound
+        return optx.max_norm(y) > self.bound
 
 
 @eqx.filter_jit
@@ -194,7 +190,7 @@ def _simulate(
         y0=y0,
         args=sys,
         saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_norm_inf),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm),
         max_steps=max_steps,
         adjoint=adjoint,
         event=diffrax.Event(_Diverged(divergence_bound)),
@@ -287,7 +283,7 @@ def simulate_batch(
         y0=y0,
         args=sys,
         saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_norm_inf),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm),
         max_steps=max_steps,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         throw=False,
