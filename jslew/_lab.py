@@ -36,6 +36,7 @@ import equinox as eqx
 import numpy as np
 
 from ._atmosphere import AtmosphereName
+from ._atomic import write_text
 from ._effects._base import AbstractEffect
 from ._effects._registry import describe_effect, make_effect
 from ._model import SlewModel
@@ -378,9 +379,7 @@ def write_lab(
         write_trace(path, trace, precision=precision)
         paths[name] = path
     path = directory / truth_file
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(run.truth, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    write_text(path, json.dumps(run.truth, indent=2) + "\n")
     paths["truth"] = path
     return paths
 
