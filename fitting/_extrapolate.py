@@ -100,8 +100,15 @@ def air_to_vacuum(problem: Problem, *, preset: bool = True, **fit_kwargs) -> Ext
             + ", ".join(sorted(atms))
         )
     held = problem.holding_out("vacuum")
-    result = fit(held, **fit_kwargs)
+    return extrapolation(fit(held, **fit_kwargs), preset=preset)
+
+
+def extrapolation(result: FitResult, *, preset: bool = True) -> Extrapolation:
+    """The `Extrapolation` of an air-only fit whose problem holds the vacuum
+    experiments out (`air_to_vacuum`'s second half, for fits made another way, e.g.
+    inside a composite model)."""
     ctx = result.context
+    held = ctx.problem
     vacuum = [k for k, e in enumerate(held.experiments) if e.held_out]
     preds = [result.experiments[k] for k in vacuum]
     labels = [p.experiment.label for p in preds]

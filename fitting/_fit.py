@@ -36,6 +36,13 @@ class FitContext:
     score_residuals: np.ndarray
     score_jacobian: np.ndarray
     row_scale: np.ndarray
+    slots: int | None = None
+
+    @property
+    def width(self) -> int:
+        """The solver's coordinate count: the free parameters, or a composite fit's
+        slot count (`fitting._composite`; the extra coordinates drive nothing)."""
+        return self.score_jacobian.shape[1] if self.slots is None else self.slots
 
 
 def starts_for(problem: Problem, starts, spread: float = 1.0) -> np.ndarray:
@@ -95,7 +102,14 @@ def row_scale(layout: Layout) -> np.ndarray:
 
 
 def build_result(
-    problem: Problem, layout: Layout, optimiser, solved: Solved, max_steps: int, *, throw: bool
+    problem: Problem,
+    layout: Layout,
+    optimiser,
+    solved: Solved,
+    max_steps: int,
+    *,
+    throw: bool,
+    slots: int | None = None,
 ) -> FitResult:
     best = solved.best
     names = problem.names
@@ -201,6 +215,7 @@ def build_result(
             score_residuals=r,
             score_jacobian=jac,
             row_scale=scale,
+            slots=slots,
         ),
         **stats,
     )

@@ -21,7 +21,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float
+from jaxtyping import Array, Bool, Float, Int
 
 import jslew
 
@@ -59,8 +59,27 @@ class Group(eqx.Module):
     index: tuple[int, ...] = eqx.field(static=True)
 
 
+class Selection(eqx.Module):
+    """Which of a layout's parameters the solver's coordinates drive (a fit inside a
+    larger model, `fitting._composite`): parameter $j$ takes coordinate `slot[j]`
+    where `free[j]`, and the value `pinned[j]` elsewhere. All traced, so every
+    selection of the same slot count shares one compilation.
+
+    **Fields:**
+
+    - `slot`: coordinate index feeding each parameter, `(p,)` (any where not free).
+    - `free`: whether each parameter is driven by a coordinate, `(p,)`.
+    - `pinned`: each parameter's value where not free, `(p,)`.
+    """
+
+    slot: Int[Array, " p"]
+    free: Bool[Array, " p"]
+    pinned: Float[Array, " p"]
+
+
 class Layout(eqx.Module):
-    """A problem for the compiled residuals: groups plus the static structure."""
+    """A problem for the compiled residuals: groups plus the static structure;
+    `selection` (optional) maps fewer coordinates onto the parameters."""
 
     groups: tuple[Group, ...]
     transforms: tuple[Transform, ...]
@@ -71,14 +90,23 @@ class Layout(eqx.Module):
     solver: diffrax.AbstractSolver | None = eqx.field(static=True)
     max_ode_steps: int = eqx.field(static=True)
     n_experiments: int = eqx.field(static=True)
+    selection: Selection | None = None
 
 
 def _stackable(model: jslew.SlewModel) -> jslew.SlewModel:
-    if model.effects or model.atmosphere.name == "air":
+    r"""A vacuum model under the air's name, behaving exactly as in vacuum, so that it
+    stacks with the air models: its drag coefficients are its own (0), and the one
+    effect that reads the name, `added_mass`, gets $\mu_a = 0$ (its vacuum law)."""
+    if model.atmosphere.name == "air":
         return model
     atm = model.atmosphere
     air = jslew.Atmosphere(name="air", rho_a=atm.rho_a, C1=atm.C1, C2=atm.C2)
-    return eqx.tree_at(lambda m: m.atmosphere, model, air)
+    effects = tuple(
+        eqx.tree_at(lambda e: e.mu_a, e, jnp.zeros_like(e.mu_a)) if e.name == "added_mass" else e
+        for e in model.effects
+    )
+    model = eqx.tree_at(lambda m: m.atmosphere, model, air)
+    return eqx.tree_at(lambda m: m.effects, model, effects) if effects else model
 
 
 def build_layout(problem) -> Layout:
@@ -130,9 +158,16 @@ def build_layout(problem) -> Layout:
     )
 
 
-def values(layout: Layout, u: Float[Array, " p"]) -> Float[Array, " p"]:
-    """Parameter values $v(u)$."""
-    return jnp.stack([t.value(u[j]) for j, t in enumerate(layout.transforms)])
+def values(layout: Layout, u: Float[Array, " k"]) -> Float[Array, " p"]:
+    """Parameter values $v(u)$ (through the layout's `selection`, if any)."""
+    s = layout.selection
+    if s is None:
+        return jnp.stack([t.value(u[j]) for j, t in enumerate(layout.transforms)])
+    # Parameters not driven by a coordinate see u = 0 (finite under every transform),
+    # so that no tangent or overflow leaks through the pinned branch.
+    uu = jnp.where(s.free, u[s.slot], 0.0)
+    v = jnp.stack([t.value(uu[j]) for j, t in enumerate(layout.transforms)])
+    return jnp.where(s.free, v, s.pinned)
 
 
 def _simulate_group(layout: Layout, group: Group, v: Float[Array, " p"]):

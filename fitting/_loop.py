@@ -41,12 +41,12 @@ import jslew
 from jslew._table3 import slew_window
 
 from . import _diagnostics as diag
-from ._extrapolate import air_to_vacuum
-from ._fit import fit
+from ._composite import Composite
+from ._extrapolate import extrapolation
 from ._layout import score_residuals
 from ._problem import Experiment, FreeParameter, Problem
 from ._result import FitResult
-from ._score import ScoreResult, keep_effect, score_test
+from ._score import ScoreResult, bic, keep_effect, score_test
 from ._solve import evaluate
 
 #: Baseline free parameters (signed coordinates for those whose truth may be 0).
@@ -110,6 +110,12 @@ def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
 # is gear_compliance exactly, so one transmission effect carries both.
 BACKLASH = CandidateSpec("backlash", ("b",), {"b": 0.0}, {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0})
 
+#: Nested candidates: the key holds the value's law at a null of its own (backlash at
+#: b = 0 is gear compliance). The larger one is refitted only once the smaller is
+#: selected, its extra parameter score-tested at the smaller one's estimate; kept, it
+#: replaces the smaller one.
+SUBSUMES = {"backlash": "gear_compliance"}
+
 
 @dataclasses.dataclass(frozen=True)
 class CandidateReport:
@@ -123,6 +129,7 @@ class CandidateReport:
     error_if_added_method: str
     refit: FitResult | None = None
     decision: str = ""
+    seconds: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -284,9 +291,9 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     jb = jac[:, nuisance]
     sigma2 = float(r @ r) / max(1, r.size - len(nuisance))
     out = {}
-    transmission = any(n in ("gear_compliance", "backlash") for n in selected)
+    held = set(selected) | {SUBSUMES[n] for n in selected if n in SUBSUMES}
     for name, s in by_name.items():
-        if name in selected or (transmission and name in ("gear_compliance", "backlash")):
+        if name in held:
             continue
         je = jac[:, [column[n] for n in s.tested]]
         one_sided = [n not in s.signed for n in s.tested]
@@ -294,27 +301,60 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     return out
 
 
+def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter:
+    """How the loop frees parameter `n` of `spec` (the transform kind is fixed per name:
+    it is part of the composite's compiled program)."""
+    if n in spec.signed:
+        return FreeParameter(n, transform="identity", initial=float(start))
+    upper = spec.upper.get(n)
+    if upper is not None:
+        return FreeParameter(n, initial=min(float(start), 0.5 * upper), lower=0.0, upper=upper)
+    return FreeParameter(n, initial=float(start))
+
+
+def _composite_model(base: Problem, specs: Sequence[CandidateSpec]) -> Composite:
+    """Every candidate in one model at its null (backlash carrying gear compliance), for
+    the baseline, every refit and the air-only fits: one compilation per slot count."""
+    fitted = [e for e in base.experiments if not e.held_out]
+    has_air = any(e.atmosphere == "air" for e in fitted)
+    specs = [s for s in specs if has_air or not s.air_only]
+    effects, parameters = [], list(BASELINE)
+    for s in specs:
+        if s.name == "gear_compliance":
+            effects.append(jslew.make_effect("backlash"))
+            parameters += [_refit_parameter(BACKLASH, n, v) for n, v in BACKLASH.refit.items()]
+            continue
+        effects.append(jslew.make_effect(s.name))
+        parameters += [_refit_parameter(s, n, v) for n, v in s.refit.items()]
+    return Composite(base, effects, parameters)
+
+
 def _refit(
-    base: Problem, spec: CandidateSpec, score: ScoreResult, selected, selected_values, starts: int
-):
-    effects = [jslew.make_effect(n, **selected_values.get(n, {})) for n in selected]
-    effects.append(jslew.make_effect(spec.name))
-    free = list(base.free)
+    comp: Composite,
+    current: FitResult,
+    spec: CandidateSpec,
+    score: ScoreResult,
+    selected_values: dict[str, dict[str, float]],
+    starts: int,
+    **fit_options,
+) -> FitResult:
+    """Refit `current`'s parameters (from its estimate) plus `spec`'s (from the score's
+    one-step estimate, else their defaults), inside the composite model."""
+    free = [
+        dataclasses.replace(p, initial=float(current.values[p.name]))
+        for p in current.context.problem.free
+    ]
     step = dict(zip(spec.tested, np.asarray(score.constrained_direction), strict=False))
     for n, default in spec.refit.items():
-        if n in spec.signed:
-            free.append(FreeParameter(n, transform="identity", initial=float(step.get(n, default))))
+        if n in current.values:  # a subsumed effect's parameter: free already
             continue
-        guess = float(step.get(n, 0.0))
-        start = guess if guess > 0 and math.isfinite(guess) else default
-        upper = spec.upper.get(n)
-        if upper is not None:
-            start = min(start, 0.5 * upper)
-            free.append(FreeParameter(n, initial=start, lower=0.0, upper=upper))
-        else:
-            free.append(FreeParameter(n, initial=start))
-    prob = _problem(base.experiments, free, effects, base)
-    return prob, fit(prob, starts=starts, throw=False)
+        guess = float(step.get(n, default))
+        if n not in spec.signed and not (guess > 0 and math.isfinite(guess)):
+            guess = default
+        free.append(_refit_parameter(spec, n, guess))
+    effects = {n: v for n, v in selected_values.items() if n != SUBSUMES.get(spec.name)}
+    effects[spec.name] = {n: v for n, v in selected_values.get(SUBSUMES.get(spec.name), {}).items()}
+    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
 
 
 def close_loop(
@@ -325,10 +365,14 @@ def close_loop(
     channels: Sequence[str] | None = None,
     alpha: float = 0.01,
     max_rounds: int = 3,
-    refit_top: int = 4,
+    refit_top: int | None = None,
     starts: int = 2,
+    refit_starts: int = 1,
     rtol: float = 1e-8,
     atol: float = 1e-10,
+    fit_rtol: float = 1e-6,
+    fit_atol: float = 1e-8,
+    max_steps: int = 60,
     vacuum_from_air: bool = True,
 ) -> LoopResult:
     """Run the loop on measured traces (air and/or vacuum, any controller).
@@ -341,8 +385,18 @@ def close_loop(
       drag, as MODEL-SPEC section 2 says fits must).
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
     - `max_rounds`: at most this many effects are added.
-    - `refit_top`: how many candidates (by score p-value) are refitted per round.
-    - `starts`: multistart count of every fit.
+    - `refit_top`: how many significant candidates (by score p-value) are refitted per
+      round; default all of them (refits share one compiled program, so each costs its
+      solver steps only).
+    - `starts`: multistart count of the baseline fit; `refit_starts` of the refits
+      (which start from the current estimate and the score's one-step estimate) and
+      the air-only fits (which start from the joint estimate).
+    - `fit_rtol`, `fit_atol`, `max_steps`: optimistix's tolerances and step limit for
+      every fit of the loop. Levenberg-Marquardt's last steps at `fitting.fit`'s
+      1e-8 / 1e-10 are rejected trust-region steps that leave the estimate unchanged
+      to the last digit (measured on the bundled example), so the loop stops at
+      1e-6 / 1e-8. A fit that needs more than `max_steps` (a parameter running off to
+      its null, e.g. $L_a \to 0$) is not a result.
     - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
       before and after.
     """
@@ -352,19 +406,20 @@ def close_loop(
         list(traces), BASELINE, n_modes=n_modes, drag=drag, channels=channels, rtol=rtol, atol=atol
     )
     specs = candidate_specs(base.channels, drag)
+    comp = _composite_model(base, specs)
+    options = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
     t0 = time.perf_counter()
-    current = fit(base, starts=starts, throw=False)
+    current = comp.fit(BASELINE, starts=starts, throw=False, **options)
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
         raise ValueError(f"the baseline fit did not converge ({current.status}): no loop")
     baseline = current
-    problem = base
     selected: list[str] = []
     selected_values: dict[str, dict[str, float]] = {}
     rounds = []
     for index in range(max_rounds):
         t0 = time.perf_counter()
-        diagnostics = _diagnostics(current, problem)
+        diagnostics = _diagnostics(current, current.context.problem)
         timings[f"round {index + 1} diagnostics"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         scores = _score_all(current, base, selected, selected_values, specs)
@@ -374,8 +429,13 @@ def close_loop(
         ranked = sorted(scores.items(), key=lambda kv: (kv[1][1].p_value, -kv[1][1].statistic))
         e0 = current.error
         reports, reasons = [], []
-        best = None
+        kept = []
         t0 = time.perf_counter()
+        will_refit = {
+            name
+            for rank, (name, (_, sc)) in enumerate(ranked)
+            if (refit_top is None or rank < refit_top) and sc.p_value < alpha_c and sc.identifiable
+        }
         for rank, (name, (spec, sc)) in enumerate(ranked):
             predicted = math.sqrt(max(e0**2 - sc.expected_drop, 0.0))
             refit = None
@@ -384,8 +444,16 @@ def close_loop(
                 "predicted from the score test's one-step estimate (no refit)",
                 "",
             )
-            if rank < refit_top and sc.p_value < alpha_c and sc.identifiable:
-                prob, refit = _refit(problem, spec, sc, selected, selected_values, starts)
+            t_c = time.perf_counter()
+            smaller = SUBSUMES.get(name)
+            if name in will_refit and smaller in will_refit:
+                decision = (
+                    f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
+                    f"refitted first, and {name}'s extra parameters are score-tested at "
+                    f"{smaller}'s estimate in the next round if it is kept"
+                )
+            elif name in will_refit:
+                refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
                 if refit.converged:
                     error, method = refit.error, "refitted with its parameters free"
                     r_alt, _ = _residual_columns(refit)
@@ -400,12 +468,12 @@ def close_loop(
                         len(current.names),
                         n_candidates=n_cand,
                         alpha=alpha,
-                        n_one_sided=_one_sided_count(spec, k_extra),
+                        n_one_sided=_one_sided_count(spec, refit.names, current.names),
                         name=name,
                     )
                     decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
-                    if dec.keep and (best is None or refit.cost < best[2].cost):
-                        best = (name, prob, refit, spec)
+                    if dec.keep:
+                        kept.append((name, refit, spec, n_eff, k_extra))
                 else:
                     decision = f"refit did not converge ({refit.status}): not a result"
                     error, method = None, "refit did not converge"
@@ -430,10 +498,12 @@ def close_loop(
                     error_if_added_method=method,
                     refit=refit,
                     decision=decision,
+                    seconds=time.perf_counter() - t_c,
                 )
             )
         timings[f"round {index + 1} refits"] = time.perf_counter() - t0
         top = ranked[0][0] if ranked else None
+        best = _best(kept, len(current.names))
         if best is None:
             reasons.append(
                 "no candidate is significant: the loop stops"
@@ -443,15 +513,20 @@ def close_loop(
                 Round(index, current, tuple(selected), diagnostics, reports, None, reasons)
             )
             break
-        name, prob, refit, spec = best
+        name, refit, spec, why = best
         reasons.append(
             f"score test ranks {top} first; {name} refitted: error {current.error:.4g} -> "
-            f"{refit.error:.4g}; kept"
+            f"{refit.error:.4g}; kept ({why})"
         )
         rounds.append(Round(index, current, tuple(selected), diagnostics, reports, name, reasons))
+        smaller = SUBSUMES.get(name)
+        if smaller in selected:  # the larger effect replaces the one it holds
+            selected.remove(smaller)
+            selected_values.pop(smaller)
+            reasons.append(f"{name} holds {smaller}: it replaces it")
         selected.append(name)
         selected_values[name] = _effect_values(refit, spec.refit)
-        problem, current = prob, refit
+        current = refit
     timings["loop"] = time.perf_counter() - t_all
     fitted_traces = [e.trace for e in base.experiments if not e.held_out]
     floor = noise_floor(fitted_traces, base.channels)
@@ -476,12 +551,21 @@ def close_loop(
     vfa = None
     if vacuum_from_air and {"air", "vacuum"} <= {e.atmosphere for e in base.experiments}:
         t0 = time.perf_counter()
-        before = air_to_vacuum(base, preset=False, starts=starts, throw=False)
-        after = (
-            before
-            if problem is base
-            else air_to_vacuum(problem, preset=False, starts=starts, throw=False)
-        )
+
+        def air_only(result, effects):
+            free = [
+                dataclasses.replace(p, initial=float(result.values[p.name]))
+                for p in result.context.problem.free
+            ]
+            return extrapolation(
+                comp.fit(
+                    free, effects, hold_out="vacuum", starts=refit_starts, throw=False, **options
+                ),
+                preset=False,
+            )
+
+        before = air_only(baseline, {})
+        after = before if not selected else air_only(current, selected_values)
         vfa = {
             "error_before": before.error,
             "error_after": after.error,
@@ -499,8 +583,30 @@ def close_loop(
         verdict=verdict,
         vacuum_from_air=vfa,
         timings=timings,
-        problem_config=problem.describe(),
+        problem_config=current.context.problem.describe(),
     )
+
+
+def _best(kept, n_params: int):
+    """The kept refit with the lowest BIC, all on one effective sample size (the
+    smallest of theirs), so that nested candidates (backlash holds gear compliance)
+    are compared fairly: the larger one wins only if its extra fit pays for its extra
+    parameters. Returns `(name, refit, spec, why)` or `None`."""
+    if not kept:
+        return None
+    n_ref = min(k[3] for k in kept)
+    scored = [
+        (bic(max(refit.cost, 1e-300) * n_ref, max(1, round(n_ref)), n_params + k_extra), name)
+        for name, refit, _, _, k_extra in kept
+    ]
+    order = sorted(range(len(kept)), key=lambda i: scored[i][0])
+    name, refit, spec, _, _ = kept[order[0]]
+    if len(kept) == 1:
+        return name, refit, spec, "the only significant refit"
+    others = ", ".join(
+        f"{scored[i][1]} {scored[i][0] - scored[order[0]][0]:+.1f}" for i in order[1:]
+    )
+    return name, refit, spec, f"lowest BIC of the {len(kept)} significant refits; others: {others}"
 
 
 def _lag1(result: FitResult) -> float:
@@ -523,8 +629,8 @@ def _n_eff(n: int, rho: float) -> float:
     return max(n * (1 - rho) / (1 + rho), n / 100)
 
 
-def _one_sided_count(spec: CandidateSpec, k_extra: int) -> int:
-    """One-sided parameters for the likelihood ratio's chi-bar-square: exact for one;
-    with more, the plain chi-square on `k_extra` dof (conservative)."""
-    one_sided = [n for n in spec.refit if n not in spec.signed]
-    return 1 if len(one_sided) == 1 and k_extra == 1 else 0
+def _one_sided_count(spec: CandidateSpec, names, before) -> int:
+    """One-sided parameters for the likelihood ratio's chi-bar-square: exact for one
+    new parameter; with more, the plain chi-square on their count (conservative)."""
+    new = [n for n in names if n not in before]
+    return 1 if len(new) == 1 and new[0] not in spec.signed else 0

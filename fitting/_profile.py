@@ -105,7 +105,8 @@ def profile(result, name: str, *, points: int | None = None, width: float = 3.0,
         targets = u_hat[k] + np.linspace(-half, half, n)
     jac = ctx.score_jacobian * ctx.row_scale[:, None]
     weight = 1e3 * math.sqrt(max(float(jac[:, k] @ jac[:, k]), 1e-30))
-    onehot = np.zeros(len(result.names))
+    width = ctx.width  # a composite fit's solver has more coordinates than parameters
+    onehot = np.zeros(width)
     onehot[k] = 1.0
     pin = Pin(onehot=jnp.asarray(onehot, float), weight=jnp.asarray(weight, float))
     reached, cost, ok = [], [], []
@@ -113,7 +114,8 @@ def profile(result, name: str, *, points: int | None = None, width: float = 3.0,
     for start in range(0, targets.size, batch):
         chunk = targets[start : start + batch]
         padded = np.concatenate([chunk, np.full(batch - chunk.size, chunk[-1])])
-        u0s = np.tile(u_hat, (batch, 1))
+        u0s = np.zeros((batch, width))
+        u0s[:, : u_hat.size] = u_hat
         u0s[:, k] = padded
         solved = run_starts(
             ctx.fn, ctx.scale_fn, ctx.solver, u0s, ctx.args, ctx.max_steps, targets=padded, pin=pin
