@@ -1,11 +1,12 @@
 """Benchmark: the whole residual loop on the bundled example (two 20 s traces at
 100 Hz, air and vacuum, an undeclared gear compliance), with where the time goes.
 
-    python benchmarks/closeloop.py [--starts 2] [--refit-top 4]
+    python benchmarks/closeloop.py [--starts 2] [--refit-top N]
 
-Target (issue 5): under 3 minutes on 2 cores. Compilation dominates: every distinct
-model structure (baseline, the composite of all candidates, each refitted effect)
-compiles its forward-mode Jacobian once.
+Target (issue 5): under 3 minutes on 2 cores. Every fit of the loop (baseline,
+refits, air-only fits) runs inside one composite model (`fitting._composite`), so
+the compiled programs are one per slot count (4, 8, ...) plus the score test's
+Jacobian; the rest is solver steps. Prints the time per stage and per refit.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from jslew._cli_closeloop import example_paths  # noqa: E402
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--starts", type=int, default=2)
-    ap.add_argument("--refit-top", type=int, default=4)
+    ap.add_argument("--refit-top", type=int, default=None, help="default: every significant one")
     ap.add_argument("--no-vacuum-from-air", action="store_true")
     args = ap.parse_args()
     air, vac = (jslew.read_trace(p) for p in example_paths())
@@ -44,6 +45,13 @@ def main():
     print(f"total wall time: {total:.0f} s (target < 180 s)")
     for k, v in res.timings.items():
         print(f"  {k:28s} {v:7.1f} s")
+    for r in res.rounds:
+        for c in r.candidates:
+            if c.refit is not None:
+                print(
+                    f"  round {r.index + 1} refit {c.effect:18s} {c.seconds:6.1f} s, "
+                    f"{c.refit.iterations} LM steps, converged {c.refit.converged}"
+                )
 
 
 if __name__ == "__main__":

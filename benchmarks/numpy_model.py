@@ -236,8 +236,7 @@ def build(
         )
     if controller not in _CONTROLLERS:
         raise ValueError(
-            f"build: controller must be one of {_CONTROLLERS}, "
-            f"got controller={controller!r}"
+            f"build: controller must be one of {_CONTROLLERS}, got controller={controller!r}"
         )
     if drag not in _DRAGS:
         raise ValueError(f"build: drag must be one of {_DRAGS}, got drag={drag!r}")
@@ -251,9 +250,7 @@ def build(
     c1_default, c2_default = _ATMOSPHERES[atmosphere]
     p["C1"] = float(c1_default if C1 is None else C1)
     p["C2"] = float(c2_default if C2 is None else C2)
-    M = SimpleNamespace(
-        n=int(n), atmosphere=atmosphere, controller=controller, drag=drag, **p
-    )
+    M = SimpleNamespace(n=int(n), atmosphere=atmosphere, controller=controller, drag=drag, **p)
     l, rho, EI, C1v, C2v = M.l, M.rho, M.EI, M.C1, M.C2
     N = M.n + 1
 
@@ -302,9 +299,7 @@ def build(
     S[1:, 1:] = -M.c_s * _shapes(xg, beta, l, 2)
     kg = np.array([M.k_p, M.k_1, M.k_2, M.k_3], dtype=float)
     if kg.size != S.shape[0]:
-        raise ValueError(
-            f"build: {S.shape[0] - 1} gauges need {S.shape[0]} gains, have {kg.size}"
-        )
+        raise ValueError(f"build: {S.shape[0] - 1} gauges need {S.shape[0]} gains, have {kg.size}")
     kw = kg @ S  # u = kw . w
 
     # Composite GL for the full-drag integrals.
@@ -375,9 +370,7 @@ def _jac(t, y, model):
             J[N : 2 * N, N] += model.g_red * (2.0 * abs(wd[0]))
         else:
             v = model.X @ wd
-            J[N : 2 * N, N : 2 * N] += model.G_full @ (
-                2.0 * np.abs(v)[:, None] * model.X
-            )
+            J[N : 2 * N, N : 2 * N] += model.G_full @ (2.0 * np.abs(v)[:, None] * model.X)
     return J
 
 

@@ -16,13 +16,21 @@ One round:
    baseline parameters projected out. Effects whose null is singular (a rigid mesh,
    $L_a = 0$: the exact null is a `where` with no derivative) are differentiated at a
    small probe value instead, stated in the report.
-4. **Refit** the best few (one-sided $p$ below $\alpha$ / candidates) with their
-   parameters free, from the score's one-step estimate.
-5. **Keep** the best refit only if significant: likelihood ratio below the
-   Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls.
+4. **Refit** every significant candidate (one-sided $p$ below $\alpha$ / candidates)
+   with its parameters free, from the score's one-step estimate, most promising first
+   (by the score's predicted error); once a kept refit is within 1.1x its residual's
+   noise floor the rest are passed over. Every fit runs inside one composite model
+   (`fitting._composite`: all candidates present, the others pinned at their nulls),
+   so the refits share one compiled program. A nested candidate (backlash holds gear
+   compliance) is refitted once the smaller one is selected, its extra parameter
+   score-tested at that estimate; kept, it replaces the smaller one.
+5. **Keep** a refit only if significant: likelihood ratio below the
+   Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls. Of the
+   kept refits the one with the lowest BIC (on one effective sample size) is added.
 
 Rounds repeat until nothing significant remains. Finally the residual is compared
-with the noise floor estimated from the data themselves (fourth differences): a
+with the noise floor estimated from the final residual's periodogram (its median: the
+white-noise level, which a misfit's few spectral lines leave alone): a
 residual well above it is reported as structure the library does not explain, and a
 selected effect that leaves it is labelled a partial candidate.
 """
@@ -116,6 +124,13 @@ BACKLASH = CandidateSpec("backlash", ("b",), {"b": 0.0}, {"b": 2e-3, "1/k_g": 3e
 #: replaces the smaller one.
 SUBSUMES = {"backlash": "gear_compliance"}
 
+#: A significant candidate is not refitted when a kept refit of the same round already
+#: reached an error within this factor of its residual's noise floor (`noise_floor`):
+#: another effect could not explain more. (Passing over on the score's one-step
+#: prediction instead was tried and fails: a dead zone's prediction from its null
+#: understates its refit fourfold, and friction's refit won unopposed.)
+PASS_OVER = 1.1
+
 
 @dataclasses.dataclass(frozen=True)
 class CandidateReport:
@@ -147,7 +162,7 @@ class Round:
 class LoopResult:
     """What `close_loop` found. `rounds[0].base` is the baseline fit, `final` the fit
     with `selected` effects; `noise_floor` the error figure pure noise would give
-    (estimated from fourth differences of the data); `explained` whether the final
+    (the white-noise level of the final residual, `noise_floor`); `explained` whether the final
     error is within 1.5x of it; `verdict` says it in words."""
 
     rounds: list[Round]
@@ -162,18 +177,28 @@ class LoopResult:
     problem_config: dict
 
 
-def noise_floor(traces: Sequence[jslew.Trace], channels: Sequence[str]) -> float:
-    r"""The section 9 error a perfect model would have against these noisy data:
-    $\sqrt{\mathrm{mean}_c (\hat\sigma_c / s_c)^2}$ with $\hat\sigma_c^2 =
-    \mathrm{var}(\Delta^4 y_c)/70$ (white noise: the fourth difference has variance
-    $70\sigma^2$, while a signal smooth at the sample rate is suppressed by
-    $(\omega\Delta t)^4$) and $s_c = \mathrm{rms}(y_c - \bar y_c)$."""
+def noise_floor(result: FitResult) -> float:
+    r"""The section 9 error a perfect model would have against these noisy data,
+    estimated from a fit's residual: $\sqrt{\mathrm{mean}_c\,\hat\sigma_c^2 / s_c^2}$,
+    $s_c = \mathrm{rms}(y_c - \bar y_c)$, with the white-noise level
+    $\hat\sigma_c^2 = \mathrm{median}_k P_k / \ln 2$ of the residual's periodogram
+    $P_k = |\mathrm{DFT}(r_c)_k|^2 / N$, $0 < k < N/2$. White noise gives
+    $P_k \sim \sigma^2\,\mathrm{Exp}(1)$, whose median is $\sigma^2 \ln 2$; a misfit
+    sits in the few bins of the modes' lines and the slew's low frequencies and leaves
+    the median alone. (Differences of the data, the usual estimator, fail here: a
+    mode at a quarter of the sample rate is not smooth at that rate.)"""
     ratios = []
-    for tr in traces:
-        for c in channels:
-            y = np.asarray(tr.channels[c], float)
-            sigma = np.std(np.diff(y, 4)) / math.sqrt(70.0)
-            ratios.append((sigma / np.std(y)) ** 2)
+    for ef in result.experiments:
+        if ef.held_out:
+            continue
+        if ef.model is None:
+            return math.nan
+        for c, y in ef.measured.channels.items():
+            y = np.asarray(y, float)
+            r = np.asarray(ef.model.channels[c], float) - y
+            n = r.size
+            p = np.abs(np.fft.rfft(r - r.mean())[1 : (n + 1) // 2]) ** 2 / n
+            ratios.append(float(np.median(p)) / math.log(2) / float(np.var(y)))
     return float(math.sqrt(np.mean(ratios)))
 
 
@@ -199,16 +224,24 @@ def _diagnostics(result: FitResult, problem: Problem) -> list[str]:
         label = ef.experiment.atmosphere
         t = ef.measured.t
         dt = float(np.median(np.diff(t)))
-        model = problem.model(k)
         values = {
             n: result.values[n]
             for n, a in zip(problem.names, problem.applies(k), strict=False)
             if a
         }
-        model = jslew.set_parameters(model, values, check=False)
-        sim = jslew.simulate(model, t, slew_deg=ef.experiment.slew_deg, throw=False)
-        theta_dot = np.asarray(sim.states["w_dot"][:, 0])
-        e_a = np.asarray(ef.measured.channels.get("e_a", sim.outputs["e_a"]))
+        # Unchecked: a signed coordinate (C2) may sit just across its physical bound.
+        model = jslew.set_parameters(problem.models[k], values, check=False)
+        if "e_p" in ef.model.channels and "e_a" in ef.measured.channels:
+            # The fitted model's own potentiometer, e_p = c_p theta: its central
+            # difference follows theta_dot (correlation 0.998 at 40 Hz; it misses the
+            # first samples' jerk), enough for correlations, and needs no simulation.
+            c_p = float(jslew.get_parameter(model, "c_p"))
+            theta_dot = np.gradient(np.asarray(ef.model.channels["e_p"], float), t) / c_p
+            e_a = np.asarray(ef.measured.channels["e_a"])
+        else:
+            sim = jslew.simulate(model, t, slew_deg=ef.experiment.slew_deg, throw=False)
+            theta_dot = np.asarray(sim.states["w_dot"][:, 0])
+            e_a = np.asarray(ef.measured.channels.get("e_a", sim.outputs["e_a"]))
         for c in problem.channels[:2]:
             r = np.asarray(ef.model.channels[c]) - np.asarray(ef.measured.channels[c])
             white = diag.whiteness_test(r, 20)
@@ -245,11 +278,20 @@ def _era_shift(ef, dt: float) -> list[str]:
     return diag.describe_modal_shifts(comp)
 
 
+#: The probe of a singular null (a rigid mesh: the exact null is a `where` with no
+#: derivative): 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz, first-mode shift 1.7 %,
+#: linear in 1/k_g), damped (c_g = 100 N m s/rad, ~27 % of critical) so that the
+#: Jacobian is not dominated by an undamped mesh ringing; b = 0 with a compliance is
+#: gear_compliance exactly, so backlash's gap is tested there too.
+TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 100.0}
+
+
 def _composite(base: Problem, specs, selected_values):
-    """One model holding every candidate: selected ones at their fitted values, the
-    rest at their nulls (or probes). Its structure is the same in every round, so its
-    Jacobian compiles once. Returns the effects and the extra free parameters (every
-    candidate parameter, in a fixed order, as identity coordinates)."""
+    """One model holding every candidate (selected ones at their fitted values, the
+    rest at their nulls), for the score tests. Its structure is the same in every
+    round, so its Jacobian compiles once. Returns the effects, every candidate
+    parameter with its value here (a fixed order, identity coordinates), and the specs
+    by name."""
     fitted = [e for e in base.experiments if not e.held_out]
     has_air = any(e.atmosphere == "air" for e in fitted)
     specs = [s for s in specs if has_air or not s.air_only]
@@ -257,14 +299,11 @@ def _composite(base: Problem, specs, selected_values):
     for s in specs:
         if s.name == "gear_compliance":
             chosen = selected_values.get("backlash") or selected_values.get("gear_compliance")
-            # A damped probe mesh (c_g = 100 N m s/rad, ~27 % of critical), so the
-            # Jacobian is not dominated by an undamped 57 Hz mesh ringing; b = 0 with
-            # a compliance is gear_compliance exactly.
-            values = {"b": 0.0, "1/k_g": 1e-4, "c_g": 100.0, **(chosen or {})}
+            values = {"b": 0.0, "1/k_g": 0.0, "c_g": 0.0, **(chosen or {})}
             effects.append(jslew.make_effect("backlash", **values))
             extra.update(values)
             continue
-        values = {**s.probe, **selected_values.get(s.name, {})}
+        values = {n: 0.0 for n in s.probe} | selected_values.get(s.name, {})
         effects.append(jslew.make_effect(s.name, **values))
         extra.update(values)
     specs_by_name = {s.name: s for s in specs}
@@ -273,32 +312,62 @@ def _composite(base: Problem, specs, selected_values):
     return effects, extra, specs_by_name
 
 
+def _probe(spec: CandidateSpec, selected) -> dict[str, float]:
+    """Where `spec`'s score is taken instead of its exact null, if that is singular."""
+    if spec.name in ("gear_compliance", "backlash"):
+        transmission = any(n in ("gear_compliance", "backlash") for n in selected)
+        return {} if transmission else dict(TRANSMISSION_PROBE)
+    return {n: v for n, v in spec.probe.items() if v != 0}
+
+
 def _score_all(current: FitResult, base: Problem, selected, selected_values, specs):
-    """Score tests of every candidate not yet selected, from one Jacobian."""
+    """Score tests of every candidate not yet selected. Candidates with a regular
+    null are differentiated at the current model itself (one Jacobian); each singular
+    one at its own probe, the rest at their nulls (one Jacobian each, the same
+    compiled program). Returns `(scores, failed)`: name -> `(spec, ScoreResult)`, and
+    name -> why its test could not be made (a simulation at the probe failed)."""
     effects, extra, by_name = _composite(base, specs, selected_values)
     free = list(base.free) + [
         FreeParameter(n, transform="identity", initial=v) for n, v in extra.items()
     ]
     prob = _problem(base.experiments, free, effects, base)
-    values = {f.name: f.initial for f in free}
-    values.update({n: v for n, v in current.values.items() if n in values})
-    u = prob.coordinates(values)
-    _, jac, _ = evaluate(score_residuals, jnp.asarray(u), prob.layout())
-    r, scale = _residual_columns(current)
-    jac = np.asarray(jac) * scale[:, None]
+    layout = prob.layout()
+    here = {f.name: f.initial for f in free}
+    here.update({n: v for n, v in current.values.items() if n in here})
     column = {f.name: j for j, f in enumerate(free)}
+    r, scale = _residual_columns(current)
+    held = set(selected) | {SUBSUMES[n] for n in selected if n in SUBSUMES}
+    tests = {name: s for name, s in by_name.items() if name not in held}
+    points: dict[tuple, list[str]] = {}
+    for name, s in tests.items():
+        points.setdefault(tuple(sorted(_probe(s, selected).items())), []).append(name)
+    points.setdefault((), [])  # the nuisance columns come from the model itself
+    jacobians, failed = {}, {}
+    for key, names in points.items():
+        u = prob.coordinates({**here, **dict(key)})
+        _, jac, aux = evaluate(score_residuals, jnp.asarray(u), layout)
+        status = np.asarray(aux["status"])
+        if np.any(status != 0):
+            why = ", ".join(jslew.STATUS[int(c)] for c in status if c != 0)
+            where = ", ".join(f"{n} = {v:g}" for n, v in key) or "the current model"
+            failed.update({n: f"the simulation at {where} failed ({why})" for n in names})
+            continue
+        jacobians[key] = np.asarray(jac) * scale[:, None]
+    if () not in jacobians:
+        raise ValueError(f"score tests: the current model's simulation failed ({failed})")
     nuisance = [column[n] for n in current.names if n in column]
-    jb = jac[:, nuisance]
+    jb = jacobians[()][:, nuisance]
     sigma2 = float(r @ r) / max(1, r.size - len(nuisance))
     out = {}
-    held = set(selected) | {SUBSUMES[n] for n in selected if n in SUBSUMES}
-    for name, s in by_name.items():
-        if name in held:
+    for key, names in points.items():
+        if key not in jacobians:
             continue
-        je = jac[:, [column[n] for n in s.tested]]
-        one_sided = [n not in s.signed for n in s.tested]
-        out[name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
-    return out
+        for name in names:
+            s = tests[name]
+            je = jacobians[key][:, [column[n] for n in s.tested]]
+            one_sided = [n not in s.signed for n in s.tested]
+            out[name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
+    return out, failed
 
 
 def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter:
@@ -422,9 +491,9 @@ def close_loop(
         diagnostics = _diagnostics(current, current.context.problem)
         timings[f"round {index + 1} diagnostics"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        scores = _score_all(current, base, selected, selected_values, specs)
+        scores, untestable = _score_all(current, base, selected, selected_values, specs)
         timings[f"round {index + 1} score tests"] = time.perf_counter() - t0
-        n_cand = len(scores)
+        n_cand = len(scores) + len(untestable)
         alpha_c = alpha / max(1, n_cand)
         ranked = sorted(scores.items(), key=lambda kv: (kv[1][1].p_value, -kv[1][1].statistic))
         e0 = current.error
@@ -436,11 +505,23 @@ def close_loop(
             for rank, (name, (_, sc)) in enumerate(ranked)
             if (refit_top is None or rank < refit_top) and sc.p_value < alpha_c and sc.identifiable
         }
-        for rank, (name, (spec, sc)) in enumerate(ranked):
-            predicted = math.sqrt(max(e0**2 - sc.expected_drop, 0.0))
+        predicted = {
+            name: math.sqrt(max(e0**2 - sc.expected_drop, 0.0)) for name, (_, sc) in ranked
+        }
+        # Refit the most promising first (by the score's predicted error), so that once
+        # a kept refit leaves only noise the rest can be passed over: the refits of
+        # wrong candidates are the costly ones (their parameters wander or run off to
+        # the null).
+        order = sorted(
+            range(len(ranked)),
+            key=lambda i: (ranked[i][0] not in will_refit, predicted[ranked[i][0]], i),
+        )
+        best_error, best_floor = math.inf, 0.0
+        for rank in order:
+            name, (spec, sc) = ranked[rank]
             refit = None
             error, method, decision = (
-                predicted,
+                predicted[name],
                 "predicted from the score test's one-step estimate (no refit)",
                 "",
             )
@@ -451,6 +532,12 @@ def close_loop(
                     f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
                     f"refitted first, and {name}'s extra parameters are score-tested at "
                     f"{smaller}'s estimate in the next round if it is kept"
+                )
+            elif name in will_refit and best_error <= PASS_OVER * best_floor:
+                decision = (
+                    f"not refitted: a kept refit already reached error {best_error:.4g}, "
+                    f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}: "
+                    "nothing is left for another effect to explain"
                 )
             elif name in will_refit:
                 refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
@@ -474,6 +561,8 @@ def close_loop(
                     decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
                     if dec.keep:
                         kept.append((name, refit, spec, n_eff, k_extra))
+                        if refit.error < best_error:
+                            best_error, best_floor = refit.error, noise_floor(refit)
                 else:
                     decision = f"refit did not converge ({refit.status}): not a result"
                     error, method = None, "refit did not converge"
@@ -499,6 +588,21 @@ def close_loop(
                     refit=refit,
                     decision=decision,
                     seconds=time.perf_counter() - t_c,
+                )
+            )
+        reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
+        for name, why in untestable.items():
+            reports.append(
+                CandidateReport(
+                    effect=name,
+                    score=math.nan,
+                    p_value=math.nan,
+                    dof=0,
+                    direction={},
+                    identifiable=False,
+                    error_if_added=None,
+                    error_if_added_method="no score test",
+                    decision=f"not tested: {why}",
                 )
             )
         timings[f"round {index + 1} refits"] = time.perf_counter() - t0
@@ -528,13 +632,13 @@ def close_loop(
         selected_values[name] = _effect_values(refit, spec.refit)
         current = refit
     timings["loop"] = time.perf_counter() - t_all
-    fitted_traces = [e.trace for e in base.experiments if not e.held_out]
-    floor = noise_floor(fitted_traces, base.channels)
+    floor = noise_floor(current)
     explained = current.error <= 1.5 * floor
     if explained:
         verdict = (
             f"the final error {current.error:.4g} is within 1.5x the noise floor {floor:.4g} "
-            "(estimated from fourth differences of the data): the residual is explained"
+            "(the white-noise level of the final residual's periodogram): the residual is "
+            "explained"
         )
     elif selected:
         verdict = (

@@ -24,8 +24,8 @@ METHOD = {
     "candidates.error_if_added": "error of the refit with the effect's parameters free where "
     "refitted (error_if_added_method says which), else predicted from the score's one-step "
     "Gauss-Newton estimate",
-    "noise_floor": "error a perfect model would have against these data: noise level per "
-    "channel from fourth differences (var(diff4 y)/70), over rms(y - mean y)",
+    "noise_floor": "error a perfect model would have against these data: white-noise level "
+    "per channel from the final residual's periodogram (median / ln 2), over rms(y - mean y)",
     "vacuum_from_air": "air traces fitted alone (vacuum held out), vacuum traces predicted "
     "and scored with the section 9 error; before: baseline model, after: selected effects",
 }

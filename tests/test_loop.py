@@ -1,14 +1,18 @@
 """Close the loop on data holding an effect the data do not declare (issue 5).
 
-Each case: virtual-lab traces (truth: 4 modes, full drag, C_v = 2e-5, 0.5 % noise)
-holding one section 7 effect; the loop, on a 3-mode model, must select that effect
-and no other, bring the error to within 1.5x the noise floor (the error of the
-noise-free truth against the noisy data) from at least 3x it, and recover C1 and C_v
-within 10 %. Traces are 20 s long: on shorter ones the 3-mode model's truncation
-error against the 4-mode truth alone exceeds 1.5x the noise floor. The magnitudes are
-chosen so that the effect is visible (error before >= 3x the floor, asserted) yet
-physical. Compiled functions are shared by every case
-(same trace shapes, one composite model for the score tests).
+Each case: virtual-lab traces (truth: 4 modes, `full` drag, C_v = 2e-5, 0.5 % noise,
+20 s at 40 Hz, air and vacuum) holding one section 7 effect; the loop, on a 4-mode
+model, must select that effect and no other, bring the error to within 1.5x the noise
+floor (the error of the noise-free truth against the noisy data) from at least 3x it,
+and recover C1 and C_v within 10 %. A control with no effect selects nothing. The
+fit model has the truth's 4 modes: with 3, the truncation error against the 4-mode
+truth alone is 2.2x the floor (measured), so no effect could pass. The magnitudes are
+chosen so that each effect is visible (error before >= 3x the floor, asserted) yet
+physical: a mesh compliance that lowers the first mode a few per cent, a gap of 0.1
+degree, friction of a few per cent of the stall torque, a 0.4 V dead zone, the
+potential-flow added mass of Table 1's panel, 4 mV offsets, and five times Table 1's
+inductance. Every case has the same trace shapes and the same composite fit model,
+so the compiled programs are shared by all of them.
 """
 
 import numpy as np
@@ -29,14 +33,16 @@ EXPERIMENTS = tuple(
     )
     for atm in ("air", "vacuum")
 )
+N_MODES = 4
 
-# Verified this session with a 3-mode fit model. coulomb_friction, added_mass,
-# sensor_offset and motor_inductance are selected correctly, with C1 and C_v within
-# 0.1 %, but end at 0.011 against a 0.005 floor: the 3-mode truncation error (the
-# no-effect control gives the same 0.011). motor_deadband is taken for
-# coulomb_friction, and backlash for gear_compliance + added_mass. Open: issue 5.
 CASES = {
     "gear_compliance": {"1/k_g": 7e-4, "c_g": 2.0},
+    "backlash": {"b": 2e-3, "1/k_g": 3e-4, "c_g": 2.0},
+    "coulomb_friction": {"T_c": 3.0},
+    "motor_deadband": {"e_0": 0.4},
+    "added_mass": {"mu_a": 0.37},
+    "sensor_offset": {"offset_e_p": 0.004, "offset_e_o1": 0.004},
+    "motor_inductance": {"L_a": 0.05},
 }
 
 
@@ -44,7 +50,7 @@ def lab(effects, seed=1, parameters=None):
     truth = jslew.LabTruth(
         effects=tuple(effects),
         parameters={"C_v": TRUTH_C_V, **(parameters or {})},
-        n_modes=4,
+        n_modes=N_MODES,
         drag="full",
     )
     run = jslew.lab_traces(EXPERIMENTS, truth, noise=jslew.LabNoise(relative=0.005), seed=seed)
@@ -54,23 +60,33 @@ def lab(effects, seed=1, parameters=None):
 
 
 def loop(traces, drag="full"):
-    return close_loop(traces, drag=drag, max_rounds=2, starts=1, refit_top=2, vacuum_from_air=False)
+    return close_loop(traces, n_modes=N_MODES, drag=drag, max_rounds=2, vacuum_from_air=False)
 
 
 def check_recovered(res, floor, effect):
-    assert res.selected == (effect,), [r.reasons for r in res.rounds]
-    assert res.baseline.error >= 3 * floor, (res.baseline.error, floor)
+    why = [r.reasons for r in res.rounds]
+    assert res.selected == ((effect,) if effect else ()), why
+    if effect:
+        assert res.baseline.error >= 3 * floor, (res.baseline.error, floor)
     assert res.final.error <= 1.5 * floor, (res.final.error, floor)
-    assert res.explained
+    # The loop's own floor (from its final residual) is the true one.
+    assert abs(res.noise_floor / floor - 1) < 0.15, (res.noise_floor, floor)
+    assert res.explained, res.verdict
     assert abs(res.final.values["C1"] / 2.78 - 1) < 0.10, res.final.values
     assert abs(res.final.values["C_v"] / TRUTH_C_V - 1) < 0.10, res.final.values
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("effect", list(CASES))
+@pytest.mark.parametrize("effect", [None, *CASES])
 def test_loop_finds_the_undeclared_effect(effect):
-    traces, floor = lab([jslew.make_effect(effect, **CASES[effect])])
-    check_recovered(loop(traces), floor, effect)
+    effects = [jslew.make_effect(effect, **CASES[effect])] if effect else []
+    traces, floor = lab(effects)
+    res = loop(traces)
+    check_recovered(res, floor, effect)
+    for name, value in CASES.get(effect, {}).items():
+        if name.startswith("offset_") or name == "c_g":
+            continue  # a fraction of the floor / weakly determined
+        assert abs(res.final.values[name] / value - 1) < 0.2, (name, res.final.values)
 
 
 @pytest.mark.skip(
@@ -129,6 +145,8 @@ def test_cli_closeloop_writes_the_report_contract(tmp_path, capsys):
             "1",
             "--max-rounds",
             "1",
+            "--modes",
+            str(N_MODES),  # the other cases' fit model: their compiled programs
         ]
     )
     assert rc == 0
@@ -151,3 +169,36 @@ def test_cli_closeloop_writes_the_report_contract(tmp_path, capsys):
         assert (out / f).stat().st_size > 0
     assert main(["closeloop", "--air", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
     assert "missing.csv" in capsys.readouterr().err
+
+
+def test_noise_floor_is_the_white_level_of_the_residual_despite_lines_and_drift():
+    """The median of the residual's periodogram ignores a misfit's spectral lines and
+    low-frequency drift: the estimate is the white noise's error figure (property of
+    `fitting._loop.noise_floor`, on synthetic residuals of known level)."""
+    from types import SimpleNamespace
+
+    from fitting._loop import noise_floor
+
+    rng = np.random.default_rng(0)
+    t = np.arange(2000) / 40.0
+    experiments, ratios = [], []
+    for sigma, amp in ((0.01, 0.05), (0.003, 0.02)):
+        y = np.sin(2 * np.pi * 0.4 * t) * np.exp(-0.1 * t)
+        misfit = amp * (np.sin(2 * np.pi * 2.6 * t) + np.sin(2 * np.pi * 7.3 * t) + 0.02 * t)
+        measured = y + sigma * rng.standard_normal(t.size)
+        experiments.append(
+            SimpleNamespace(
+                held_out=False,
+                measured=SimpleNamespace(channels={"e_o1": measured}),
+                model=SimpleNamespace(channels={"e_o1": y + misfit}),
+            )
+        )
+        ratios.append(sigma**2 / np.var(measured))
+    truth = np.sqrt(np.mean(ratios))
+    estimate = noise_floor(SimpleNamespace(experiments=experiments))
+    assert abs(estimate / truth - 1) < 0.1, (estimate, truth)
+    # The misfit is large: the residual's plain rms is far above the floor.
+    assert (
+        np.std(experiments[0].model.channels["e_o1"] - experiments[0].measured.channels["e_o1"])
+        > 3 * 0.01
+    )
