@@ -1,5 +1,6 @@
 """fitting: fit jslew's slewing-panel model to measured traces and modal data."""
 
+from ._composite import Composite as Composite
 from ._diagnostics import (
     autocorrelation as autocorrelation,
     cross_correlation as cross_correlation,
@@ -7,7 +8,11 @@ from ._diagnostics import (
     spectrum_peaks as spectrum_peaks,
     whiteness_test as whiteness_test,
 )
-from ._extrapolate import Extrapolation as Extrapolation, air_to_vacuum as air_to_vacuum
+from ._extrapolate import (
+    Extrapolation as Extrapolation,
+    air_to_vacuum as air_to_vacuum,
+    extrapolation as extrapolation,
+)
 from ._fit import fit as fit
 from ._loop import LoopResult as LoopResult, close_loop as close_loop
 from ._loop_report import loop_report as loop_report, write_loop_report as write_loop_report

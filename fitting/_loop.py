@@ -512,9 +512,16 @@ def close_loop(
         # a kept refit leaves only noise the rest can be passed over: the refits of
         # wrong candidates are the costly ones (their parameters wander or run off to
         # the null).
+        # A refinement of a selected effect (backlash once gear compliance is in) goes
+        # first: it changes least of a model already shown to need that mechanism.
         order = sorted(
             range(len(ranked)),
-            key=lambda i: (ranked[i][0] not in will_refit, predicted[ranked[i][0]], i),
+            key=lambda i: (
+                ranked[i][0] not in will_refit,
+                SUBSUMES.get(ranked[i][0]) not in selected,
+                predicted[ranked[i][0]],
+                i,
+            ),
         )
         best_error, best_floor = math.inf, 0.0
         for rank in order:

@@ -26,9 +26,7 @@ def _scaled(measured, factors):
     """The model `y + c (y - mean y)`, whose nrmse is exactly `|c|`."""
     return Trace(
         t=measured.t,
-        channels={
-            c: y + factors[c] * (y - y.mean()) for c, y in measured.channels.items()
-        },
+        channels={c: y + factors[c] * (y - y.mean()) for c, y in measured.channels.items()},
     )
 
 
@@ -51,9 +49,7 @@ def test_scaling(c):
 
 def test_best_constant_scores_one():
     y = _measured()
-    model = Trace(
-        t=y.t, channels={c: np.full_like(v, v.mean()) for c, v in y.channels.items()}
-    )
+    model = Trace(t=y.t, channels={c: np.full_like(v, v.mean()) for c, v in y.channels.items()})
     assert error_figure(y, model) == pytest.approx(1.0, rel=1e-12)
 
 
@@ -84,9 +80,7 @@ def test_traces_combine_as_rms_of_channel_nrmses():
     assert error_figure([a, b], [model_a, model_b]) == pytest.approx(expected, 1e-12)
     assert error_figure((a, b), (model_a, model_b)) == pytest.approx(expected, 1e-12)
     # One trace alone: the rms over its own channels.
-    assert error_figure(a, model_a) == pytest.approx(
-        math.sqrt((0.1**2 + 0.2**2) / 2), 1e-12
-    )
+    assert error_figure(a, model_a) == pytest.approx(math.sqrt((0.1**2 + 0.2**2) / 2), 1e-12)
 
 
 def test_extra_model_channels_are_ignored():

@@ -33,9 +33,7 @@ def test_reference_figures_of_model_spec(controller):
 @pytest.mark.parametrize("controller", ["output_feedback", "torque_shaping"])
 def test_eigenvalues_match_independent_numpy_model(controller):
     table = jslew.modal_table(jslew.paper("vacuum", controller))
-    ref_modes, ref_poles = numpy_model.modal_table(
-        numpy_model.build(3, "vacuum", controller)
-    )
+    ref_modes, ref_poles = numpy_model.modal_table(numpy_model.build(3, "vacuum", controller))
     got = [(m.frequency_hz, m.damping_pct) for m in table.modes]
     assert np.allclose(got, ref_modes, rtol=1e-9)
     assert np.allclose(table.real_poles, ref_poles, rtol=1e-9)
@@ -45,10 +43,7 @@ def test_convergence_in_number_of_modes():
     """The first three frequencies change < 0.1 % from n = 5 to n = 8."""
     f = {
         n: np.array(
-            [
-                m.frequency_hz
-                for m in jslew.modal_table(jslew.paper("vacuum", n_modes=n)).modes[:3]
-            ]
+            [m.frequency_hz for m in jslew.modal_table(jslew.paper("vacuum", n_modes=n)).modes[:3]]
         )
         for n in (3, 5, 8)
     }
@@ -68,9 +63,7 @@ def test_air_linearisation_has_no_quadratic_drag():
     """C1 v|v| has zero slope at rest: air and vacuum eigenvalues coincide."""
     a = jslew.modal_table(jslew.paper("air", "output_feedback"))
     v = jslew.modal_table(jslew.paper("vacuum", "output_feedback"))
-    assert np.allclose(
-        [m.frequency_hz for m in a.modes], [m.frequency_hz for m in v.modes]
-    )
+    assert np.allclose([m.frequency_hz for m in a.modes], [m.frequency_hz for m in v.modes])
 
 
 def test_motor_damping_raises_first_mode_damping():
@@ -78,6 +71,5 @@ def test_motor_damping_raises_first_mode_damping():
     base = jslew.paper("vacuum", "output_feedback")
     more = jslew.set_parameters(base, {"C_v": 2e-4})
     assert (
-        jslew.modal_table(more).modes[0].damping_pct
-        != jslew.modal_table(base).modes[0].damping_pct
+        jslew.modal_table(more).modes[0].damping_pct != jslew.modal_table(base).modes[0].damping_pct
     )

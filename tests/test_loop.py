@@ -1,7 +1,7 @@
 """Close the loop on data holding an effect the data do not declare (issue 5).
 
 Each case: virtual-lab traces (truth: 4 modes, `full` drag, C_v = 2e-5, 0.5 % noise,
-20 s at 40 Hz, air and vacuum) holding one section 7 effect; the loop, on a 4-mode
+10 s at 40 Hz, air and vacuum) holding one section 7 effect; the loop, on a 4-mode
 model, must select that effect and no other, bring the error to within 1.5x the noise
 floor (the error of the noise-free truth against the noisy data) from at least 3x it,
 and recover C1 and C_v within 10 %. A control with no effect selects nothing. The
@@ -27,7 +27,7 @@ EXPERIMENTS = tuple(
         atmosphere=atm,
         controller="output_feedback",
         slew_deg=30.0,
-        duration=20.0,
+        duration=10.0,
         rate=40.0,
         channels=("e_p", "e_o1", "e_o2", "e_a"),
     )
@@ -60,7 +60,9 @@ def lab(effects, seed=1, parameters=None):
 
 
 def loop(traces, drag="full"):
-    return close_loop(traces, n_modes=N_MODES, drag=drag, max_rounds=2, vacuum_from_air=False)
+    return close_loop(
+        traces, n_modes=N_MODES, drag=drag, max_rounds=2, starts=1, vacuum_from_air=False
+    )
 
 
 def check_recovered(res, floor, effect):

@@ -13,9 +13,7 @@ from jslew._quadrature import composite_gauss_legendre
 
 def test_beta_roots_solve_characteristic_equation():
     b = jslew.beta_roots(12)
-    assert np.allclose(
-        b[:5], [1.87510, 4.69409, 7.85476, 10.99554, 14.13717], atol=5e-6
-    )
+    assert np.allclose(b[:5], [1.87510, 4.69409, 7.85476, 10.99554, 14.13717], atol=5e-6)
     # 1 + cos b cosh b = 0, scaled by 1/cosh b to stay O(1).
     assert np.max(np.abs(np.cos(b) + 1 / np.cosh(b))) < 1e-14
 
@@ -61,9 +59,7 @@ def test_clamped_frequencies_when_hub_is_held(n):
     mqq, kqq = np.asarray(s.mass)[1:, 1:], np.asarray(s.stiffness)[1:, 1:]
     omega = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(mqq, kqq)).real))
     p = m.panel
-    exact = jslew.beta_roots(n) ** 2 * np.sqrt(
-        float(p.EI) / (float(p.rho) * float(p.length) ** 4)
-    )
+    exact = jslew.beta_roots(n) ** 2 * np.sqrt(float(p.EI) / (float(p.rho) * float(p.length) ** 4))
     assert np.allclose(omega, exact, rtol=1e-10)
 
 

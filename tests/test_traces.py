@@ -53,9 +53,7 @@ def _file(tmp_path, text, name="trace.csv"):
 
 def _refused(path, line, rule):
     """`pytest.raises` for a refusal naming the file, the line and the rule."""
-    return pytest.raises(
-        TraceError, match=rf"^{re.escape(str(path))}, line {line}: .*{rule}"
-    )
+    return pytest.raises(TraceError, match=rf"^{re.escape(str(path))}, line {line}: .*{rule}")
 
 
 def _listing(directory):
@@ -88,9 +86,7 @@ def test_trace_normalises_and_copies():
         trace.t[0] = 1.0  # read-only
     with pytest.raises(AttributeError):
         trace.atmosphere = "air"  # frozen
-    np.testing.assert_array_equal(
-        trace.as_array(), [[4.0, 1.0], [5.0, 2.0], [6.0, 3.0]]
-    )
+    np.testing.assert_array_equal(trace.as_array(), [[4.0, 1.0], [5.0, 2.0], [6.0, 3.0]])
     np.testing.assert_array_equal(trace.as_array(["e_a"]), [[1.0], [2.0], [3.0]])
     with pytest.raises(ValueError, match="'e_o1' not in this trace"):
         trace.as_array(["e_o1"])
@@ -192,9 +188,7 @@ def test_round_trip_to_precision(tmp_path, precision):
 
     np.testing.assert_array_equal(back.t, rounded(trace.t))
     for name in CHANNELS:
-        np.testing.assert_array_equal(
-            back.channels[name], rounded(trace.channels[name])
-        )
+        np.testing.assert_array_equal(back.channels[name], rounded(trace.channels[name]))
     assert (back.atmosphere, back.controller, back.slew_deg, back.meta) == (
         trace.atmosphere,
         trace.controller,
@@ -225,9 +219,7 @@ def test_overrides_beat_metadata(tmp_path):
         "output_feedback",
         30.0,
     )
-    over = read_trace(
-        path, atmosphere="vacuum", controller="torque_shaping", slew_deg="45.5"
-    )
+    over = read_trace(path, atmosphere="vacuum", controller="torque_shaping", slew_deg="45.5")
     assert (over.atmosphere, over.controller, over.slew_deg) == (
         "vacuum",
         "torque_shaping",
