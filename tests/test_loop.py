@@ -92,7 +92,8 @@ def test_loop_finds_the_undeclared_effect(effect):
 
 
 @pytest.mark.skip(
-    reason="open (issue 5): the reduced-drag baseline fit does not converge on full-drag data"
+    reason="open (issue 5): the reduced-drag baseline fit does not converge on full-drag data "
+    "(measured again after the composite-model loop: 60 LM steps, 10 s at 40 Hz, 4 modes)"
 )
 def test_loop_finds_bending_drag_for_a_reduced_drag_model():
     """The truth's drag is `full`; a `reduced` fit model lacks the bending velocity in
@@ -108,7 +109,11 @@ def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
     """A heavier panel (rho + 15 %, in air and vacuum alike: no library effect is
     that) must come out as unexplained structure or a labelled partial candidate."""
     traces, floor = lab([], seed=3, parameters={"rho": 3.08 * 1.15})
-    res = loop(traces)
+    # One round, the two best candidates refitted: every candidate is significant
+    # here and none reaches the floor, so refitting all would only cost time (200 s).
+    res = close_loop(
+        traces, n_modes=N_MODES, max_rounds=1, starts=1, refit_top=2, vacuum_from_air=False
+    )
     assert not res.explained
     assert res.final.error > 1.5 * floor
     if res.selected:
