@@ -7,3 +7,10 @@ jax.config.update("jax_enable_x64", True)
 
 # Let tests import the benchmarks' independent numpy model.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def pytest_collection_modifyitems(config, items):
+    """The long close-the-loop cases first (stable otherwise), so that the two xdist
+    workers (`pyproject.toml`) start them at once and finish together instead of one
+    running the longest case alone at the end."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -35,9 +35,9 @@ EXPERIMENTS = tuple(
 )
 N_MODES = 4
 
-CASES = {
-    "gear_compliance": {"1/k_g": 7e-4, "c_g": 2.0},
+CASES = {  # the longest first (see conftest.py)
     "backlash": {"b": 2e-3, "1/k_g": 3e-4, "c_g": 2.0},
+    "gear_compliance": {"1/k_g": 7e-4, "c_g": 2.0},
     "coulomb_friction": {"T_c": 3.0},
     "motor_deadband": {"e_0": 0.4},
     "added_mass": {"mu_a": 0.37},
@@ -79,7 +79,7 @@ def check_recovered(res, floor, effect):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("effect", [None, *CASES])
+@pytest.mark.parametrize("effect", [*CASES, None])
 def test_loop_finds_the_undeclared_effect(effect):
     effects = [jslew.make_effect(effect, **CASES[effect])] if effect else []
     traces, floor = lab(effects)
