@@ -65,6 +65,16 @@ BASELINE = (
 )
 
 
+def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
+    """`BASELINE`, with `C1` signed too for the `reduced` drag model: on an
+    output-feedback slew its best fit puts all the drag in `C2` (measured: C1 runs off
+    to 1e-3 in a log coordinate and Levenberg-Marquardt never converges; MODEL-SPEC
+    section 2 says why that model fails there)."""
+    if drag != "reduced":
+        return BASELINE
+    return (FreeParameter("C1", transform="identity", initial=2.78), *BASELINE[1:])
+
+
 @dataclasses.dataclass(frozen=True)
 class CandidateSpec:
     """How the loop tests and refits one section 7 effect.
@@ -381,13 +391,15 @@ def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter
     return FreeParameter(n, initial=float(start))
 
 
-def _composite_model(base: Problem, specs: Sequence[CandidateSpec]) -> Composite:
+def _composite_model(
+    base: Problem, specs: Sequence[CandidateSpec], baseline: Sequence[FreeParameter]
+) -> Composite:
     """Every candidate in one model at its null (backlash carrying gear compliance), for
     the baseline, every refit and the air-only fits: one compilation per slot count."""
     fitted = [e for e in base.experiments if not e.held_out]
     has_air = any(e.atmosphere == "air" for e in fitted)
     specs = [s for s in specs if has_air or not s.air_only]
-    effects, parameters = [], list(BASELINE)
+    effects, parameters = [], list(baseline)
     for s in specs:
         if s.name == "gear_compliance":
             effects.append(jslew.make_effect("backlash"))
@@ -472,13 +484,19 @@ def close_loop(
     timings = {}
     t_all = time.perf_counter()
     base = Problem(
-        list(traces), BASELINE, n_modes=n_modes, drag=drag, channels=channels, rtol=rtol, atol=atol
+        list(traces),
+        baseline_parameters(drag),
+        n_modes=n_modes,
+        drag=drag,
+        channels=channels,
+        rtol=rtol,
+        atol=atol,
     )
     specs = candidate_specs(base.channels, drag)
-    comp = _composite_model(base, specs)
+    comp = _composite_model(base, specs, base.free)
     options = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
     t0 = time.perf_counter()
-    current = comp.fit(BASELINE, starts=starts, throw=False, **options)
+    current = comp.fit(base.free, starts=starts, throw=False, **options)
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
         raise ValueError(f"the baseline fit did not converge ({current.status}): no loop")

@@ -92,8 +92,9 @@ def test_loop_finds_the_undeclared_effect(effect):
 
 
 @pytest.mark.skip(
-    reason="open (issue 5): the reduced-drag baseline fit does not converge on full-drag data "
-    "(measured again after the composite-model loop: 60 LM steps, 10 s at 40 Hz, 4 modes)"
+    reason="open (issue 5): the reduced-drag baseline on full-drag output-feedback data puts "
+    "all drag in C2 and takes C1 negative (-0.41, measured); bending_drag's one-sided score "
+    "(kappa >= 0 scales C1's quadratic term) is then p = 1"
 )
 def test_loop_finds_bending_drag_for_a_reduced_drag_model():
     """The truth's drag is `full`; a `reduced` fit model lacks the bending velocity in
