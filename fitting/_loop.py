@@ -85,6 +85,9 @@ class CandidateSpec:
     - `refit`: the parameters freed when the effect is refitted, with default starts.
     - `signed`: parameters that may take either sign (two-sided test).
     - `air_only`: acts in air only (needs an air trace).
+    - `upper`: upper bounds (a bounded coordinate) of some refit parameters.
+    - `restart`: starts for parameters already free (the baseline's) when this effect
+      is refitted, where the current estimate is a poor start for it.
     """
 
     name: str
@@ -94,6 +97,7 @@ class CandidateSpec:
     signed: tuple[str, ...] = ()
     air_only: bool = False
     upper: dict[str, float] = dataclasses.field(default_factory=dict)
+    restart: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
@@ -120,7 +124,19 @@ def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
         ),
     ]
     if drag == "reduced":
-        specs.append(CandidateSpec("bending_drag", ("kappa",), {"kappa": 0.0}, {"kappa": 0.5}))
+        # kappa = 1 is `full` drag. Two-sided: the reduced baseline on an
+        # output-feedback slew takes C1 negative, which flips kappa's score; the
+        # refit starts at kappa = 1 with C1 at the preset (full drag's).
+        specs.append(
+            CandidateSpec(
+                "bending_drag",
+                ("kappa",),
+                {"kappa": 0.0},
+                {"kappa": 1.0},
+                signed=("kappa",),
+                restart={"C1": 2.78},
+            )
+        )
     return specs
 
 
@@ -422,7 +438,7 @@ def _refit(
     """Refit `current`'s parameters (from its estimate) plus `spec`'s (from the score's
     one-step estimate, else their defaults), inside the composite model."""
     free = [
-        dataclasses.replace(p, initial=float(current.values[p.name]))
+        dataclasses.replace(p, initial=float(spec.restart.get(p.name, current.values[p.name])))
         for p in current.context.problem.free
     ]
     step = dict(zip(spec.tested, np.asarray(score.constrained_direction), strict=False))
@@ -432,6 +448,8 @@ def _refit(
         guess = float(step.get(n, default))
         if n not in spec.signed and not (guess > 0 and math.isfinite(guess)):
             guess = default
+        if n in spec.signed and default != 0 and not guess * default > 0:
+            guess = default  # a signed parameter with a known sign of interest
         free.append(_refit_parameter(spec, n, guess))
     effects = {n: v for n, v in selected_values.items() if n != SUBSUMES.get(spec.name)}
     effects[spec.name] = {n: v for n, v in selected_values.get(SUBSUMES.get(spec.name), {}).items()}

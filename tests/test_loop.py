@@ -91,18 +91,17 @@ def test_loop_finds_the_undeclared_effect(effect):
         assert abs(res.final.values[name] / value - 1) < 0.2, (name, res.final.values)
 
 
-@pytest.mark.skip(
-    reason="open (issue 5): the reduced-drag baseline on full-drag output-feedback data puts "
-    "all drag in C2 and takes C1 negative (-0.41, measured); bending_drag's one-sided score "
-    "(kappa >= 0 scales C1's quadratic term) is then p = 1"
-)
+@pytest.mark.slow
 def test_loop_finds_bending_drag_for_a_reduced_drag_model():
     """The truth's drag is `full`; a `reduced` fit model lacks the bending velocity in
-    the quadratic drag: `bending_drag` (kappa ~ 1) is what it misses."""
+    the quadratic drag: `bending_drag` (kappa = 1 is `full`) is what it misses. The
+    reduced baseline puts the drag in C2 and takes C1 negative; the loop must still
+    find kappa and restore C1."""
     traces, floor = lab([])
     res = loop(traces, drag="reduced")
+    assert res.baseline.values["C1"] < 0  # the reduced model's failure, as measured
     check_recovered(res, floor, "bending_drag")
-    assert abs(res.final.values["kappa"] - 1) < 0.2
+    assert abs(res.final.values["kappa"] - 1) < 0.1, res.final.values
 
 
 @pytest.mark.slow
