@@ -129,7 +129,7 @@ def report_markdown(rep: dict) -> str:
         ]
         for c in r["candidates"]:
             lines.append(
-                f"| {c['effect']} | {c['score']:.3g} | {c['p_value']:.2g} | "
+                f"| {c['effect']} | {_f(c['score'], '.3g')} | {_f(c['p_value'], '.2g')} | "
                 f"{_f(c['error_if_added'])} | {c['error_if_added_method']} | {c['decision']} |"
             )
         lines += ["", *[f"**{x}**" for x in r["reasons"]]]
@@ -138,8 +138,10 @@ def report_markdown(rep: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _f(x) -> str:
-    return "n/a" if x is None else f"{x:.4g}"
+def _f(x, spec: str = ".4g") -> str:
+    """`x` formatted, or `n/a` for a number that does not exist (an untested candidate's
+    score, a refit that did not converge)."""
+    return "n/a" if x is None else format(x, spec)
 
 
 def _pm(v, s) -> str:
