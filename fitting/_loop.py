@@ -228,10 +228,6 @@ def noise_floor(result: FitResult) -> float:
     return float(math.sqrt(np.mean(ratios)))
 
 
-def _problem(experiments, free, effects, base: Problem) -> Problem:
-    return base.replace(experiments=experiments, free=tuple(free), effects=tuple(effects))
-
-
 def _effect_values(result: FitResult, names) -> dict[str, float]:
     return {n: float(result.values[n]) for n in names if n in result.values}
 
@@ -312,30 +308,35 @@ def _era_shift(ef, dt: float) -> list[str]:
 TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 100.0}
 
 
-def _composite(base: Problem, specs, selected_values):
-    """One model holding every candidate (selected ones at their fitted values, the
-    rest at their nulls), for the score tests. Its structure is the same in every
-    round, so its Jacobian compiles once. Returns the effects, every candidate
-    parameter with its value here (a fixed order, identity coordinates), and the specs
-    by name."""
-    fitted = [e for e in base.experiments if not e.held_out]
-    has_air = any(e.atmosphere == "air" for e in fitted)
+def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
+    """The candidates the fitted experiments can show (air-only ones need an air trace)
+    and the composite's effects: each once, at its null, with the spec whose `refit`
+    names its parameters. Backlash carries gear compliance (b = 0 with a compliance is
+    gear_compliance exactly: one transmission effect holds both)."""
+    has_air = any(e.atmosphere == "air" for e in base.experiments if not e.held_out)
     specs = [s for s in specs if has_air or not s.air_only]
-    effects, extra = [], {}
-    for s in specs:
-        if s.name == "gear_compliance":
-            chosen = selected_values.get("backlash") or selected_values.get("gear_compliance")
-            values = {"b": 0.0, "1/k_g": 0.0, "c_g": 0.0, **(chosen or {})}
-            effects.append(jslew.make_effect("backlash", **values))
-            extra.update(values)
-            continue
-        values = {n: 0.0 for n in s.probe} | selected_values.get(s.name, {})
-        effects.append(jslew.make_effect(s.name, **values))
+    effects = [
+        (BACKLASH, jslew.make_effect("backlash"))
+        if s.name == "gear_compliance"
+        else (s, jslew.make_effect(s.name))
+        for s in specs
+    ]
+    return specs, effects
+
+
+def _composite(base: Problem, specs, selected_values):
+    """The composite model for the score tests: every candidate parameter free as an
+    identity coordinate, at its null or its selected value. Its structure is the same in
+    every round, so its Jacobian compiles once. Returns the effects, every candidate
+    parameter with its value here (a fixed order), and the specs by name."""
+    specs, effects = _candidates(base, specs)
+    extra = {n: 0.0 for spec, _ in effects for n in spec.refit}
+    for values in selected_values.values():
         extra.update(values)
     specs_by_name = {s.name: s for s in specs}
     if "gear_compliance" in specs_by_name:
         specs_by_name["backlash"] = BACKLASH
-    return effects, extra, specs_by_name
+    return [e for _, e in effects], extra, specs_by_name
 
 
 def _probe(spec: CandidateSpec, selected) -> dict[str, float]:
@@ -356,7 +357,7 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     free = list(base.free) + [
         FreeParameter(n, transform="identity", initial=v) for n, v in extra.items()
     ]
-    prob = _problem(base.experiments, free, effects, base)
+    prob = base.replace(free=tuple(free), effects=tuple(effects))
     layout = prob.layout()
     here = {f.name: f.initial for f in free}
     here.update({n: v for n, v in current.values.items() if n in here})
@@ -410,20 +411,13 @@ def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter
 def _composite_model(
     base: Problem, specs: Sequence[CandidateSpec], baseline: Sequence[FreeParameter]
 ) -> Composite:
-    """Every candidate in one model at its null (backlash carrying gear compliance), for
-    the baseline, every refit and the air-only fits: one compilation per slot count."""
-    fitted = [e for e in base.experiments if not e.held_out]
-    has_air = any(e.atmosphere == "air" for e in fitted)
-    specs = [s for s in specs if has_air or not s.air_only]
-    effects, parameters = [], list(baseline)
-    for s in specs:
-        if s.name == "gear_compliance":
-            effects.append(jslew.make_effect("backlash"))
-            parameters += [_refit_parameter(BACKLASH, n, v) for n, v in BACKLASH.refit.items()]
-            continue
-        effects.append(jslew.make_effect(s.name))
-        parameters += [_refit_parameter(s, n, v) for n, v in s.refit.items()]
-    return Composite(base, effects, parameters)
+    """Every candidate in one model at its null, for the baseline, every refit and the
+    air-only fits: one compilation per slot count."""
+    _, effects = _candidates(base, specs)
+    parameters = list(baseline) + [
+        _refit_parameter(spec, n, v) for spec, _ in effects for n, v in spec.refit.items()
+    ]
+    return Composite(base, [e for _, e in effects], parameters)
 
 
 def _refit(
@@ -586,7 +580,6 @@ def close_loop(
                 refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
                 if refit.converged:
                     error, method = refit.error, "refitted with its parameters free"
-                    r_alt, _ = _residual_columns(refit)
                     rho = _lag1(refit)
                     n_eff = _n_eff(refit.n_obs, rho)
                     k_extra = len(refit.names) - len(current.names)
