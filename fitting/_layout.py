@@ -170,36 +170,44 @@ def values(layout: Layout, u: Float[Array, " k"]) -> Float[Array, " p"]:
     return jnp.where(s.free, v, s.pinned)
 
 
-def _simulate_group(layout: Layout, group: Group, v: Float[Array, " p"]):
-    def own(model, applies):
-        current = [jslew.get_parameter(model, n) for n in layout.names]
-        values = {n: jnp.where(applies[j], v[j], current[j]) for j, n in enumerate(layout.names)}
-        return jslew.set_parameters(model, values)
+def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensitivities: bool):
+    def setup(uu):
+        v = values(layout, uu)
 
-    models = jax.vmap(own)(group.models, group.applies)
-    outputs, status = simulate_lockstep(
-        models,
+        def own(model, applies):
+            current = [jslew.get_parameter(model, n) for n in layout.names]
+            vals = {n: jnp.where(applies[j], v[j], current[j]) for j, n in enumerate(layout.names)}
+            return jslew.set_parameters(model, vals)
+
+        return jax.vmap(own)(group.models, group.applies)
+
+    outputs, status, tangents = simulate_lockstep(
+        setup,
+        u,
         group.ts,
         group.slew,
         rtol=layout.rtol,
         atol=layout.atol,
         solver=layout.solver,
         max_steps=layout.max_ode_steps,
+        sensitivities=sensitivities,
     )
-    return jnp.stack([outputs[c] for c in layout.channels], axis=1), status
+    out = jnp.stack([outputs[c] for c in layout.channels], axis=1)
+    if tangents is None:
+        return out, status, None
+    return out, status, jnp.stack([tangents[c] for c in layout.channels], axis=1)
 
 
-def score_residuals(u, layout: Layout):
-    """Residuals of every experiment, each channel's squares summing to its nrmse$^2$
-    (held-out experiments included). Returns `(r, aux)`, `aux` the per-experiment
-    `status` `(n_exp,)`, `nrmse2` `(n_exp, C)` and the groups' `outputs` `(E, C, T)`."""
-    v = values(layout, u)
-    rs, statuses, nrmse2, outputs = [], [], [], []
+def _score(u, layout: Layout, sensitivities: bool):
+    rs, jacs, statuses, nrmse2, outputs = [], [], [], [], []
     for g in layout.groups:
-        out, status = _simulate_group(layout, g, v)
+        out, status, d_out = _simulate_group(layout, g, u, sensitivities)
         ok = (status == 0)[:, None, None]
         fail = FAILED_NRMSE / jnp.sqrt(g.y.shape[-1])
         r = jnp.where(ok, (out - g.y) * g.score_w, fail)
+        if sensitivities:
+            jac = jnp.where(ok[..., None], d_out * g.score_w[..., None], 0.0)
+            jacs.append(jac.reshape(-1, u.shape[0]))
         nrmse2.append(jnp.sum(r**2, axis=-1))
         rs.append(r.ravel())
         statuses.append(status)
@@ -210,7 +218,29 @@ def score_residuals(u, layout: Layout):
         "nrmse2": jnp.concatenate(nrmse2)[order],
         "outputs": tuple(outputs),
     }
-    return jnp.concatenate(rs), aux
+    return jnp.concatenate(rs), jnp.concatenate(jacs) if sensitivities else None, aux
+
+
+def score_residuals(u, layout: Layout):
+    """Residuals of every experiment, each channel's squares summing to its nrmse$^2$
+    (held-out experiments included). Returns `(r, aux)`, `aux` the per-experiment
+    `status` `(n_exp,)`, `nrmse2` `(n_exp, C)` and the groups' `outputs` `(E, C, T)`.
+
+    Its Jacobian is `score_residuals.jacobian` (`score_jacobian`), which
+    `fitting._solve` uses in place of `jax.jacfwd`."""
+    r, _, aux = _score(u, layout, False)
+    return r, aux
+
+
+def score_jacobian(u, layout: Layout):
+    """`(r, jac, aux)`: `score_residuals` and its Jacobian $\\partial r/\\partial u$ from
+    the forward sensitivities of the simulations (`fitting._lockstep`), one solve per
+    group with `p` tangents. Equal to `jax.jacfwd(score_residuals)` to rounding; failed
+    experiments' rows are 0, as there."""
+    return _score(u, layout, True)
+
+
+score_residuals.jacobian = score_jacobian
 
 
 def row_scale(layout: Layout):

@@ -1,62 +1,156 @@
-r"""Simulate a group of experiments as one ODE stepped in lockstep, differentiable in
-forward mode.
+r"""Simulate a group of experiments as one ODE stepped in lockstep, with their forward
+sensitivities.
 
-`jax.vmap(jslew.simulate)` gives every member its own steps, but a vmapped `while`
-loop masks its whole carry (the saved states and, under `jax.jacfwd`, their
-tangents) at every step and every save. Here the members' states are stacked into
-one system, the step size is controlled by the max norm over all of them (each meets
-its tolerance; the group takes the steps its hardest member needs), and the loop is
-unbatched. This is `jslew.simulate_batch`'s scheme; that function has no `adjoint`
-argument (so no `diffrax.ForwardMode` and no `jax.jacfwd` through it) and needs
-one time grid, which is why the fits use this local version. The members share
-the time grid `ts` (the layout groups experiments by it).
+**Lockstep.** `jax.vmap(jslew.simulate)` gives every member its own steps, but a
+vmapped `while` loop masks its whole carry (the saved states and, under `jax.jacfwd`,
+their tangents) at every step and every save. Here the members' states are stacked
+into one system, the step size is controlled by the max norm over all of them (each
+meets its tolerance; the group takes the steps its hardest member needs), and the loop
+is unbatched. This is `jslew.simulate_batch`'s scheme; the fits need the members on one
+time grid `ts` (the layout groups experiments by it) and their sensitivities.
 
-A member whose state leaves `divergence_bound` or turns non-finite is frozen and gets
-status `diverged` / `nonfinite`; `max_steps_reached` fails the whole group, as in
-`jslew.simulate_batch`. Status codes are `jslew.STATUS`'s.
+**Forward sensitivities.** With `sensitivities=True` the tangent equations of the
+vector field $f(t, y, \text{args}(u))$,
+
+$$\dot S_k = \partial_y f\,S_k + \partial_{u_k} f, \qquad S_k(0) = \partial y_0/\partial u_k,$$
+
+are integrated with the states as one system, each right-hand side one `jax.jvp` of
+$f$ per coordinate $u_k$. The step-size controller sees the states only, so the steps
+are those of the plain solve; and an explicit Runge-Kutta step commutes with
+linearisation, so $S_k$ at the save times is the derivative of the discrete solution:
+what `jax.jacfwd` through `diffrax.diffeqsolve(..., adjoint=diffrax.ForwardMode())`
+returns, to rounding (`tests/test_fit.py`). It costs about 1.5 plain solves where that
+`jax.jacfwd` costs about 5 (`benchmarks/README.md`), because
+
+- each member's state is one flat array, and the tangents are rows of the same array
+  `(1 + p, E, N)`: diffrax's stage sums and stage buffers are one operation each, not
+  one per state leaf and per tangent;
+- only the leaves of the assembled models that depend on $u$ carry tangents (found once
+  at trace time, `dependent_leaves`); the others enter the `jax.jvp` as constants, so no
+  zero tangent is propagated through the loop.
+
+A member whose state leaves `divergence_bound` or turns non-finite is frozen (states
+and tangents) and gets status `diverged` / `nonfinite`; `max_steps_reached` fails the
+whole group, as in `jslew.simulate_batch`. Status codes are `jslew.STATUS`'s.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
+from jax.custom_derivatives import SymbolicZero
+from jax.flatten_util import ravel_pytree
+from jaxtyping import Array, Float, Int
 
 import jslew
 
 
+def dependent_leaves(fn: Callable, u: Float[Array, " p"]) -> list[bool]:
+    """Which leaves of `fn(u)` depend on `u` (static: read at trace time from which
+    output tangents of `jax.jvp` are symbolic zeros)."""
+    found: dict[str, list[bool]] = {}
+
+    @jax.custom_jvp
+    def probe(x):
+        return x
+
+    def rule(primals, tangents):
+        leaves = jax.tree.leaves(tangents[0], is_leaf=lambda z: isinstance(z, SymbolicZero))
+        found["mask"] = [not isinstance(z, SymbolicZero) for z in leaves]
+        return primals[0], tangents[0]
+
+    probe.defjvp(rule, symbolic_zeros=True)
+    jax.eval_shape(lambda v: jax.jvp(lambda w: probe(fn(w)), (v,), (jnp.ones_like(v),)), u)
+    return found["mask"]
+
+
 def simulate_lockstep(
-    models: jslew.SlewModel,
-    ts,
-    slew,
+    setup: Callable[[Float[Array, " p"]], jslew.SlewModel],
+    u: Float[Array, " p"],
+    ts: Float[Array, " T"],
+    slew: Float[Array, " E"],
     *,
     rtol: float,
     atol: float,
-    solver=None,
+    solver: diffrax.AbstractSolver | None = None,
     max_steps: int = 16_384,
     divergence_bound: float = 1e6,
-):
-    """Simulate `models` (array leaves with a leading member axis `E`) from the slews
-    `slew` `(E,)`, saving at `ts` `(T,)`.
+    sensitivities: bool = False,
+) -> tuple[dict[str, Array], Int[Array, " E"], dict[str, Array] | None]:
+    """Simulate the members `setup(u)` (a `SlewModel` whose array leaves carry a leading
+    member axis `E`) from the slews `slew` `(E,)`, saving at `ts` `(T,)`.
 
-    **Returns:** `(outputs, status)`: a dict channel -> `(E, T)` and `(E,)` codes (0 ok).
+    **Returns:** `(outputs, status, tangents)`: a dict channel -> `(E, T)`, the `(E,)`
+    status codes (0 ok), and with `sensitivities` a dict channel -> `(E, T, p)` of
+    $\\partial\\,\\text{output}/\\partial u$ (else `None`). A failed member's outputs
+    and tangents are NaN.
     """
     batch = jnp.shape(slew)[0]
-    sys = jax.vmap(jslew.assemble)(models)
-    y0 = jax.vmap(jslew.initial_state)(models, slew)
+    p = jnp.shape(u)[0]
+
+    def prepared(v):  # the assembled members and their flat initial states (E, N)
+        models = setup(v)
+        sys = jax.vmap(jslew.assemble)(models)
+        y0 = jax.vmap(jslew.initial_state)(models, slew)
+        return sys, jax.vmap(lambda y: ravel_pytree(y)[0])(y0), y0
+
+    sys, y_flat, y0 = prepared(u)
+    _, unravel = ravel_pytree(jax.tree.map(lambda x: x[0], y0))
+    arrays, static = eqx.partition(sys, eqx.is_inexact_array)
+    leaves, treedef = jax.tree.flatten(arrays)
+
+    def sys_arrays(v):
+        return jax.tree.leaves(eqx.filter(prepared(v)[0], eqx.is_inexact_array))
+
+    if sensitivities:
+        mask = dependent_leaves(sys_arrays, u)
+        dyn = [x for x, m in zip(leaves, mask, strict=True) if m]
+        eye = jnp.eye(p, dtype=y_flat.dtype)
+
+        def dyn_of(v):
+            return [x for x, m in zip(sys_arrays(v), mask, strict=True) if m]
+
+        dyn_t = jax.vmap(lambda e: jax.jvp(dyn_of, (u,), (e,))[1])(eye)
+        y0_t = jax.vmap(lambda e: jax.jvp(lambda v: prepared(v)[1], (u,), (e,))[1])(eye)
+        Y0 = jnp.concatenate([y_flat[None], y0_t])
+    else:
+        mask = [False] * len(leaves)
+        dyn, dyn_t = [], None
+        Y0 = y_flat[None]
+
+    def assembled(d):
+        it = iter(d)
+        full = [next(it) if m else x for x, m in zip(leaves, mask, strict=True)]
+        return eqx.combine(jax.tree.unflatten(treedef, full), static)
+
     one = jax.vmap(jslew.vector_field, in_axes=(None, 0, 0))
 
-    def member_max(y):
-        leaves = [jnp.max(jnp.abs(x.reshape(batch, -1)), axis=1) for x in jax.tree.leaves(y)]
-        return jnp.max(jnp.stack(leaves), axis=0)
+    def rhs(t, y, d):
+        dy = one(t, jax.vmap(unravel)(y), assembled(d))
+        return jax.vmap(lambda z: ravel_pytree(z)[0])(dy)
 
-    def field(t, y, args):
-        dy = one(t, y, args)
+    def member_max(x):  # (E, N) -> (E,)
+        return jnp.max(jnp.abs(x), axis=-1)
+
+    def field(t, Y, args):
+        y = Y[0]
+        if sensitivities:
+            d, d_t = args
+            dy, dS = jax.vmap(
+                lambda s, ds: jax.jvp(lambda yy, dd: rhs(t, yy, dd), (y, d), (s, ds)),
+                out_axes=(None, 0),
+            )(Y[1:], d_t)
+            dY = jnp.concatenate([dy[None], dS])
+        else:
+            dy = rhs(t, y, args)
+            dY = dy[None]
         bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(member_max(dy))
-        return jax.tree.map(
-            lambda d: jnp.where(bad.reshape((batch,) + (1,) * (d.ndim - 1)), 0.0, d), dy
-        )
+        return jnp.where(bad[None, :, None], 0.0, dY)
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
@@ -64,29 +158,43 @@ def simulate_lockstep(
         t0=0.0,
         t1=ts[-1],
         dt0=None,
-        y0=y0,
-        args=sys,
+        y0=Y0,
+        args=(dyn, dyn_t) if sensitivities else dyn,
         saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm),
+        stepsize_controller=diffrax.PIDController(
+            rtol=rtol, atol=atol, norm=lambda e: optx.max_norm(e[0])
+        ),
         max_steps=max_steps,
         adjoint=diffrax.ForwardMode(),
         throw=False,
     )
-    ys = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), sol.ys)  # (E, T, ...)
+    ys = sol.ys[:, 0]  # (T, E, N)
     res = sol.result
     group = jnp.where(res == diffrax.RESULTS.successful, 0, 4)
     group = jnp.where(res == diffrax.RESULTS.max_steps_reached, 1, group)
     group = jnp.where(res == diffrax.RESULTS.dt_min_reached, 3, group)
-    peak = jax.vmap(member_max)(sol.ys).max(axis=0)
-    finite = jax.vmap(
-        lambda y: jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(y)]))
-    )(ys)
+    peak = jnp.max(jnp.abs(ys), axis=(0, 2))
+    finite = jnp.all(jnp.isfinite(sol.ys), axis=(0, 1, 3))
     status = jnp.broadcast_to(group, (batch,))
     status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
     status = jnp.where((status == 0) & ~finite, 4, status)
     ok = status == 0
-    ys = jax.tree.map(
-        lambda x: jnp.where(ok.reshape((batch,) + (1,) * (x.ndim - 1)), x, jnp.nan), ys
-    )
-    outputs = jax.vmap(lambda s, y: jax.vmap(lambda yy: jslew.recorded_outputs(s, yy))(y))(sys, ys)
-    return outputs, status
+
+    def recorded(d, y):  # (T, E, N) -> channel -> (E, T)
+        s = assembled(d)
+        out = jax.vmap(lambda yt: jax.vmap(jslew.recorded_outputs)(s, jax.vmap(unravel)(yt)))(y)
+        return {c: jnp.swapaxes(x, 0, 1) for c, x in out.items()}
+
+    def failed_nan(x):  # leading axis E
+        return jnp.where(ok.reshape((batch,) + (1,) * (x.ndim - 1)), x, jnp.nan)
+
+    if not sensitivities:
+        return {c: failed_nan(x) for c, x in recorded(dyn, ys).items()}, status, None
+    S = jnp.moveaxis(sol.ys[:, 1:], 1, 0)  # (p, T, E, N)
+    outputs, tangents = jax.vmap(
+        lambda ds, s: jax.jvp(lambda d, y: recorded(d, y), (dyn, ys), (ds, s)),
+        out_axes=(None, 0),
+    )(dyn_t, S)
+    outputs = {c: failed_nan(x) for c, x in outputs.items()}
+    tangents = {c: failed_nan(jnp.moveaxis(x, 0, -1)) for c, x in tangents.items()}
+    return outputs, status, tangents

@@ -4,10 +4,13 @@ r"""The compiled least-squares solver: optimistix from many starts at once.
   (a minimiser of the sum of squares), or any optimistix least-squares solver or
   minimiser.
 - **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
-  `jax.jacfwd` through diffrax (`diffrax.ForwardMode`): a Jacobian costs one solve with
-  `p` tangents, and `jax.linearize` (which optimistix uses with `jac="fwd"`) keeps
-  that Jacobian instead of re-running the ODE for each column. The rule covers the fit
-  coordinates only: the residuals are not differentiable with respect to the data.
+  forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
+  diffrax with the states (`fitting._lockstep`; equal to `jax.jacfwd` through
+  `diffrax.ForwardMode` to rounding, at a third of its cost), for others `jax.jacfwd`.
+  A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
+  uses with `jac="fwd"`) keeps it instead of re-running the ODE for each column. The
+  rule covers the fit coordinates only: the residuals are not differentiable with
+  respect to the data.
 - **Multi-start.** The starts are `jax.vmap`-ed through one compiled solve; the best
   *converged* start is kept (lowest cost). A start converged only if optimistix says
   so, every simulation at its end succeeded, and its cost is finite: a failed fit is
@@ -22,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -29,10 +33,42 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, PyTree, Scalar
+
+
+class LevenbergMarquardt(optx.AbstractGaussNewton):
+    """optimistix's Levenberg-Marquardt (its damped Newton descent in its classical trust
+    region), with one more way to stop: when the step it would try next is below the
+    tolerance on the coordinates, $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm`
+    (scipy's `xtol`).
+
+    optimistix stops on an accepted step only, once the change is small in $u$ and in
+    every residual. The residuals of an adaptive ODE solve move in their last digits with
+    the step sequence, so at the minimum that residual test can keep failing while the
+    trust region rejects step after step with the estimate unchanged: measured on the
+    joint air + vacuum fit, 17 Jacobians where 8 do (`benchmarks/README.md`)."""
+
+    rtol: float
+    atol: float
+    norm: Callable[[PyTree], Scalar]
+    descent: optx.DampedNewtonDescent
+    search: optx.ClassicalTrustRegion
+    verbose: Callable[..., None]
+
+    def __init__(self, rtol: float, atol: float, norm=optx.max_norm):
+        base = optx.LevenbergMarquardt(rtol=rtol, atol=atol, norm=norm)
+        self.rtol, self.atol, self.norm = rtol, atol, norm
+        self.descent, self.search, self.verbose = base.descent, base.search, base.verbose
+
+    def terminate(self, fn, y, args, options, state, tags):
+        done, result = super().terminate(fn, y, args, options, state, tags)
+        scale = self.atol + self.rtol * jnp.abs(y)
+        small = self.norm((state.y_eval - y) / scale) < 1
+        return done | (small & ~state.first_step), result
+
 
 SOLVERS: dict[str, type] = {
-    "levenberg_marquardt": optx.LevenbergMarquardt,
+    "levenberg_marquardt": LevenbergMarquardt,
     "gauss_newton": optx.GaussNewton,
     "dogleg": optx.Dogleg,
     "bfgs": optx.BFGS,
@@ -90,15 +126,27 @@ def _zero_tangent(x):
     return np.zeros(x.shape, dtype=jax.dtypes.float0)
 
 
+def value_and_jacobian(fn, u, args):
+    """`(r, jac, aux)` of `fn(u, args) -> (r, aux)` at `u`: by `fn.jacobian(u, args)`
+    where `fn` has one (the trace residuals' forward sensitivities,
+    `fitting._layout.score_jacobian`), else by `jax.jacfwd`."""
+    own = getattr(fn, "jacobian", None)
+    if own is not None:
+        return own(u, args)
+    jac, (r, aux) = jax.jacfwd(lambda v: (lambda o: (o[0], o))(fn(v, args)), has_aux=True)(u)
+    return r, jac, aux
+
+
 @functools.cache
 def linearised(fn, scale_fn):
-    """`u, args -> (r_fit, aux)` with a forward-mode JVP rule built on one `jax.jacfwd`
-    of the score residuals `fn(u, args) -> (r, aux)`: the Jacobian is computed once per
-    point, kept by `jax.linearize`, and returned in `aux` (`"score"`: $r$, `"jac"`:
-    $\\partial r/\\partial u$) with $r_{fit} = r \\cdot$ `scale_fn(args)`."""
+    """`u, args -> (r_fit, aux)` with a forward-mode JVP rule built on one Jacobian of
+    the score residuals `fn(u, args) -> (r, aux)` (`value_and_jacobian`): the Jacobian
+    is computed once per point, kept by `jax.linearize`, and returned in `aux`
+    (`"score"`: $r$, `"jac"`: $\\partial r/\\partial u$) with $r_{fit} = r \\cdot$
+    `scale_fn(args)`."""
 
     def full(u, args):
-        jac, (r, aux) = jax.jacfwd(lambda v: (lambda o: (o[0], o))(fn(v, args)), has_aux=True)(u)
+        r, jac, aux = value_and_jacobian(fn, u, args)
         scale = scale_fn(args)
         return r * scale, jac * scale[:, None], {**aux, "score": r, "jac": jac}
 
@@ -177,9 +225,8 @@ def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: in
 
 @eqx.filter_jit
 def evaluate(fn, u, args):
-    """`(r, jac, aux)` of `fn` at `u`, the Jacobian by `jax.jacfwd`."""
-    jac, (r, aux) = jax.jacfwd(lambda v: (lambda o: (o[0], o))(fn(v, args)), has_aux=True)(u)
-    return r, jac, aux
+    """`(r, jac, aux)` of `fn` at `u` (`value_and_jacobian`)."""
+    return value_and_jacobian(fn, u, args)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

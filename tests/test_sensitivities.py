@@ -1,0 +1,107 @@
+"""The fits' Jacobian: forward sensitivities integrated with the states
+(`fitting._lockstep`) against `jax.jacfwd` through diffrax (`diffrax.ForwardMode`) of
+the same residuals, and the solver's stopping rule.
+
+Short traces (3 s at 20 Hz) and two modes keep the four compilations cheap.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+import pytest
+
+import fitting
+import jslew
+from fitting._layout import score_jacobian, score_residuals
+from fitting._solve import LevenbergMarquardt, run_starts
+
+KW = dict(n_modes=2, rtol=1e-8, atol=1e-10, max_ode_steps=4096)
+
+
+def _traces(controller, effects=(), parameters=None):
+    experiments = [
+        jslew.LabExperiment(
+            atmosphere=atm, controller=controller, slew_deg=30.0, duration=3.0, rate=20.0
+        )
+        for atm in ("air", "vacuum")
+    ]
+    truth = jslew.LabTruth(parameters=parameters or {"C_v": 2e-5}, n_modes=2, effects=effects)
+    run = jslew.lab_traces(experiments, truth, noise=jslew.LabNoise(relative=0.005), seed=3)
+    return list(run.traces.values())
+
+
+def _jacobians(problem, values):
+    layout = problem.layout()
+    u = jnp.asarray(problem.coordinates(values))
+    ref = jax.jit(lambda v, lay: jax.jacfwd(lambda w: score_residuals(w, lay)[0])(v))(u, layout)
+    r0, _ = jax.jit(score_residuals)(u, layout)
+    r, jac, aux = jax.jit(score_jacobian)(u, layout)
+    return np.asarray(r0), np.asarray(ref), np.asarray(r), np.asarray(jac), aux
+
+
+def test_sensitivities_equal_jacfwd_through_diffrax():
+    """Air + vacuum stacked in one lockstep group, output feedback, C1 (air only), C2
+    and C_v (shared), away from the data's parameters."""
+    problem = fitting.Problem(_traces("output_feedback"), ("C1", "C2", "C_v"), **KW)
+    assert len(problem.layout().groups) == 1
+    r0, ref, r, jac, aux = _jacobians(problem, {"C1": 2.2, "C2": 0.3, "C_v": 4e-5})
+    assert np.all(np.asarray(aux["status"]) == 0)
+    np.testing.assert_array_equal(r, r0)
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.all(scale > 0)  # every column is felt
+    assert np.max(np.abs(jac - ref) / scale) < 1e-10
+    # C1 does not act in vacuum: its column is exactly 0 on the vacuum rows.
+    rows = fitting._fit.experiment_rows(problem.layout(), 1)
+    assert np.all(jac[rows, 0] == 0.0)
+
+
+def test_sensitivities_with_effect_and_controller_states():
+    """Torque shaping (a controller state) and a compliant gear mesh (two effect
+    states), with the mesh compliance free."""
+    effects = (jslew.make_effect("gear_compliance"),)
+    params = {"C_v": 2e-5, "1/k_g": 7e-4, "c_g": 2.0}
+    traces = _traces("torque_shaping", effects, params)
+    problem = fitting.Problem(
+        traces,
+        ("C1", "C_v", "1/k_g"),
+        effects=effects,
+        fixed={"c_g": 2.0},
+        **KW,
+    )
+    _, ref, r, jac, aux = _jacobians(problem, {"C1": 2.5, "C_v": 3e-5, "1/k_g": 5e-4})
+    assert np.all(np.asarray(aux["status"]) == 0)
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.all(scale > 0)
+    assert np.max(np.abs(jac - ref) / scale) < 1e-10
+
+
+def test_stopping_rule_ends_the_rejected_step_tail():
+    """At the minimum the residuals of an adaptive solve move in their last digits, so
+    optimistix's test on every residual can fail while the trust region shrinks; the
+    step test stops there at the same estimate, in no more steps (measured: 7 steps
+    where optimistix's own rule takes 13)."""
+    problem = fitting.Problem(_traces("output_feedback"), ("C1", "C_v"), **KW)
+    layout = problem.layout()
+    u0 = problem.coordinates({"C1": 2.0, "C_v": 1e-5})[None]
+
+    plain = run_starts(
+        score_residuals,
+        fitting._layout.row_scale,
+        optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10),
+        u0,
+        layout,
+        100,
+    )
+    ours = run_starts(
+        score_residuals,
+        fitting._layout.row_scale,
+        LevenbergMarquardt(rtol=1e-8, atol=1e-10),
+        u0,
+        layout,
+        100,
+    )
+    assert plain.ok and ours.ok
+    assert ours.steps[0] <= plain.steps[0]
+    np.testing.assert_allclose(ours.u[0], plain.u[0], rtol=0, atol=1e-7)
+    assert ours.cost[0] == pytest.approx(plain.cost[0], rel=1e-10)
