@@ -109,6 +109,10 @@ def _stackable(model: jslew.SlewModel) -> jslew.SlewModel:
     return eqx.tree_at(lambda m: m.effects, model, effects) if effects else model
 
 
+def _device(x):
+    return jax.device_put(np.asarray(x))
+
+
 def build_layout(problem) -> Layout:
     """Pack `problem` (a `fitting.Problem`)."""
     fitted = [not e.held_out for e in problem.experiments]
@@ -130,18 +134,22 @@ def build_layout(problem) -> Layout:
             scale = np.sqrt(np.mean((y - y.mean(axis=1, keepdims=True)) ** 2, axis=1))
             ys.append(y)
             ws.append(np.broadcast_to(1.0 / (scale[:, None] * np.sqrt(y.shape[1])), y.shape))
-        stacked = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[models[k] for k in members])
+        # Packed with numpy and moved by `jax.device_put`: `jnp.asarray` and the jnp
+        # operations would each compile a small program on a first fit.
+        stacked = jax.tree_util.tree_map(
+            lambda *xs: _device(np.stack([np.asarray(x) for x in xs])),
+            *[models[k] for k in members],
+        )
+        fit_scale = [1.0 / np.sqrt(n_fit_channels) if fitted[k] else 0.0 for k in members]
         groups.append(
             Group(
                 models=stacked,
-                slew=jnp.asarray([problem.experiments[k].slew_deg for k in members], float),
-                ts=jnp.asarray(times[members[0]]),
-                y=jnp.asarray(np.stack(ys)),
-                score_w=jnp.asarray(np.stack(ws)),
-                fit_scale=jnp.asarray(
-                    [1.0 / np.sqrt(n_fit_channels) if fitted[k] else 0.0 for k in members], float
-                ),
-                applies=jnp.asarray(np.stack([problem.applies(k) for k in members])),
+                slew=_device(np.array([problem.experiments[k].slew_deg for k in members], float)),
+                ts=_device(times[members[0]]),
+                y=_device(np.stack(ys)),
+                score_w=_device(np.stack(ws)),
+                fit_scale=_device(np.array(fit_scale, float)),
+                applies=_device(np.stack([problem.applies(k) for k in members])),
                 index=tuple(members),
             )
         )

@@ -26,7 +26,7 @@ returns, to rounding (`tests/test_fit.py`). It costs about 1.5 plain solves wher
   `(1 + p, E, N)`: diffrax's stage sums and stage buffers are one operation each, not
   one per state leaf and per tangent;
 - only the leaves of the assembled models that depend on $u$ carry tangents (found once
-  at trace time, `dependent_leaves`); the others enter the `jax.jvp` as constants, so no
+  at trace time, `linearise_leaves`); the others enter the `jax.jvp` as constants, so no
   zero tangent is propagated through the loop.
 
 A member whose state leaves `divergence_bound` or turns non-finite is frozen (states
@@ -50,9 +50,11 @@ from jaxtyping import Array, Float, Int
 import jslew
 
 
-def dependent_leaves(fn: Callable, u: Float[Array, " p"]) -> list[bool]:
-    """Which leaves of `fn(u)` depend on `u` (static: read at trace time from which
-    output tangents of `jax.jvp` are symbolic zeros)."""
+def linearise_leaves(fn: Callable, u: Float[Array, " p"]):
+    """`(leaves, tangents, mask)`: the leaves of `fn(u)`, their derivatives along each
+    coordinate of `u` (leading axis `p`), and which of them depend on `u` at all (static:
+    read at trace time from which tangents `jax.jvp` keeps symbolically zero). One trace
+    of `fn`."""
     found: dict[str, list[bool]] = {}
 
     @jax.custom_jvp
@@ -65,8 +67,12 @@ def dependent_leaves(fn: Callable, u: Float[Array, " p"]) -> list[bool]:
         return primals[0], tangents[0]
 
     probe.defjvp(rule, symbolic_zeros=True)
-    jax.eval_shape(lambda v: jax.jvp(lambda w: probe(fn(w)), (v,), (jnp.ones_like(v),)), u)
-    return found["mask"]
+    eye = jnp.eye(jnp.shape(u)[0], dtype=jnp.result_type(u))
+    out, tangents = jax.vmap(
+        lambda e: jax.jvp(lambda w: jax.tree.leaves(probe(fn(w))), (u,), (e,)),
+        out_axes=(None, 0),
+    )(eye)
+    return out, tangents, found["mask"]
 
 
 def simulate_lockstep(
@@ -91,37 +97,33 @@ def simulate_lockstep(
     and tangents are NaN.
     """
     batch = jnp.shape(slew)[0]
-    p = jnp.shape(u)[0]
+    structure: dict = {}
 
-    def prepared(v):  # the assembled members and their flat initial states (E, N)
+    def prepared(v):  # the members' assembled-model leaves and flat initial states (E, N)
         models = setup(v)
         sys = jax.vmap(jslew.assemble)(models)
         y0 = jax.vmap(jslew.initial_state)(models, slew)
-        return sys, jax.vmap(lambda y: ravel_pytree(y)[0])(y0), y0
-
-    sys, y_flat, y0 = prepared(u)
-    _, unravel = ravel_pytree(jax.tree.map(lambda x: x[0], y0))
-    arrays, static = eqx.partition(sys, eqx.is_inexact_array)
-    leaves, treedef = jax.tree.flatten(arrays)
-
-    def sys_arrays(v):
-        return jax.tree.leaves(eqx.filter(prepared(v)[0], eqx.is_inexact_array))
+        arrays, static = eqx.partition(sys, eqx.is_inexact_array)
+        if jax.tree.leaves(static):
+            raise TypeError("simulate_lockstep: the assembled model has non-float array leaves")
+        leaves, structure["treedef"] = jax.tree.flatten(arrays)
+        structure["static"] = static
+        structure["unravel"] = ravel_pytree(jax.tree.map(lambda x: x[0], y0))[1]
+        return leaves, jax.vmap(lambda y: ravel_pytree(y)[0])(y0)
 
     if sensitivities:
-        mask = dependent_leaves(sys_arrays, u)
+        out, out_t, mask = linearise_leaves(prepared, u)
+        *leaves, y_flat = out
+        mask, y_t = mask[:-1], out_t[-1]
         dyn = [x for x, m in zip(leaves, mask, strict=True) if m]
-        eye = jnp.eye(p, dtype=y_flat.dtype)
-
-        def dyn_of(v):
-            return [x for x, m in zip(sys_arrays(v), mask, strict=True) if m]
-
-        dyn_t = jax.vmap(lambda e: jax.jvp(dyn_of, (u,), (e,))[1])(eye)
-        y0_t = jax.vmap(lambda e: jax.jvp(lambda v: prepared(v)[1], (u,), (e,))[1])(eye)
-        Y0 = jnp.concatenate([y_flat[None], y0_t])
+        dyn_t = [x for x, m in zip(out_t[:-1], mask, strict=True) if m]
+        Y0 = jnp.concatenate([y_flat[None], y_t])
     else:
+        leaves, y_flat = prepared(u)
         mask = [False] * len(leaves)
         dyn, dyn_t = [], None
         Y0 = y_flat[None]
+    treedef, static, unravel = structure["treedef"], structure["static"], structure["unravel"]
 
     def assembled(d):
         it = iter(d)

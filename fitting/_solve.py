@@ -35,6 +35,8 @@ import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, Float, PyTree, Scalar
 
+from jslew._compile import filter_jit
+
 
 class LevenbergMarquardt(optx.AbstractGaussNewton):
     """optimistix's Levenberg-Marquardt (its damped Newton descent in its classical trust
@@ -112,7 +114,7 @@ class Pin(eqx.Module):
 
 
 def no_pin(p: int) -> Pin:
-    return Pin(onehot=jnp.zeros(p, float), weight=jnp.zeros((), float))
+    return Pin(onehot=np.zeros(p), weight=np.zeros(()))
 
 
 def _dup(x):
@@ -145,6 +147,7 @@ def linearised(fn, scale_fn):
     (`"score"`: $r$, `"jac"`: $\\partial r/\\partial u$) with $r_{fit} = r \\cdot$
     `scale_fn(args)`."""
 
+    @jax.jit  # traced once for optimistix's shape evaluations and its steps
     def full(u, args):
         r, jac, aux = value_and_jacobian(fn, u, args)
         scale = scale_fn(args)
@@ -174,6 +177,44 @@ def linearised(fn, scale_fn):
     return residual
 
 
+class _KeepStart(optx.AbstractLeastSquaresSolver):
+    """`solver`, keeping in its state the aux of its first step. A Gauss-Newton-type
+    first step evaluates the residuals at the start and accepts it, so that aux is the
+    start's (the starting cost and statuses), and the start costs no solve of its own
+    (nor its compilation: about a fifth of a fit's)."""
+
+    solver: optx.AbstractLeastSquaresSolver
+
+    @property
+    def rtol(self):
+        return self.solver.rtol
+
+    @property
+    def atol(self):
+        return self.solver.atol
+
+    @property
+    def norm(self):
+        return self.solver.norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        inner = self.solver.init(fn, y, args, options, f_struct, aux_struct, tags)
+        start = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), aux_struct)
+        return inner, start, jnp.array(True)
+
+    def step(self, fn, y, args, options, state, tags):
+        inner, start, first = state
+        y, inner, aux = self.solver.step(fn, y, args, options, inner, tags)
+        start = jax.tree_util.tree_map(lambda a, b: jnp.where(first, a, b), aux, start)
+        return y, (inner, start, jnp.array(False)), aux
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return self.solver.terminate(fn, y, args, options, state[0], tags)
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return self.solver.postprocess(fn, y, aux, args, options, state[0], tags, result)
+
+
 def _lsq_scale(r_size: int) -> float:
     # optimistix's damped Newton starts at damping 1: with the residuals in units where
     # sum r^2 = E^2 that would be steepest descent for many steps. Scaling them by
@@ -181,7 +222,7 @@ def _lsq_scale(r_size: int) -> float:
     return float(np.sqrt(max(r_size, 1)))
 
 
-@eqx.filter_jit
+@filter_jit
 def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: int):
     """Solve from every row of `u0s` at once (vmapped; one start runs unbatched).
     `fn(u, args) -> (r, aux)` gives the score residuals, `scale_fn(args)` the factor
@@ -201,11 +242,25 @@ def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: in
             pinned = pin.weight * (jnp.dot(u, pin.onehot) - target)
             return c * jnp.concatenate([r, pinned[None]]), aux
 
-        r0, aux0 = fn(u0, args)
-        sol = optx.least_squares(
-            residual, solver, u0, args, has_aux=True, max_steps=max_steps, throw=False
-        )
-        aux = getattr(sol.state, "aux", None)
+        if isinstance(solver, optx.AbstractLeastSquaresSolver):
+            sol = optx.least_squares(
+                residual,
+                _KeepStart(solver),
+                u0,
+                args,
+                has_aux=True,
+                max_steps=max_steps,
+                throw=False,
+            )
+            inner, aux0, _ = sol.state
+            r0 = aux0["score"]
+        else:  # a minimiser: the start is evaluated on its own
+            r0, aux0 = fn(u0, args)
+            sol = optx.least_squares(
+                residual, solver, u0, args, has_aux=True, max_steps=max_steps, throw=False
+            )
+            inner = sol.state
+        aux = getattr(inner, "aux", None)
         if aux is None:  # a solver that keeps no aux of its accepted point
             aux = lin(sol.value, args)[1]
         return {
@@ -223,7 +278,7 @@ def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: in
     return jax.vmap(lane)(u0s, targets)
 
 
-@eqx.filter_jit
+@filter_jit
 def evaluate(fn, u, args):
     """`(r, jac, aux)` of `fn` at `u` (`value_and_jacobian`)."""
     return value_and_jacobian(fn, u, args)
@@ -282,9 +337,9 @@ class Solved:
 
 def run_starts(fn, scale_fn, solver, u0s, args, max_steps, *, targets=None, pin=None) -> Solved:
     """`multistart` on the host: numpy out, the best start chosen."""
-    u0s = jnp.asarray(np.atleast_2d(np.asarray(u0s, float)))
+    u0s = np.atleast_2d(np.asarray(u0s, float))
     S, p = u0s.shape
-    targets = jnp.zeros(S, float) if targets is None else jnp.asarray(targets, float)
+    targets = np.zeros(S) if targets is None else np.asarray(targets, float)
     pin = no_pin(p) if pin is None else pin
     out = jax.device_get(multistart(fn, scale_fn, solver, u0s, targets, pin, args, int(max_steps)))
     result = np.asarray(out["result"])

@@ -32,11 +32,11 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import equinox as eqx
 import numpy as np
 
 from ._atmosphere import AtmosphereName
 from ._atomic import write_text
+from ._compile import filter_jit
 from ._effects._base import AbstractEffect
 from ._effects._registry import describe_effect, make_effect
 from ._model import SlewModel
@@ -273,7 +273,7 @@ class LabRun:
     truth: dict
 
 
-@eqx.filter_jit
+@filter_jit
 def _outputs(model, ts, slew_deg, rtol, atol):
     s = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
     return s.outputs, s.status

@@ -52,12 +52,12 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from ._compile import filter_jit
 from ._era import EraResult, era, free_decay_window
 from ._linear import modal_table, state_matrix
 from ._model import SlewModel, assemble, drag_rule
@@ -637,7 +637,7 @@ class Table3:
         return out
 
 
-@eqx.filter_jit
+@filter_jit
 def _simulate(model, ts, rtol, atol, slew_deg):
     return simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
 

@@ -34,6 +34,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec, SingleDeviceSharding
 
+from .._compile import COMPILER_OPTIONS
 from ._config import _RESULT_SECTIONS, SweepConfig
 from ._distributions import draw_samples
 from ._store import SweepStore
@@ -179,7 +180,7 @@ def chunk_runner(
         return jax.vmap(sweep_function(config, eig=eig, part=part))
 
     if sharding == "none":
-        jobs = [(jax.jit(batched("all")), one)]
+        jobs = [(jax.jit(batched("all"), compiler_options=COMPILER_OPTIONS), one)]
     else:
         mesh = Mesh(np.asarray(devices), ("batch",))
         split = NamedSharding(mesh, PartitionSpec("batch"))
@@ -187,10 +188,28 @@ def chunk_runner(
         if sharding == "shard_map":
             spec = PartitionSpec("batch")
             solve = jax.shard_map(solve, mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False)
-            jobs = [(jax.jit(solve), split)]
+            jobs = [(jax.jit(solve, compiler_options=COMPILER_OPTIONS), split)]
         else:
-            jobs = [(jax.jit(solve, in_shardings=split, out_shardings=split), split)]
-        jobs.append((jax.jit(jax.vmap(sweep_function(config, eig=eig, part="linear"))), one))
+            jobs = [
+                (
+                    jax.jit(
+                        solve,
+                        in_shardings=split,
+                        out_shardings=split,
+                        compiler_options=COMPILER_OPTIONS,
+                    ),
+                    split,
+                )
+            ]
+        jobs.append(
+            (
+                jax.jit(
+                    jax.vmap(sweep_function(config, eig=eig, part="linear")),
+                    compiler_options=COMPILER_OPTIONS,
+                ),
+                one,
+            )
+        )
     t0 = time.perf_counter()
     programs = tuple(
         (
