@@ -12,6 +12,8 @@ import argparse
 import importlib
 import sys
 
+from ._compile import set_process_flags
+
 # Sub-command modules, in the order `jslew --help` lists them.
 COMMAND_MODULES = [
     "jslew._cli_simulate",
@@ -38,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    set_process_flags()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

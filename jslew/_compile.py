@@ -14,6 +14,8 @@ and that the CLI sets for its whole process (`XLA_FLAGS`, before JAX starts):
 
 from __future__ import annotations
 
+import os
+
 import equinox as eqx
 
 COMPILER_OPTIONS: dict[str, object] = {"xla_cpu_use_fusion_emitters": False}
@@ -26,3 +28,15 @@ def filter_jit(fun):
     other functions users may call inside their own `jax.jit` keep plain
     `equinox.filter_jit`. The CLI sets the option process-wide (`jslew._cli`)."""
     return eqx.filter_jit(fun, compiler_options=COMPILER_OPTIONS)
+
+
+def set_process_flags() -> None:
+    """Give every program of this process `COMPILER_OPTIONS`, through `XLA_FLAGS`: for
+    the CLI and the test suite, which call this before JAX starts its backends (after,
+    it changes nothing). An option the user already set in `XLA_FLAGS` is kept."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    for name, value in COMPILER_OPTIONS.items():
+        if name not in flags:
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            flags = f"{flags} --{name}={text}".strip()
+    os.environ["XLA_FLAGS"] = flags

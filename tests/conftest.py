@@ -3,7 +3,12 @@ import sys
 
 import jax
 
+from jslew._compile import set_process_flags
+
 jax.config.update("jax_enable_x64", True)
+# The compiler options of the CLI and the fits for every program of the suite (about
+# half the XLA compile time; `jslew._compile`).
+set_process_flags()
 
 # Let tests import the benchmarks' independent numpy model.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
