@@ -38,29 +38,34 @@ from jaxtyping import Array, Float, PyTree, Scalar
 from jslew._compile import filter_jit
 
 
-class LevenbergMarquardt(optx.AbstractGaussNewton):
-    """optimistix's Levenberg-Marquardt (its damped Newton descent in its classical trust
-    region), with one more way to stop: when the step it would try next is below the
-    tolerance on the coordinates, $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm`
-    (scipy's `xtol`).
+class StepStopped(optx.AbstractGaussNewton):
+    """An optimistix Gauss-Newton-type solver (Levenberg-Marquardt, Gauss-Newton,
+    dogleg: its descent and its search), with one more way to stop: when the step it
+    would try next is below the tolerance on the coordinates,
+    $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`).
 
     optimistix stops on an accepted step only, once the change is small in $u$ and in
     every residual. The residuals of an adaptive ODE solve move in their last digits with
-    the step sequence, so at the minimum that residual test can keep failing while the
+    the step sequence, so at the minimum that residual test can keep failing while a
     trust region rejects step after step with the estimate unchanged: measured on the
-    joint air + vacuum fit, 17 Jacobians where 8 do (`benchmarks/README.md`)."""
+    joint air + vacuum fit with Levenberg-Marquardt, 17 Jacobians where 8 do
+    (`benchmarks/README.md`).
+
+    **Fields:** those of the solver it is made from (`StepStopped(base)`), and `kind`,
+    that solver's class name (static)."""
 
     rtol: float
     atol: float
     norm: Callable[[PyTree], Scalar]
-    descent: optx.DampedNewtonDescent
-    search: optx.ClassicalTrustRegion
+    descent: optx.AbstractDescent
+    search: optx.AbstractSearch
     verbose: Callable[..., None]
+    kind: str = eqx.field(static=True)
 
-    def __init__(self, rtol: float, atol: float, norm=optx.max_norm):
-        base = optx.LevenbergMarquardt(rtol=rtol, atol=atol, norm=norm)
-        self.rtol, self.atol, self.norm = rtol, atol, norm
+    def __init__(self, base: optx.AbstractGaussNewton):
+        self.rtol, self.atol, self.norm = base.rtol, base.atol, base.norm
         self.descent, self.search, self.verbose = base.descent, base.search, base.verbose
+        self.kind = type(base).__name__
 
     def terminate(self, fn, y, args, options, state, tags):
         done, result = super().terminate(fn, y, args, options, state, tags)
@@ -70,7 +75,7 @@ class LevenbergMarquardt(optx.AbstractGaussNewton):
 
 
 SOLVERS: dict[str, type] = {
-    "levenberg_marquardt": LevenbergMarquardt,
+    "levenberg_marquardt": optx.LevenbergMarquardt,
     "gauss_newton": optx.GaussNewton,
     "dogleg": optx.Dogleg,
     "bfgs": optx.BFGS,
@@ -84,21 +89,24 @@ class FitError(ValueError):
 
 
 def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
-    """An optimistix solver from its name in `SOLVERS` (or an instance, returned)."""
+    """An optimistix solver from its name in `SOLVERS`, the Gauss-Newton-type ones
+    `StepStopped`; an optimistix instance is returned as it is."""
     if isinstance(solver, str):
         if solver not in SOLVERS:
             raise ValueError(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
-        return SOLVERS[solver](rtol=rtol, atol=atol)
+        made = SOLVERS[solver](rtol=rtol, atol=atol)
+        return StepStopped(made) if isinstance(made, optx.AbstractGaussNewton) else made
     if isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
         return solver
     raise ValueError(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
 
 
 def solver_name(solver) -> str:
+    kind = solver.kind if isinstance(solver, StepStopped) else type(solver).__name__
     for name, cls in SOLVERS.items():
-        if type(solver) is cls:
+        if kind == cls.__name__:
             return name
-    return type(solver).__name__
+    return kind
 
 
 def result_name(code: int) -> str:

@@ -14,7 +14,7 @@ import pytest
 import fitting
 import jslew
 from fitting._layout import score_jacobian, score_residuals
-from fitting._solve import LevenbergMarquardt, run_starts
+from fitting._solve import StepStopped, run_starts
 
 KW = dict(n_modes=2, rtol=1e-8, atol=1e-10, max_ode_steps=4096)
 
@@ -96,7 +96,7 @@ def test_stopping_rule_ends_the_rejected_step_tail():
     ours = run_starts(
         score_residuals,
         fitting._layout.row_scale,
-        LevenbergMarquardt(rtol=1e-8, atol=1e-10),
+        StepStopped(optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10)),
         u0,
         layout,
         100,
