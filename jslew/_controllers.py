@@ -13,7 +13,6 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from . import _validation as v
-from ._small import dot
 
 
 class AbstractController(eqx.Module):
@@ -35,7 +34,7 @@ class AbstractController(eqx.Module):
 
     def feedback(self, e_p, e_o) -> Float[Array, ""]:
         """$u = k_p e_p + \\sum_j k_j e_{oj}$ (eq. 17, Table 2's signs)."""
-        return self.k_p * e_p + dot(self.k_o, e_o)
+        return self.k_p * e_p + jnp.sum(self.k_o * e_o)  # fuses, batched or not
 
     @abc.abstractmethod
     def command(self, state, u) -> Float[Array, ""]:

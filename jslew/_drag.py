@@ -34,7 +34,8 @@ def drag_force(sys: Assembled, w_dot: Float[Array, " n+1"], kappa=None) -> Float
     - `kappa`: share of the bending velocity the quadratic drag sees; `None` for the
       model's own drag (`full`: 1, `reduced`: 0).
     """
-    linear = -matvec(sys.linear_drag, w_dot)
+    how = sys.model.small_products
+    linear = -matvec(sys.linear_drag, w_dot, how)
     theta_dot = w_dot[0]
     if kappa is None and sys.model.drag == "reduced":
         return linear - sys.quad_drag * theta_dot * jnp.abs(theta_dot)
@@ -44,9 +45,9 @@ def drag_force(sys: Assembled, w_dot: Float[Array, " n+1"], kappa=None) -> Float
     rates = jnp.concatenate([(length * theta_dot)[None], w_dot[1:]])
     if kappa is not None:
         rates = rates * jnp.concatenate([jnp.ones(1), jnp.full(model.n_modes, kappa)])
-    v = vecmat(rates, basis)  # v(xi) = l theta_dot xi + kappa sum_i q_dot_i phi_i(xi)
+    v = vecmat(rates, basis, how)  # v(xi) = l theta_dot xi + kappa sum_i q_dot_i phi_i(xi)
     # Q_0 = -l^2 int_0^1 C1 v|v| xi dxi,  Q_i = -l int_0^1 C1 v|v| phi_i dxi
-    q = matvec(basis, v * jnp.abs(v) * weights)
+    q = matvec(basis, v * jnp.abs(v) * weights, how)
     scale = (model.atmosphere.C1 * length) * jnp.concatenate(
         [length[None], jnp.ones(model.n_modes)]
     )

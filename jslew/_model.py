@@ -18,6 +18,7 @@ from ._motor import Motor
 from ._panel import Panel, Structure, assemble_structure
 from ._quadrature import composite_gauss_legendre
 from ._sensors import Sensors
+from ._small import SmallProducts
 
 DragModel = Literal["full", "reduced"]
 
@@ -37,6 +38,9 @@ class SlewModel(eqx.Module):
       for the `full` drag integrals (static; the integrand has a kink).
     - `structure_quadrature`: `(panels, points)` for the smooth mass, stiffness and
       reduced-drag integrals (static; default grows with `n_modes`).
+    - `small_products`: how the vector field multiplies its small matrices (static):
+      `"dot"` (default; best unbatched and in large vmapped batches) or `"fused"`
+      (best for a few members with tangents: the fits use it). See `jslew._small`.
     """
 
     panel: Panel
@@ -49,12 +53,17 @@ class SlewModel(eqx.Module):
     drag: DragModel = eqx.field(static=True, default="full")
     drag_quadrature: tuple[int, int] = eqx.field(static=True, default=(12, 4))
     structure_quadrature: tuple[int, int] | None = eqx.field(static=True, default=None)
+    small_products: SmallProducts = eqx.field(static=True, default="dot")
 
     def __check_init__(self):
         if not isinstance(self.n_modes, (int, np.integer)) or self.n_modes < 1:
             raise ValueError(f"SlewModel.n_modes = {self.n_modes!r}: must be an integer >= 1")
         if self.drag not in ("full", "reduced"):
             raise ValueError(f"SlewModel.drag = {self.drag!r}: must be 'full' or 'reduced'")
+        if self.small_products not in ("dot", "fused"):
+            raise ValueError(
+                f"SlewModel.small_products = {self.small_products!r}: must be 'dot' or 'fused'"
+            )
         composite_gauss_legendre(*self.drag_quadrature)
         if self.structure_quadrature is not None:
             composite_gauss_legendre(*self.structure_quadrature)

@@ -1,29 +1,37 @@
-r"""Products of the model's small matrices and vectors, written for XLA on CPU.
+r"""Products of the model's small matrices and vectors, in the form that suits the batch.
 
 The vector field works with matrices of a few rows ($n + 1 \le 9$) and the drag rule's
-$n + 1$ by $Q$ tables. At these sizes `jnp.dot` costs a kernel launch of its own
-(about 0.2 us on CPU, more than its arithmetic), and it separates the elementwise work
-on either side into further kernels. A broadcast product and a sum fuse with that work
-instead: the right-hand side then costs about 1.6x less, and a solve likewise
-(`benchmarks/README.md`). The results agree with `jnp.dot` to rounding.
+$n + 1$ by $Q$ tables. How XLA:CPU runs them depends on the batch around them
+(`SlewModel.small_products`, static):
+
+- `"dot"` (default): `jnp.dot`. Unbatched, XLA rewrites a matrix-vector dot as a
+  product and a sum and fuses it; under a large `jax.vmap` (a sweep) it is one batched
+  GEMM. Measured, `jslew.simulate_batch` x1024: 2.3 ms a trajectory, against 4.2 ms
+  `"fused"`.
+- `"fused"`: a broadcast product and a sum, always fused with the elementwise work
+  around it. For a few members with tangents (the fits' lockstep solves with their
+  sensitivities) each batched `jnp.dot` is a kernel launch of its own (about 0.2 us,
+  more than its arithmetic): the joint fit of `benchmarks/fit.py` takes 0.15 s
+  `"fused"`, 0.52 s `"dot"`.
+
+Both agree to rounding.
 """
 
 from __future__ import annotations
 
+from typing import Literal
+
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+SmallProducts = Literal["dot", "fused"]
 
-def matvec(a: Float[Array, "m n"], x: Float[Array, " n"]) -> Float[Array, " m"]:
+
+def matvec(a: Float[Array, "m n"], x: Float[Array, " n"], how: SmallProducts) -> Float[Array, " m"]:
     """$a x$."""
-    return jnp.sum(a * x[None, :], axis=-1)
+    return a @ x if how == "dot" else jnp.sum(a * x[None, :], axis=-1)
 
 
-def vecmat(x: Float[Array, " m"], a: Float[Array, "m n"]) -> Float[Array, " n"]:
+def vecmat(x: Float[Array, " m"], a: Float[Array, "m n"], how: SmallProducts) -> Float[Array, " n"]:
     """$x^T a$."""
-    return jnp.sum(x[:, None] * a, axis=0)
-
-
-def dot(x: Float[Array, " n"], y: Float[Array, " n"]) -> Float[Array, ""]:
-    """$x \\cdot y$."""
-    return jnp.sum(x * y)
+    return x @ a if how == "dot" else jnp.sum(x[:, None] * a, axis=0)

@@ -24,7 +24,7 @@ def sensor_signals(sys: Assembled, w: Float[Array, " n+1"]):
     """True sensor signals (eq. 16): $e_p = c_p\\theta$ and
     $e_{oj} = -c_s\\sum_i\\phi_i''(x_j)q_i$."""
     s = sys.model.sensors
-    return s.c_p * w[0], -s.c_s * matvec(sys.strain, w[1:])
+    return s.c_p * w[0], -s.c_s * matvec(sys.strain, w[1:], sys.model.small_products)
 
 
 def command(sys: Assembled, y: PyTree) -> Float[Array, ""]:
@@ -90,11 +90,11 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
         tau_hub = trans.hub_torque(ys[trans.name], s, model)
         mass_inv = jnp.where(trans.rigid(), sys.mass_inv, sys.mass_inv_free)
 
-    force = drag_force(sys, w_dot) - matvec(sys.structure.stiffness, w)
+    force = drag_force(sys, w_dot) - matvec(sys.structure.stiffness, w, model.small_products)
     force = force.at[0].add(tau_hub)
     for e in model.effects:
         force = force + e.hub_forces(ys[e.name], s, model)
-    w_ddot = matvec(mass_inv, force)
+    w_ddot = matvec(mass_inv, force, model.small_products)
 
     dy = {"w": w_dot, "w_dot": w_ddot}
     if ctrl.n_states:

@@ -66,8 +66,8 @@ class BendingDrag(AbstractEffect):
         basis, weights = drag_rule(model.n_modes, *model.drag_quadrature)
         length = model.panel.length
         v0 = (length * s.w_dot[0]) * basis[0]
-        vk = v0 + vecmat(self.kappa * s.w_dot[1:], basis[1:])
-        q = matvec(basis, (vk * jnp.abs(vk) - v0 * jnp.abs(v0)) * weights)
+        vk = v0 + vecmat(self.kappa * s.w_dot[1:], basis[1:], model.small_products)
+        q = matvec(basis, (vk * jnp.abs(vk) - v0 * jnp.abs(v0)) * weights, model.small_products)
         # Q_0 = -l^2 int C1 (..) xi dxi,  Q_i = -l int C1 (..) phi_i dxi
         scale = (model.atmosphere.C1 * length) * jnp.concatenate(
             [length[None], jnp.ones(model.n_modes)]
