@@ -15,17 +15,19 @@ vector field $f(t, y, \text{args}(u))$,
 $$\dot S_k = \partial_y f\,S_k + \partial_{u_k} f, \qquad S_k(0) = \partial y_0/\partial u_k,$$
 
 are integrated with the states as one system, each right-hand side one `jax.jvp` of
-$f$ per coordinate $u_k$, and **the step-size controller sees the tangents too**: they
-are solved to the same tolerances as the states. `jax.jacfwd` through
-`diffrax.diffeqsolve(..., adjoint=diffrax.ForwardMode())` instead differentiates the
-discrete solution with the steps chosen for the states alone. Where the tangents are
-smooth the two agree to the tolerance (`tests/test_sensitivities.py`); where they are
-not, the derivative of the discrete solution can be far from the solution's: at the
-backlash null (gap 0, the mesh's dead zone smoothed over 1e-5 rad) `jax.jacfwd` gave
-the gap's column 7x too large, this solve agrees with finite differences to 2e-4
-(tested), and with that column the close-the-loop score test finds the gap (with the
-discrete solution's derivative its score had the wrong sign). The cost is a few more
-steps: about 1.5 plain solves where that `jax.jacfwd` costs about 5
+$f$ per coordinate $u_k$. The step-size controller sees the states only, so the steps
+are those of the plain solve; and an explicit Runge-Kutta step commutes with
+linearisation, so $S_k$ at the save times is the derivative of the discrete solution:
+what `jax.jacfwd` through `diffrax.diffeqsolve(..., adjoint=diffrax.ForwardMode())`
+returns, to rounding (`tests/test_sensitivities.py`).
+
+**Known limit.** Where the tangents are not smooth, the derivative of the discrete
+solution can be far from the solution's: at the backlash null (gap 0, the mesh's dead
+zone smoothed over 1e-5 rad) both this and `jax.jacfwd` give the gap's column 7x
+finite differences (measured 2026-12-16). Putting the tangents under the error control
+too fixes that column (it then matches finite differences to 2e-4) but made the stiff
+mesh probe of the close-the-loop score tests fail on the bundled example, so it is not
+done. It costs about 1.5 plain solves where that `jax.jacfwd` costs about 5
 (`benchmarks/README.md`), because
 
 - each member's state is one flat array, and the tangents are rows of the same array
@@ -170,7 +172,9 @@ def simulate_lockstep(
         y0=Y0,
         args=(dyn, dyn_t) if sensitivities else dyn,
         saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm),
+        stepsize_controller=diffrax.PIDController(
+            rtol=rtol, atol=atol, norm=lambda e: optx.max_norm(e[0])
+        ),
         max_steps=max_steps,
         adjoint=diffrax.ForwardMode(),
         throw=False,

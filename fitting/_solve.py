@@ -5,8 +5,10 @@ r"""The compiled least-squares solver: optimistix from many starts at once.
   minimiser.
 - **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
   forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
-  diffrax with the states (`fitting._lockstep`; equal to `jax.jacfwd` through
-  `diffrax.ForwardMode` to rounding, at a third of its cost), for others `jax.jacfwd`.
+  diffrax with the states under the same error control (`fitting._lockstep`; it agrees
+  with `jax.jacfwd` through `diffrax.ForwardMode` where the tangents are smooth, is
+  accurate where that derivative of the discrete solution is not, and costs a third of
+  it), for others `jax.jacfwd`.
   A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
   uses with `jac="fwd"`) keeps it instead of re-running the ODE for each column. The
   rule covers the fit coordinates only: the residuals are not differentiable with
@@ -40,9 +42,11 @@ from jslew._compile import filter_jit
 
 class StepStopped(optx.AbstractGaussNewton):
     """An optimistix Gauss-Newton-type solver (Levenberg-Marquardt, Gauss-Newton,
-    dogleg: its descent and its search), with one more way to stop: when the step it
-    would try next is below the tolerance on the coordinates,
-    $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`).
+    dogleg: its descent and its search), with one more way to stop: when the point it
+    would try next is within the tolerance on the coordinates of the iterate before the
+    last step, $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`, over
+    the last step and the next one together: optimistix's `terminate` sees the iterate
+    from before the step it just took).
 
     optimistix stops on an accepted step only, once the change is small in $u$ and in
     every residual. The residuals of an adaptive ODE solve move in their last digits with

@@ -39,8 +39,9 @@ class SlewModel(eqx.Module):
     - `structure_quadrature`: `(panels, points)` for the smooth mass, stiffness and
       reduced-drag integrals (static; default grows with `n_modes`).
     - `small_products`: how the vector field multiplies its small matrices (static):
-      `"dot"` (default; best unbatched and in large vmapped batches) or `"fused"`
-      (best for a few members with tangents: the fits use it). See `jslew._small`.
+      `"fused"` (default; best for single solves and a few members with tangents, the
+      fits) or `"dot"` (best in large batches: `simulate_batch` and the sweeps use
+      it). See `jslew._small`.
     """
 
     panel: Panel
@@ -53,7 +54,7 @@ class SlewModel(eqx.Module):
     drag: DragModel = eqx.field(static=True, default="full")
     drag_quadrature: tuple[int, int] = eqx.field(static=True, default=(12, 4))
     structure_quadrature: tuple[int, int] | None = eqx.field(static=True, default=None)
-    small_products: SmallProducts = eqx.field(static=True, default="dot")
+    small_products: SmallProducts = eqx.field(static=True, default="fused")
 
     def __check_init__(self):
         if not isinstance(self.n_modes, (int, np.integer)) or self.n_modes < 1:

@@ -4,12 +4,12 @@ The vector field works with matrices of a few rows ($n + 1 \le 9$) and the drag 
 $n + 1$ by $Q$ tables. How XLA:CPU runs them depends on the batch around them
 (`SlewModel.small_products`, static):
 
-- `"dot"` (default): `jnp.dot`. Unbatched, XLA rewrites a matrix-vector dot as a
-  product and a sum and fuses it; under a large `jax.vmap` (a sweep) it is one batched
-  GEMM. Measured, `jslew.simulate_batch` x1024: 2.3 ms a trajectory, against 4.2 ms
-  `"fused"`.
-- `"fused"`: a broadcast product and a sum, always fused with the elementwise work
-  around it. For a few members with tangents (the fits' lockstep solves with their
+- `"dot"`: `jnp.dot`. Under a large `jax.vmap` (a sweep) it is one batched GEMM.
+  Measured, `jslew.simulate_batch` x1024: 2.3 ms a trajectory, against 4.2 ms
+  `"fused"`; `simulate_batch` and the sweeps use it.
+- `"fused"` (default): a broadcast product and a sum, always fused with the
+  elementwise work around it (unbatched, XLA rewrites a matrix-vector dot this way
+  itself). For a few members with tangents (the fits' lockstep solves with their
   sensitivities) each batched `jnp.dot` is a kernel launch of its own (about 0.2 us,
   more than its arithmetic): the joint fit of `benchmarks/fit.py` takes 0.15 s
   `"fused"`, 0.52 s `"dot"`.

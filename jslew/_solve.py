@@ -3,6 +3,8 @@ status (MODEL-SPEC; the second and third error tiers of STYLE.md)."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import diffrax
 import equinox as eqx
 import jax
@@ -250,7 +252,10 @@ def simulate_batch(
     if not leaves or jnp.ndim(leaves[0]) < 1:
         raise ValueError("simulate_batch: models must carry a leading batch axis")
     batch = jnp.shape(leaves[0])[0]
-    sys = jax.vmap(assemble)(models)
+    sys = jax.vmap(
+        # A batch's small products are batched dots (`jslew._small`: 2x faster at 1024).
+        lambda m: assemble(dataclasses.replace(m, small_products="dot"))
+    )(models)
     slew = jnp.broadcast_to(jnp.asarray(slew_deg, float), (batch,))
     y0 = jax.vmap(initial_state)(models, slew)
     solver = diffrax.Dopri8() if solver is None else solver

@@ -46,6 +46,7 @@ sharded program deadlocks (see `docs/sweeps.md`).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 
 import diffrax
@@ -148,6 +149,8 @@ def build_model(config: SweepConfig) -> SlewModel:
             effects=tuple(effects),
         ),
     )
+    # A sweep's chunks are large batches: batched dots (`jslew._small`).
+    model = dataclasses.replace(model, small_products="dot")
     if _registry() is None:  # the classes' defaults: set the values by name
         for name, params in config.effects.items():
             for p, value in params.items():
