@@ -247,10 +247,9 @@ def score_residuals(u, layout: Layout):
 def score_jacobian(u, layout: Layout):
     """`(r, jac, aux)`: `score_residuals` and its Jacobian $\\partial r/\\partial u$ from
     the forward sensitivities of the simulations (`fitting._lockstep`), one solve per
-    group with `p` tangents, solved to the states' tolerances. Where the tangents are
-    smooth it agrees with `jax.jacfwd(score_residuals)` to those tolerances, and where
-    they are not it is the more accurate of the two (`fitting._lockstep`); failed
-    experiments' rows are 0, as there."""
+    group with `p` tangents. Equal to `jax.jacfwd(score_residuals)` to rounding (and so
+    inaccurate where that is: `fitting._lockstep`'s known limit); failed experiments'
+    rows are 0, as there."""
     return _score(u, layout, True)
 
 

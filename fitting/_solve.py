@@ -5,10 +5,8 @@ r"""The compiled least-squares solver: optimistix from many starts at once.
   minimiser.
 - **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
   forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
-  diffrax with the states under the same error control (`fitting._lockstep`; it agrees
-  with `jax.jacfwd` through `diffrax.ForwardMode` where the tangents are smooth, is
-  accurate where that derivative of the discrete solution is not, and costs a third of
-  it), for others `jax.jacfwd`.
+  diffrax with the states (`fitting._lockstep`; equal to `jax.jacfwd` through
+  `diffrax.ForwardMode` to rounding, at a third of its cost), for others `jax.jacfwd`.
   A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
   uses with `jac="fwd"`) keeps it instead of re-running the ODE for each column. The
   rule covers the fit coordinates only: the residuals are not differentiable with
