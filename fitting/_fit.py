@@ -97,11 +97,8 @@ def fit(
 
 
 def row_scale(layout: Layout) -> np.ndarray:
-    """Factor from score rows to fit rows: $1/\\sqrt{N}$ fitted, 0 held out (numpy, as
-    `fitting._layout.row_scale`)."""
-    return np.concatenate(
-        [np.repeat(np.asarray(g.fit_scale), g.y.shape[1] * g.y.shape[2]) for g in layout.groups]
-    )
+    """Factor from score rows to fit rows: $1/\\sqrt{N}$ fitted, 0 held out."""
+    return np.asarray(layout_row_scale(layout))
 
 
 def build_result(

@@ -21,13 +21,7 @@ linearisation, so $S_k$ at the save times is the derivative of the discrete solu
 what `jax.jacfwd` through `diffrax.diffeqsolve(..., adjoint=diffrax.ForwardMode())`
 returns, to rounding (`tests/test_sensitivities.py`).
 
-**Known limit.** Where the tangents are not smooth, the derivative of the discrete
-solution can be far from the solution's: at the backlash null (gap 0, the mesh's dead
-zone smoothed over 1e-5 rad) both this and `jax.jacfwd` give the gap's column 7x
-finite differences (measured 2026-12-16). Putting the tangents under the error control
-too fixes that column (it then matches finite differences to 2e-4) but made the stiff
-mesh probe of the close-the-loop score tests fail on the bundled example, so it is not
-done. It costs about 1.5 plain solves where that `jax.jacfwd` costs about 5
+It costs about 1.5 plain solves where that `jax.jacfwd` costs about 5
 (`benchmarks/README.md`), because
 
 - each member's state is one flat array, and the tangents are rows of the same array
@@ -36,6 +30,14 @@ done. It costs about 1.5 plain solves where that `jax.jacfwd` costs about 5
 - only the leaves of the assembled models that depend on $u$ carry tangents (found once
   at trace time, `linearise_leaves`); the others enter the `jax.jvp` as constants, so no
   zero tangent is propagated through the loop.
+
+**Known limit.** Where the tangents are not smooth, the derivative of the discrete
+solution can be far from the solution's: at the backlash null (gap 0, the mesh's dead
+zone smoothed over 1e-5 rad) both this and `jax.jacfwd` give the gap's column 7x
+finite differences (measured 2026-12-16). Putting the tangents under the error control
+too fixes that column (it then matches finite differences to 2e-4) but made the stiff
+mesh probe of the close-the-loop score tests fail on the bundled example, so it is not
+done.
 
 A member whose state leaves `divergence_bound` or turns non-finite is frozen (states
 and tangents) and gets status `diverged` / `nonfinite`; `max_steps_reached` fails the
@@ -56,6 +58,7 @@ from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, Int
 
 import jslew
+from jslew._solve import _status
 
 
 def linearise_leaves(fn: Callable, u: Float[Array, " p"]):
@@ -180,10 +183,7 @@ def simulate_lockstep(
         throw=False,
     )
     ys = sol.ys[:, 0]  # (T, E, N)
-    res = sol.result
-    group = jnp.where(res == diffrax.RESULTS.successful, 0, 4)
-    group = jnp.where(res == diffrax.RESULTS.max_steps_reached, 1, group)
-    group = jnp.where(res == diffrax.RESULTS.dt_min_reached, 3, group)
+    group = _status(sol.result, 0.0)  # the solve's code; the members' come below
     peak = jnp.max(jnp.abs(ys), axis=(0, 2))
     finite = jnp.all(jnp.isfinite(sol.ys), axis=(0, 1, 3))
     status = jnp.broadcast_to(group, (batch,))

@@ -127,10 +127,6 @@ def no_pin(p: int) -> Pin:
     return Pin(onehot=np.zeros(p), weight=np.zeros(()))
 
 
-def _dup(x):
-    return x, x
-
-
 def _zero_tangent(x):
     x = jnp.asarray(x)
     if jnp.issubdtype(x.dtype, jnp.inexact):
