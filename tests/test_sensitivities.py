@@ -14,7 +14,7 @@ import pytest
 import fitting
 import jslew
 from fitting._layout import score_jacobian, score_residuals
-from fitting._solve import StepStopped, run_starts
+from fitting._solve import StepStopped, make_solver, run_starts
 
 KW = dict(n_modes=2, rtol=1e-8, atol=1e-10, max_ode_steps=4096)
 
@@ -106,3 +106,19 @@ def test_stopping_rule_ends_the_rejected_step_tail():
     assert ours.steps[0] <= plain.steps[0]
     np.testing.assert_allclose(ours.u[0], plain.u[0], rtol=0, atol=1e-7)
     assert ours.cost[0] == pytest.approx(plain.cost[0], rel=1e-10)
+
+
+@pytest.mark.parametrize("name", ["gauss_newton", "dogleg", "bfgs"])
+def test_other_solvers_by_name_reach_the_same_estimate(name):
+    """Every solver `fitting.fit` takes by name finds Levenberg-Marquardt's estimate;
+    the Gauss-Newton-type ones carry the step stopping rule, the minimiser evaluates
+    its start on its own (`fitting._solve.multistart`)."""
+    problem = fitting.Problem(_traces("output_feedback"), ("C1", "C_v"), **KW)
+    lm = fitting.fit(problem, starts=1)
+    other = fitting.fit(problem, starts=1, solver=name, max_steps=200)
+    assert lm.converged and other.converged, other.status
+    assert other.solver == name and lm.solver == "levenberg_marquardt"
+    assert isinstance(make_solver(name), StepStopped) == (name != "bfgs")
+    for n in lm.names:
+        assert other.values[n] == pytest.approx(lm.values[n], rel=1e-5), (n, other.values)
+    assert other.error_before == pytest.approx(lm.error_before, rel=1e-9)
