@@ -88,6 +88,10 @@ class CandidateSpec:
     - `upper`: upper bounds (a bounded coordinate) of some refit parameters.
     - `restart`: starts for parameters already free (the baseline's) when this effect
       is refitted, where the current estimate is a poor start for it.
+    - `secant`: tested parameters whose null is not smooth (a gap, a dead zone, a
+      Coulomb torque at 0), each with the step $h$ of its one-sided secant: the score
+      test's column for it is $(r(e + h) - r(e))/h$, two simulations, instead of the
+      forward sensitivity (`_score_all` says why).
     """
 
     name: str
@@ -98,6 +102,16 @@ class CandidateSpec:
     air_only: bool = False
     upper: dict[str, float] = dataclasses.field(default_factory=dict)
     restart: dict[str, float] = dataclasses.field(default_factory=dict)
+    secant: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+#: The secant steps of the non-smooth nulls: large against each law's smoothing width
+#: (the effects' default `width`: 1e-3 rad/s for friction, 1e-3 V for the deadband,
+#: 1e-5 rad for the gap), so that the secant is the one-sided derivative of the exact
+#: law rather than of its smoothing, and small against any effect worth naming
+#: (0.03 N m is 0.03 % of the motor's stall torque; 0.01 V against commands of volts;
+#: 1e-4 rad against gaps of 1e-3).
+SECANT = {"T_c": 0.03, "e_0": 0.01, "b": 1e-4}
 
 
 def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
@@ -107,8 +121,12 @@ def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
         # Rigid mesh: differentiate at 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz,
         # first-mode shift 1.7 %, linear in 1/k_g).
         CandidateSpec("gear_compliance", ("1/k_g",), {"1/k_g": 1e-4}, {"1/k_g": 3e-4, "c_g": 1.0}),
-        CandidateSpec("coulomb_friction", ("T_c",), {"T_c": 0.0}, {"T_c": 0.1}),
-        CandidateSpec("motor_deadband", ("e_0",), {"e_0": 0.0}, {"e_0": 0.02}),
+        CandidateSpec(
+            "coulomb_friction", ("T_c",), {"T_c": 0.0}, {"T_c": 0.1}, secant={"T_c": SECANT["T_c"]}
+        ),
+        CandidateSpec(
+            "motor_deadband", ("e_0",), {"e_0": 0.0}, {"e_0": 0.02}, secant={"e_0": SECANT["e_0"]}
+        ),
         CandidateSpec("added_mass", ("mu_a",), {"mu_a": 0.0}, {"mu_a": 0.37}, air_only=True),
         CandidateSpec(
             "sensor_offset",
@@ -142,7 +160,13 @@ def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
 
 # Backlash is tested inside the same model: its gap `b` at 0 with the probe compliance
 # is gear_compliance exactly, so one transmission effect carries both.
-BACKLASH = CandidateSpec("backlash", ("b",), {"b": 0.0}, {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0})
+BACKLASH = CandidateSpec(
+    "backlash",
+    ("b",),
+    {"b": 0.0},
+    {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0},
+    secant={"b": SECANT["b"]},
+)
 
 #: Nested candidates: the key holds the value's law at a null of its own (backlash at
 #: b = 0 is gear compliance). The larger one is refitted only once the smaller is
@@ -352,7 +376,24 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     null are differentiated at the current model itself (one Jacobian); each singular
     one at its own probe, the rest at their nulls (one Jacobian each, the same
     compiled program). Returns `(scores, failed)`: name -> `(spec, ScoreResult)`, and
-    name -> why its test could not be made (a simulation at the probe failed)."""
+    name -> why its test could not be made (a simulation at the probe failed).
+
+    **Non-smooth nulls** (`CandidateSpec.secant`: the gap `b`, the dead zone `e_0`, the
+    Coulomb torque `T_c`, each at 0). There the column of a tested parameter is the
+    one-sided secant $(r(e + h) - r(e))/h$ of the residuals, not the forward
+    sensitivity. The sensitivity is the derivative of the *discrete* solution, taken
+    in the steps the error control chose for the states alone; where the law switches
+    (the mesh torque's sign at the gap's null, the hub's rate at friction's, the
+    command's at the deadband's) the tangent's forcing switches with it, the steps do
+    not resolve it, and the column need not converge to the solution's derivative. At
+    the gap's null with a compliant mesh it does not: it is 150x too large and nearly
+    orthogonal to the secant, which a move of the data by rounding turns into a score
+    of either sign. The secant is a difference of two solutions, each converging with
+    the solver's tolerance, so it converges to the exact solution's one-sided
+    difference quotient; with $h$ large against the law's smoothing width it is that of
+    the exact law (`SECANT` says which $h$). Where the tangent is right (friction and
+    the deadband at the baseline) the two agree to 1e-4, so the secant changes no
+    answer there; it costs one more evaluation per parameter and point."""
     effects, extra, by_name = _composite(base, specs, selected_values)
     free = list(base.free) + [
         FreeParameter(n, transform="identity", initial=v) for n, v in extra.items()
@@ -370,16 +411,33 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
         points.setdefault(tuple(sorted(_probe(s, selected).items())), []).append(name)
     points.setdefault((), [])  # the nuisance columns come from the model itself
     jacobians, failed = {}, {}
-    for key, names in points.items():
-        u = prob.coordinates({**here, **dict(key)})
-        _, jac, aux = evaluate(score_residuals, jnp.asarray(u), layout)
+
+    def residuals(at, with_jacobian=False):
+        """The scaled residuals (and Jacobian) at `at`, or the reason they failed."""
+        out, jac, aux = evaluate(score_residuals, jnp.asarray(prob.coordinates(at)), layout)
         status = np.asarray(aux["status"])
         if np.any(status != 0):
             why = ", ".join(jslew.STATUS[int(c)] for c in status if c != 0)
-            where = ", ".join(f"{n} = {v:g}" for n, v in key) or "the current model"
+            return None, why
+        res = np.asarray(out) * scale
+        return (res, np.asarray(jac) * scale[:, None]) if with_jacobian else res, None
+
+    for key, names in points.items():
+        at = {**here, **dict(key)}
+        where = ", ".join(f"{n} = {v:g}" for n, v in key) or "the current model"
+        got, why = residuals(at, with_jacobian=True)
+        if got is None:
             failed.update({n: f"the simulation at {where} failed ({why})" for n in names})
             continue
-        jacobians[key] = np.asarray(jac) * scale[:, None]
+        r_at, jac = got
+        for name in names:
+            for n, h in tests[name].secant.items():
+                r_h, why = residuals({**at, n: at[n] + h})
+                if r_h is None:
+                    failed[name] = f"the simulation at {where}, {n} = {at[n] + h:g} failed ({why})"
+                    break
+                jac[:, column[n]] = (r_h - r_at) / h
+        jacobians[key] = jac
     if () not in jacobians:
         raise ValueError(f"score tests: the current model's simulation failed ({failed})")
     nuisance = [column[n] for n in current.names if n in column]
@@ -390,6 +448,8 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
         if key not in jacobians:
             continue
         for name in names:
+            if name in failed:
+                continue
             s = tests[name]
             je = jacobians[key][:, [column[n] for n in s.tested]]
             one_sided = [n not in s.signed for n in s.tested]

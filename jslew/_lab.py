@@ -287,6 +287,7 @@ def lab_traces(
     seed: int = 0,
     rtol: float = 1e-9,
     atol: float = 1e-11,
+    small_products: str | None = None,
 ) -> LabRun:
     """Measure `experiments` on the virtual lab's panel `truth`.
 
@@ -298,6 +299,9 @@ def lab_traces(
     - `seed`: seed of the noise (`numpy.random.default_rng([seed, k])` for
       experiment `k`).
     - `rtol`, `atol`: tolerances of the simulation.
+    - `small_products`: `"dot"` or `"fused"` (`SlewModel.small_products`) for the
+      truth's simulation; default the model's own. The traces then differ by rounding
+      only: a method that is right gives the same answer on either.
 
     **Returns:** a `LabRun`.
 
@@ -317,6 +321,8 @@ def lab_traces(
     traces, clean = {}, {}
     for k, exp in enumerate(experiments):
         model = truth.model(exp.atmosphere, exp.controller)
+        if small_products is not None:
+            model = dataclasses.replace(model, small_products=small_products)
         ts = exp.times
         slew = np.asarray(exp.slew_deg, dtype=float)  # traced: one compilation
         outputs, status = _outputs(model, ts, slew, rtol, atol)
