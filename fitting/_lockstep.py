@@ -31,13 +31,17 @@ It costs about 1.5 plain solves where that `jax.jacfwd` costs about 5
   at trace time, `linearise_leaves`); the others enter the `jax.jvp` as constants, so no
   zero tangent is propagated through the loop.
 
-**Known limit.** Where the tangents are not smooth, the derivative of the discrete
-solution can be far from the solution's: at the backlash null (gap 0, the mesh's dead
-zone smoothed over 1e-5 rad) both this and `jax.jacfwd` give the gap's column 7x
-finite differences (measured 2026-12-16). Putting the tangents under the error control
-too fixes that column (it then matches finite differences to 2e-4) but made the stiff
-mesh probe of the close-the-loop score tests fail on the bundled example, so it is not
-done.
+**Known limit: switching laws.** The tangents ride the states' steps, so where a law
+switches (a gap's edges, a Coulomb torque's sign, a dead zone's) their forcing switches
+with it between steps the error control chose for the states alone, and the derivative
+of the discrete solution need not converge to the solution's: at the backlash null with
+a compliant mesh (gap 0, its dead zone smoothed over 1e-5 rad) the gap's column is far
+from finite differences in size and direction. Controlling the tangents' error too
+would resolve it, at the cost of steps everywhere and of the stiff mesh probe's
+Jacobian. So the fits use these sensitivities (their Jacobian only steers the solver;
+the estimate is where the residuals stop falling), and the close-the-loop score tests
+take a one-sided secant of the residuals at each non-smooth null instead
+(`fitting._loop._score_all`).
 
 A member whose state leaves `divergence_bound` or turns non-finite is frozen (states
 and tangents) and gets status `diverged` / `nonfinite`; `max_steps_reached` fails the

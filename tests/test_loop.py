@@ -46,14 +46,22 @@ CASES = {  # the longest first (see conftest.py)
 }
 
 
-def lab(effects, seed=1, parameters=None):
+def lab(effects, seed=1, parameters=None, small_products=None, rtol=1e-9):
     truth = jslew.LabTruth(
         effects=tuple(effects),
         parameters={"C_v": TRUTH_C_V, **(parameters or {})},
         n_modes=N_MODES,
         drag="full",
     )
-    run = jslew.lab_traces(EXPERIMENTS, truth, noise=jslew.LabNoise(relative=0.005), seed=seed)
+    run = jslew.lab_traces(
+        EXPERIMENTS,
+        truth,
+        noise=jslew.LabNoise(relative=0.005),
+        seed=seed,
+        rtol=rtol,
+        atol=rtol * 1e-2,
+        small_products=small_products,
+    )
     traces = list(run.traces.values())
     floor = jslew.error_figure(traces, list(run.clean.values()))
     return traces, floor
@@ -89,6 +97,19 @@ def test_loop_finds_the_undeclared_effect(effect):
         if name.startswith("offset_") or name == "c_g":
             continue  # a fraction of the floor / weakly determined
         assert abs(res.final.values[name] / value - 1) < 0.2, (name, res.final.values)
+
+
+@pytest.mark.slow
+def test_loop_finds_backlash_when_the_data_move_by_rounding():
+    """The backlash case on data computed another way (`"dot"` products, the lab's
+    rtol 1e-10, another seed): the gap's score at its non-smooth null must not depend
+    on rounding (`tests/test_nonsmooth_scores.py` checks that decision on five
+    variants)."""
+    effects = [jslew.make_effect("backlash", **CASES["backlash"])]
+    traces, floor = lab(effects, seed=4, small_products="dot", rtol=1e-10)
+    res = loop(traces)
+    check_recovered(res, floor, "backlash")
+    assert abs(res.final.values["b"] / CASES["backlash"]["b"] - 1) < 0.2, res.final.values
 
 
 @pytest.mark.slow
