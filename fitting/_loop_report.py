@@ -1,16 +1,19 @@
-"""The close-the-loop report: `report.json`, `report.md` and plots, written whole or
-not at all (into a temporary folder beside the target, then renamed over it)."""
+"""The close-the-loop report: `report.json`, `report.md` and plots, written into the
+report folder whole or not at all (each file to a temporary name beside it; all are
+renamed into place once every one is written). The folder's other files are kept."""
 
 from __future__ import annotations
 
-import contextlib
 import os
-import shutil
-import tempfile
+
+from jslew._atomic import atomic_paths, check_folder_target, save_figure, write_text
 
 from ._loop import LoopResult
 from ._report import plot_fit, write_report
 from ._result import _clean
+
+LOOP_FILES = ("report.json", "report.md", "fit_before.png", "fit_after.png", "candidates.png")
+"""The files `write_loop_report` writes into its folder, and nothing else."""
 
 METHOD = {
     "error_before": "MODEL-SPEC section 9 error of the baseline fit (C1, C2, C_v free, no "
@@ -164,36 +167,33 @@ def plot_candidates(rep: dict, path: str) -> None:
     ax.set_xlabel("score statistic at the null (round 1; higher: more evidence)")
     ax.set_title("candidate effects, ranked by the score test")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110, bbox_inches=None)
 
 
 def write_loop_report(res: LoopResult, out_dir: str | os.PathLike) -> dict:
-    """Write `report.json`, `report.md`, `fit_before.png`, `fit_after.png` and
-    `candidates.png` into `out_dir`, whole or not at all."""
-    out_dir = os.path.abspath(os.fspath(out_dir))
-    parent = os.path.dirname(out_dir)
-    os.makedirs(parent, exist_ok=True)
+    """Write [`LOOP_FILES`][] (`report.json`, `report.md`, `fit_before.png`,
+    `fit_after.png`, `candidates.png`) into `out_dir`, whole or not at all.
+
+    `out_dir` is made if missing (with its parents); in an existing folder only
+    these five files are replaced, everything else is left as it was.
+
+    **Raises:**
+
+    `ValueError` before anything is written if `out_dir` is a file, is not
+    writable or cannot be made, or holds a folder under one of the five names;
+    `OSError` (naming the file) if a write fails, leaving the old files.
+    """
+    out_dir = os.fspath(out_dir)
+    check_folder_target(out_dir, LOOP_FILES)
     rep = loop_report(res)
-    tmp = tempfile.mkdtemp(prefix=f".{os.path.basename(out_dir)}.", dir=parent)
-    try:
-        write_report(os.path.join(tmp, "report.json"), rep)
-        with open(os.path.join(tmp, "report.md"), "w", encoding="utf-8") as f:
-            f.write(report_markdown(rep))
-        plot_fit(res.baseline, os.path.join(tmp, "fit_before.png"))
-        plot_fit(res.final, os.path.join(tmp, "fit_after.png"))
-        plot_candidates(rep, os.path.join(tmp, "candidates.png"))
-        old = None
-        if os.path.exists(out_dir):
-            old = out_dir + f".old-{os.getpid()}"
-            os.replace(out_dir, old)
-        os.replace(tmp, out_dir)
-        if old:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            shutil.rmtree(tmp)
-        raise
+    with atomic_paths([os.path.join(out_dir, n) for n in LOOP_FILES]) as tmp:
+        out = dict(zip(LOOP_FILES, tmp, strict=True))
+        write_report(out["report.json"], rep)
+        write_text(out["report.md"], report_markdown(rep))
+        plot_fit(res.baseline, out["fit_before.png"])
+        plot_fit(res.final, out["fit_after.png"])
+        plot_candidates(rep, out["candidates.png"])
     return rep
 
 
-__all__ = ["loop_report", "report_markdown", "write_loop_report"]
+__all__ = ["LOOP_FILES", "loop_report", "report_markdown", "write_loop_report"]

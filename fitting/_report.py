@@ -9,7 +9,7 @@ import os
 
 import numpy as np
 
-from jslew._atomic import atomic_path
+from jslew._atomic import atomic_path, save_figure as _save_figure
 
 from ._result import FitResult, _clean
 
@@ -23,9 +23,7 @@ def write_report(path: str | os.PathLike, report: dict) -> None:
 
 def save_figure(fig, path: str | os.PathLike) -> None:
     """Save a matplotlib figure atomically (format from the suffix, PNG by default)."""
-    fmt = os.path.splitext(os.fspath(path))[1].lstrip(".").lower() or "png"
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=fmt, dpi=110)
+    _save_figure(fig, path, dpi=110, bbox_inches=None)
 
 
 def plot_fit(result: FitResult, path: str | os.PathLike, *, extrapolation=None) -> None:

@@ -3,15 +3,17 @@
 Each command module defines `register(subparsers)`, which adds its parser and sets
 `func` (a callable taking the parsed args and returning an exit code). Errors that
 users can cause (bad files, bad options, failed solves) are `ValueError`s or
-`OSError`s: they end the command with one clear line on stderr and exit code 2.
+`OSError`s: they end the command with one clear line on stderr and exit code 2, as
+do malformed options (`OneLineParser`). Every command checks all its output paths
+(`check_outputs`) before it starts any work.
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import sys
 
+from ._cli_common import OneLineParser
 from ._compile import set_process_flags
 
 # Sub-command modules, in the order `jslew --help` lists them.
@@ -24,8 +26,8 @@ COMMAND_MODULES = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(
         prog="jslew",
         description=(
             "Simulate, identify and fit a slewing flexible panel "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib.resources
 
+from ._cli_common import check_outputs, finite_float
 from ._traces import read_trace
 
 
@@ -29,11 +30,15 @@ def register(sub) -> None:
         choices=("output_feedback", "torque_shaping"),
         help="override the traces' controller",
     )
-    p.add_argument("--slew-deg", type=float, help="override the traces' slew, degrees")
-    p.add_argument("--out", help="report folder (default closeloop-report)")
+    p.add_argument("--slew-deg", type=finite_float, help="override the traces' slew, degrees")
+    p.add_argument(
+        "--out",
+        help="report folder (default closeloop-report); an existing folder keeps its other "
+        "files, the report's files are replaced",
+    )
     p.add_argument("--modes", type=int, default=3, help="fit model's number of modes")
     p.add_argument("--drag", choices=("full", "reduced"), default="full")
-    p.add_argument("--alpha", type=float, default=0.01, help="significance level")
+    p.add_argument("--alpha", type=finite_float, default=0.01, help="significance level")
     p.add_argument("--max-rounds", type=int, default=3)
     p.add_argument("--starts", type=int, default=2, help="multistart count per fit")
     p.set_defaults(func=run)
@@ -46,7 +51,10 @@ def example_paths() -> tuple[str, str]:
 
 def run(args: argparse.Namespace) -> int:
     from fitting._loop import close_loop
-    from fitting._loop_report import write_loop_report
+    from fitting._loop_report import LOOP_FILES, write_loop_report
+
+    out = args.out or "closeloop-report"
+    check_outputs(folders={"--out": (out, LOOP_FILES)})
 
     if args.example:
         if args.air or args.vacuum:
@@ -64,7 +72,6 @@ def run(args: argparse.Namespace) -> int:
             traces.append(
                 read_trace(path, atmosphere=atm, controller=args.controller, slew_deg=args.slew_deg)
             )
-    out = args.out or "closeloop-report"
     print(
         f"jslew closeloop: {len(traces)} trace(s); fitting C1, C2, C_v, then scoring "
         "every section 7 effect ...",

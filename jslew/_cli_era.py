@@ -8,6 +8,7 @@ import argparse
 import numpy as np
 
 from ._atomic import write_json, write_text
+from ._cli_common import check_outputs, finite_float
 from ._era import era, plot_stabilisation, stabilisation
 from ._table3 import DEFAULT_CHANNELS, parameter_readings, slew_window, table3
 from ._traces import CHANNELS, read_trace
@@ -26,8 +27,8 @@ def register(sub) -> None:
         "shows as a real pole near 0.",
     )
     p.add_argument("trace", metavar="TRACE.csv", help="the trace to identify from")
-    p.add_argument("--t-start", type=float, help="window start, s (default: detected)")
-    p.add_argument("--t-end", type=float, help="window end, s (default: end of the record)")
+    p.add_argument("--t-start", type=finite_float, help="window start, s (default: detected)")
+    p.add_argument("--t-end", type=finite_float, help="window end, s (default: end of the record)")
     p.add_argument(
         "--order",
         type=int,
@@ -55,8 +56,8 @@ def register(sub) -> None:
         "rows with the differences.",
     )
     p.add_argument("--drag", choices=("full", "reduced"), default="full")
-    p.add_argument("--t-end", type=float, default=30.0, help="simulated duration, s")
-    p.add_argument("--rate", type=float, default=50.0, help="sample rate, Hz")
+    p.add_argument("--t-end", type=finite_float, default=30.0, help="simulated duration, s")
+    p.add_argument("--rate", type=finite_float, default=50.0, help="sample rate, Hz")
     p.add_argument(
         "--set",
         action="append",
@@ -118,6 +119,7 @@ def _stab_orders(y: np.ndarray, order: int, max_order: int) -> list[int]:
 
 
 def run_era(args: argparse.Namespace) -> int:
+    check_outputs({"--json": args.json, "--plot": args.plot})
     path = args.trace
     tr = read_trace(path)
     chans = _channels(args.channels, tr.channel_names)
@@ -220,6 +222,7 @@ def _parse_set(items: list[str]) -> dict[str, float]:
 
 
 def run_table3(args: argparse.Namespace) -> int:
+    check_outputs({"--json": args.json, "--md": args.md})
     if not args.t_end > 0:
         raise ValueError(f"--t-end = {args.t_end}: must be > 0")
     if not args.rate > 0:

@@ -2,14 +2,17 @@
 air and/or a vacuum trace, and predict the vacuum trace from the air one.
 
 The work is the `fitting` package's; this module only reads the options, prints a
-summary and writes the JSON report and the plot (both atomically).
+summary and writes the JSON report and the plots (together, atomically).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 
+from ._atomic import atomic_paths
+from ._cli_common import check_outputs, finite_float
 from ._traces import read_trace
 
 DEFAULT_FREE = ("C1", "C2", "C_v")
@@ -36,7 +39,7 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="FILE.png", help="plot measured vs fitted, residuals")
     p.add_argument("--controller", choices=("output_feedback", "torque_shaping"),
                    help="override the traces' controller metadata")  # fmt: skip
-    p.add_argument("--slew-deg", type=float, help="override the traces' slew_deg metadata")
+    p.add_argument("--slew-deg", type=finite_float, help="override the traces' slew_deg metadata")
     p.add_argument("--modes", type=int, default=3, help="number of panel modes n (default 3)")
     p.add_argument("--drag", choices=("full", "reduced"), default="full",
                    help="drag model (default full, MODEL-SPEC section 2)")  # fmt: skip
@@ -44,15 +47,15 @@ def register(sub) -> None:
                    help="add a section 7 effect (repeatable), e.g. gear_compliance")  # fmt: skip
     p.add_argument("--channels", help="comma-separated channels to fit (default: the first "
                    "trace's; every trace must have them)")  # fmt: skip
-    p.add_argument("--t-max", type=float, help="fit samples with t <= T only, s")
+    p.add_argument("--t-max", type=finite_float, help="fit samples with t <= T only, s")
     p.add_argument("--initial", help="starting values, NAME=VALUE,...")
     p.add_argument("--fix", help="fixed parameter values, NAME=VALUE,...")
     p.add_argument("--starts", type=int, default=4, help="multi-start count (default 4)")
     p.add_argument("--solver", default="levenberg_marquardt",
                    choices=("levenberg_marquardt", "gauss_newton", "dogleg", "bfgs"))  # fmt: skip
     p.add_argument("--max-steps", type=int, default=100, help="solver steps per start")
-    p.add_argument("--rtol", type=float, default=1e-8, help="ODE relative tolerance")
-    p.add_argument("--atol", type=float, default=1e-10, help="ODE absolute tolerance")
+    p.add_argument("--rtol", type=finite_float, default=1e-8, help="ODE relative tolerance")
+    p.add_argument("--atol", type=finite_float, default=1e-10, help="ODE absolute tolerance")
     p.add_argument("--max-ode-steps", type=int, default=16384, help="ODE step limit")
     p.add_argument("--profile", action="append", default=[], metavar="NAME",
                    help="also compute the profile likelihood of NAME (repeatable)")  # fmt: skip
@@ -95,6 +98,10 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.air and not args.vacuum:
         raise ValueError("give --air A.csv, --vacuum V.csv, or both")
+    outputs = {"--json": args.json, "--plot": args.plot}
+    for name in args.profile:
+        outputs[f"--plot (profile of {name})"] = _profile_plot(args.plot, name)
+    check_outputs(outputs)
     if args.modes < 1:
         raise ValueError(f"--modes = {args.modes}: must be >= 1")
     if args.starts < 1:
@@ -161,16 +168,28 @@ def run(args: argparse.Namespace) -> int:
     report["notes"] = notes
 
     _print(result, extrapolation, profiles, notes)
-    if args.json:
-        write_report(args.json, report)
-    if args.plot and result.converged:
-        plot_fit(result, args.plot, extrapolation=extrapolation if extrapolation else None)
-        for name, prof in profiles.items():
-            stem, dot, ext = args.plot.rpartition(".")
-            plot_profile(prof, f"{stem}.profile-{name.replace('/', '_')}.{ext or 'png'}")
+    plots = bool(args.plot and result.converged)
+    files = [args.json] if args.json else []
+    if plots:
+        files += [args.plot, *(_profile_plot(args.plot, name) for name in profiles)]
+    with atomic_paths(files) as tmp:  # the report and its plots land together
+        if args.json:
+            write_report(tmp.pop(0), report)
+        if plots:
+            plot_fit(result, tmp.pop(0), extrapolation=extrapolation if extrapolation else None)
+            for prof in profiles.values():
+                plot_profile(prof, tmp.pop(0))
     if failures:
         raise ValueError("; ".join(failures) + (f" (report: {args.json})" if args.json else ""))
     return 0
+
+
+def _profile_plot(plot: str | None, name: str) -> str | None:
+    """The file of `name`'s profile plot beside `--plot`: `STEM.profile-NAME.EXT`."""
+    if plot is None:
+        return None
+    stem, ext = os.path.splitext(plot)
+    return f"{stem}.profile-{name.replace('/', '_')}{ext or '.png'}"
 
 
 def _fit_section(result) -> dict:

@@ -7,8 +7,8 @@ import os
 
 import numpy as np
 
-from ._atomic import write_json, write_text
-from ._cli_common import add_model_options, model_from_args
+from ._atomic import atomic_paths, write_json, write_text
+from ._cli_common import add_model_options, check_outputs, finite_float, model_from_args
 from ._linear import modal_table
 from ._plots import plot_slew
 from ._presets import CONTROLLER_NAMES, paper
@@ -24,11 +24,11 @@ def register(sub) -> None:
         "(MODEL-SPEC section 8) with channels e_p,e_o1,e_o2,e_o3,e_a.",
     )
     add_model_options(p)
-    p.add_argument("--slew-deg", type=float, default=30.0, help="slew S, degrees")
-    p.add_argument("--t-end", type=float, default=20.0, help="duration, s")
-    p.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz")
-    p.add_argument("--rtol", type=float, default=1e-8)
-    p.add_argument("--atol", type=float, default=1e-10)
+    p.add_argument("--slew-deg", type=finite_float, default=30.0, help="slew S, degrees")
+    p.add_argument("--t-end", type=finite_float, default=20.0, help="duration, s")
+    p.add_argument("--rate", type=finite_float, default=100.0, help="sample rate, Hz")
+    p.add_argument("--rtol", type=finite_float, default=1e-8)
+    p.add_argument("--atol", type=finite_float, default=1e-10)
     p.add_argument("--out", required=True, help="trace CSV to write")
     p.add_argument("--plot", help="PNG: angle, root strain and command against time")
     p.set_defaults(func=run_simulate)
@@ -53,8 +53,8 @@ def register(sub) -> None:
     p.add_argument("--out", default="paper-out", help="output folder")
     p.add_argument("--drag", choices=("full", "reduced"), default="full")
     p.add_argument("--modes", type=int, default=3)
-    p.add_argument("--t-end", type=float, default=20.0)
-    p.add_argument("--rate", type=float, default=100.0)
+    p.add_argument("--t-end", type=finite_float, default=20.0)
+    p.add_argument("--rate", type=finite_float, default=100.0)
     p.set_defaults(func=run_paper)
 
 
@@ -79,12 +79,14 @@ def _simulate_trace(model, slew_deg, ts, rtol=1e-8, atol=1e-10):
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    check_outputs({"--out": args.out, "--plot": args.plot})
     model = model_from_args(args)
     ts = sample_times(args.t_end, args.rate)
     trace = _simulate_trace(model, args.slew_deg, ts, args.rtol, args.atol)
-    write_trace(args.out, trace)
-    if args.plot:
-        plot_slew([trace], args.plot)
+    with atomic_paths([args.out, *([args.plot] if args.plot else [])]) as tmp:
+        write_trace(tmp[0], trace)  # both land only if both are written
+        if args.plot:
+            plot_slew([trace], tmp[1])
     peak = np.max(np.abs(trace.channels["e_o1"]))
     print(
         f"wrote {args.out}: {len(ts)} samples, {args.atmosphere}, {args.controller}, "
@@ -105,6 +107,7 @@ def format_table(table, title: str) -> str:
 
 
 def run_modes(args: argparse.Namespace) -> int:
+    check_outputs({"--json": args.json})
     model = model_from_args(args)
     table = modal_table(model)
     print(
@@ -119,23 +122,27 @@ def run_modes(args: argparse.Namespace) -> int:
     return 0
 
 
+def paper_files() -> list[str]:
+    """The files `jslew paper` writes into its folder (and nothing else)."""
+    names = [f"{a}_{c}.csv" for c in CONTROLLER_NAMES for a in ("air", "vacuum")]
+    return [*names, *(f"slew_{c}.png" for c in CONTROLLER_NAMES), "summary.txt"]
+
+
 def run_paper(args: argparse.Namespace) -> int:
+    check_outputs(folders={"--out": (args.out, paper_files())})
     ts = sample_times(args.t_end, args.rate)
-    os.makedirs(args.out, exist_ok=True)
     summary = []
+    traces: dict[str, object] = {}
     for controller in CONTROLLER_NAMES:
-        traces = []
         for atmosphere in ("air", "vacuum"):
             model = paper(atmosphere, controller, n_modes=args.modes, drag=args.drag)
             tr = _simulate_trace(model, 30.0, ts)
-            write_trace(os.path.join(args.out, f"{atmosphere}_{controller}.csv"), tr)
-            traces.append(tr)
+            traces[f"{atmosphere}_{controller}.csv"] = tr
             e = tr.channels["e_o1"]
             peak = np.max(np.abs(e))
             above = np.nonzero(np.abs(e) > 0.05 * peak)[0]
             settle = float(tr.t[above[-1]]) if above.size else 0.0
             summary.append((atmosphere, controller, peak, settle))
-        plot_slew(traces, os.path.join(args.out, f"slew_{controller}.png"))
         print(
             format_table(
                 modal_table(paper("vacuum", controller, n_modes=args.modes)),
@@ -152,6 +159,13 @@ def run_paper(args: argparse.Namespace) -> int:
     lines.append(" settling: last sample with |e_o1| above 5 % of its peak")
     text = "\n".join(lines)
     print(text)
-    write_text(os.path.join(args.out, "summary.txt"), text + "\n")
+    names = paper_files()
+    with atomic_paths([os.path.join(args.out, n) for n in names]) as tmp:
+        out = dict(zip(names, tmp, strict=True))
+        for name, tr in traces.items():
+            write_trace(out[name], tr)
+        for c in CONTROLLER_NAMES:
+            plot_slew([traces[f"air_{c}.csv"], traces[f"vacuum_{c}.csv"]], out[f"slew_{c}.png"])
+        write_text(out["summary.txt"], text + "\n")
     print(f"\nwrote traces, plots and summary.txt to {args.out}/")
     return 0

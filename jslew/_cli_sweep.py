@@ -24,7 +24,8 @@ def register(subparsers) -> None:
     p.add_argument(
         "--resume",
         action="store_true",
-        help="continue the sweep in DIR, skipping finished chunks",
+        help="continue the sweep in DIR, skipping finished chunks (a chunk whose file "
+        "is damaged or fails its checksum is named and recomputed)",
     )
     p.add_argument(
         "--scheduler",
@@ -43,9 +44,12 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ._cli_common import check_outputs
     from ._sweeps._config import SweepConfig
     from ._sweeps._run import run_sweep
+    from ._sweeps._store import SWEEP_FILES
 
+    check_outputs(folders={"--out": (args.out, SWEEP_FILES)})
     if args.max_chunks is not None and args.max_chunks < 1:
         raise ValueError(f"--max-chunks = {args.max_chunks}: must be >= 1")
     config = SweepConfig.from_toml(args.config)

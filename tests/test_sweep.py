@@ -413,3 +413,100 @@ def test_lockstep_batching_agrees_with_vmap(local):
         np.testing.assert_allclose(res[s][ok], ref[s].to_numpy()[ok], rtol=1e-4, err_msg=s)
     with pytest.raises(ValueError, match="key 'simulation.batching'"):
         tiny_config(batching="lockstep", sensitivities=True)
+
+
+def _damage(store, chunk: int, how: str) -> None:
+    path = store.chunk_path(chunk)
+    if how == "truncated":
+        path.write_bytes(path.read_bytes()[:300])
+    elif how == "random bytes":
+        path.write_bytes(np.random.default_rng(0).bytes(2000))
+    elif how == "altered":  # still a valid chunk file: only its checksum tells
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+        arrays["r_peak_root_strain"] = arrays["r_peak_root_strain"] * 2.0
+        np.savez(path, **arrays)
+    else:
+        raise AssertionError(how)
+
+
+@pytest.mark.parametrize("how", ["truncated", "random bytes", "altered"])
+def test_damaged_chunk_is_named_and_recomputed(local, tmp_path, capsys, how):
+    """Issue 12 item 5: a truncated chunk was a BadZipFile traceback naming no file
+    and never recomputed; an altered one went silently into sweep.parquet."""
+    import shutil
+
+    src, ref = local
+    out = tmp_path / "sweep"
+    shutil.copytree(src, out)
+    store = SweepStore(out)
+    assert set(store.manifest()["chunk_sha256"]) == {"0", "1"}
+    _damage(store, 1, how)
+    with pytest.raises(ValueError, match=r"chunk-000001\.npz: "):
+        SweepStore(out).gather()  # the table is never built from it
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    argv = ["sweep", str(cfg), "--out", str(out), "--resume", "--no-progress"]
+    assert main(argv) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if "chunk-" in line]
+    assert len(err) == 1 and str(store.chunk_path(1)) in err[0]
+    assert "fails its sha256 checksum in the manifest (damaged or altered)" in err[0]
+    assert "recomputing it" in err[0]
+    assert_same_table(jslew.read_sweep(out), ref)
+    assert SweepStore(out).verified() == {0, 1}
+
+
+def test_chunk_without_a_checksum_is_kept_only_if_whole(local, tmp_path):
+    """A run stopped between writing a chunk and recording its checksum: a chunk
+    that reads back whole is kept and its checksum recorded; one that does not
+    (truncated) is named and left to be recomputed."""
+    import json
+    import shutil
+
+    src, _ = local
+    out = tmp_path / "sweep"
+    shutil.copytree(src, out)
+    m = json.loads((out / "manifest.json").read_text())
+    del m["chunk_sha256"]["0"], m["chunk_sha256"]["1"]
+    (out / "manifest.json").write_text(json.dumps(m))
+    store = SweepStore(out)
+    _damage(store, 1, "truncated")
+    logged = []
+    assert store.verified(logged.append) == {0}
+    assert len(logged) == 1 and f"{store.chunk_path(1)}: not a readable chunk" in logged[0]
+    assert set(SweepStore(out).manifest()["chunk_sha256"]) == {"0"}
+
+
+def test_failed_dask_start_leaves_no_sweep(local, tmp_path, capsys):
+    """Issue 12 item 8: a bad --scheduler left a manifest, so the rerun was refused
+    ('holds a sweep already')."""
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    out = tmp_path / "sweep"
+    argv = ["sweep", str(cfg), "--out", str(out), "--no-progress"]
+    assert main([*argv, "--scheduler", str(tmp_path / "no-scheduler.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such Dask scheduler file" in err[0]
+    assert not out.exists()
+    assert main(argv) == 0  # the rerun starts afresh
+
+
+def test_sweep_into_a_folder_with_other_files(local, tmp_path):
+    """Issue 12 item 1 for sweeps: the folder's other files are left as they were;
+    the sweep adds only its own; a file given as the folder is refused."""
+    _, ref = local
+    out = tmp_path / "d"
+    (out / "sub").mkdir(parents=True)
+    (out / "keep.txt").write_text("keep me\n")
+    (out / "sub" / "inner.txt").write_text("me too\n")
+    df = run_sweep(tiny_config(), out, samples=tiny_samples(), progress=False)
+    assert_same_table(df, ref)
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["keep.txt", "sub", "manifest.json", "samples.npy", "chunks", "sweep.parquet",
+         "traces.parquet", "plots"]
+    )  # fmt: skip
+    assert (out / "keep.txt").read_text() == "keep me\n"
+    assert (out / "sub" / "inner.txt").read_text() == "me too\n"
+    with pytest.raises(ValueError, match="keep.txt exists and is not a folder"):
+        run_sweep(tiny_config(), out / "keep.txt", samples=tiny_samples(), progress=False)
+    assert (out / "keep.txt").read_text() == "keep me\n"

@@ -15,8 +15,12 @@ program, locally or as Dask tasks, each chunk persisted as it finishes.
 - **Dask.** Chunks need no communication, so each is one task
   (`client.submit`, `retries=config.retries`); a worker compiles the program once
   per process, computes, writes the chunk file into the shared output folder and
-  returns a few numbers. A task whose chunk file already exists returns at once,
-  so a re-run task (lost worker, retry, resumed sweep) is free and harmless.
+  returns a few numbers with the file's sha256, which the client records in the
+  manifest. A task whose chunk file already exists and passes the store's check
+  returns at once, so a re-run task (lost worker, retry) is free and harmless.
+- **Resume.** Only chunks whose files pass the store's check (readable, of this
+  sweep, matching the checksum recorded in the manifest) count as done; every
+  other is reported by name and recomputed.
 """
 
 from __future__ import annotations
@@ -34,10 +38,11 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec, SingleDeviceSharding
 
+from .._atomic import check_folder_target
 from .._compile import COMPILER_OPTIONS
 from ._config import _RESULT_SECTIONS, SweepConfig
 from ._distributions import draw_samples
-from ._store import SweepStore
+from ._store import SWEEP_FILES, SweepStore
 from ._summaries import resolve_eig, summary_grid, sweep_function
 
 #: The sharding `auto` takes on several devices: the faster in median and the
@@ -341,11 +346,22 @@ def run_sweep(
     log = log or (lambda msg: None)
     if isinstance(config, (str, Path)):
         config = SweepConfig.from_toml(config)
+    check_folder_target(out_dir, SWEEP_FILES)
+    # The cluster first: a sweep that cannot start leaves no folder behind.
+    client, own = _client(scheduler) if scheduler is not None else (None, False)
+    try:
+        return _sweep(config, out_dir, resume, client, progress, samples, max_chunks, log)
+    finally:
+        if own:
+            client.close()
+
+
+def _sweep(config, out_dir, resume, client, progress, samples, max_chunks, log):
     store = SweepStore(out_dir)
     devices = local_devices()
     config, manifest, samples = _open(config, store, resume, samples, devices, log)
     n, cs, fp = manifest["n_samples"], manifest["chunk_size"], manifest["fingerprint"]
-    done = store.finished()
+    done = store.verified(log)
     todo = [c for c in range(manifest["n_chunks"]) if c not in done]
     if done:
         log(f"sweep: resuming, {len(done)} of {manifest['n_chunks']} chunks done")
@@ -355,7 +371,7 @@ def run_sweep(
         _chunk_indices(c, cs, n).size for c in range(manifest["n_chunks"]) if c not in done
     )
     runner = None
-    if scheduler is None and todo:
+    if client is None and todo:
         runner = chunk_runner(config, cs)  # compile before the clock starts
         log(
             f"sweep: compiled for {cs} samples on {len(runner.devices)} "
@@ -364,13 +380,13 @@ def run_sweep(
         )
     bar = _progress(n, initial, progress)
     try:
-        if scheduler is None:
-            _run_local(runner, store, samples, todo, fp, bar)
+        if client is None:
+            written = _run_local(runner, store, samples, todo, fp, bar)
         else:
-            _run_dask(config, store, samples, todo, cs, fp, bar, scheduler, log)
+            written = _run_dask(config, store, samples, todo, cs, fp, bar, client, log)
     finally:
         bar.close()
-    if len(store.finished()) < manifest["n_chunks"]:
+    if len(done | written) < manifest["n_chunks"]:
         if max_chunks is not None:
             return None
         raise ValueError(
@@ -386,9 +402,12 @@ def run_sweep(
     return df
 
 
-def _run_local(runner, store, samples, todo, fp, bar) -> int:
+def _run_local(runner, store, samples, todo, fp, bar) -> set[int]:
+    """Compute the chunks `todo`, each written and its checksum recorded as it
+    comes in; returns the chunks written."""
+    written: set[int] = set()
     if not todo:
-        return 0
+        return written
     cs = runner.chunk_size
     failed = 0
 
@@ -396,7 +415,8 @@ def _run_local(runner, store, samples, todo, fp, bar) -> int:
         nonlocal failed
         chunk, index, job = pending
         res = runner.collect(job)
-        store.write_chunk(chunk, fp, index, res)
+        store.record_chunks({chunk: store.write_chunk(chunk, fp, index, res)})
+        written.add(chunk)
         failed += int(np.sum(res["status"] != 0))
         bar.update(index.size)
         bar.set_postfix(failed=failed, refresh=False)
@@ -409,18 +429,25 @@ def _run_local(runner, store, samples, todo, fp, bar) -> int:
             finish(pending)
         pending = (chunk, index, job)
     finish(pending)
-    return failed
+    return written
 
 
 def dask_chunk_task(
     root: str, config: dict, fingerprint: str, chunk_size: int, chunk: int, index, params
 ):
     """One Dask task: compute chunk `chunk` and write its file under `root`
-    (skipped when it exists). Returns a small dict of figures."""
+    (skipped when it exists and passes the store's check). Returns a small dict of
+    figures, with the file's `sha256` for the client to record."""
     store = SweepStore(root)
     n = int(np.size(index))
     if store.chunk_path(chunk).exists():
-        return {"chunk": chunk, "n": n, "failed": 0, "skipped": True}
+        try:
+            digest, _, res = store.load_chunk(chunk)
+        except ValueError:
+            pass  # damaged or another sweep's: computed again below
+        else:
+            failed = int(np.sum(res["status"] != 0))
+            return {"chunk": chunk, "n": n, "failed": failed, "skipped": True, "sha256": digest}
     cfg = SweepConfig.from_dict(config, source=f"{root}/manifest.json")
     if cfg.fingerprint() != fingerprint:
         raise RuntimeError(
@@ -430,8 +457,9 @@ def dask_chunk_task(
     runner = chunk_runner(cfg, chunk_size)
     t0 = time.perf_counter()
     res = runner(params)
-    store.write_chunk(chunk, fingerprint, index, res)
+    digest = store.write_chunk(chunk, fingerprint, index, res)
     return {
+        "sha256": digest,
         "chunk": chunk,
         "n": n,
         "failed": int(np.sum(res["status"] != 0)),
@@ -443,6 +471,8 @@ def dask_chunk_task(
 
 
 def _client(scheduler):
+    """`(client, own)`: a `distributed.Client` for `scheduler`, and whether it was
+    opened here (and is to be closed here)."""
     from distributed import Client
 
     if isinstance(scheduler, Client):
@@ -457,49 +487,49 @@ def _client(scheduler):
         raise OSError(f"cannot reach the Dask scheduler at {scheduler!r}: {e}") from e
 
 
-def _run_dask(config, store, samples, todo, cs, fp, bar, scheduler, log) -> int:
+def _run_dask(config, store, samples, todo, cs, fp, bar, client, log) -> set[int]:
+    """Send the chunks `todo` to `client` as tasks; record each checksum as its task
+    comes back; returns the chunks written."""
     from distributed import as_completed
 
+    written: set[int] = set()
     if not todo:
-        return 0
-    client, own = _client(scheduler)
-    try:
-        cfg = config.to_dict()
-        n = samples.shape[0]
-        # Keys name the sweep and its folder: the same config sent twice to one
-        # cluster for two folders must not share results.
-        tag = hashlib.sha256(f"{fp}:{store.root}".encode()).hexdigest()[:16]
-        futures = []
-        for chunk in todo:
-            index = _chunk_indices(chunk, cs, n)
-            futures.append(
-                client.submit(
-                    dask_chunk_task,
-                    str(store.root),
-                    cfg,
-                    fp,
-                    cs,
-                    chunk,
-                    index,
-                    samples[index],
-                    key=f"jslew-sweep-{tag}-chunk-{chunk:06d}",
-                    retries=config.retries,
-                )
+        return written
+    cfg = config.to_dict()
+    n = samples.shape[0]
+    # Keys name the sweep and its folder: the same config sent twice to one
+    # cluster for two folders must not share results.
+    tag = hashlib.sha256(f"{fp}:{store.root}".encode()).hexdigest()[:16]
+    futures = []
+    for chunk in todo:
+        index = _chunk_indices(chunk, cs, n)
+        futures.append(
+            client.submit(
+                dask_chunk_task,
+                str(store.root),
+                cfg,
+                fp,
+                cs,
+                chunk,
+                index,
+                samples[index],
+                key=f"jslew-sweep-{tag}-chunk-{chunk:06d}",
+                retries=config.retries,
             )
-        log(f"sweep: {len(futures)} chunk tasks sent to {client.scheduler.address}")
-        failed, errors = 0, []
-        for fut in as_completed(futures):
-            try:
-                info = fut.result()
-            except Exception as e:  # a task that failed after its retries
-                errors.append(f"{fut.key}: {type(e).__name__}: {e}")
-                continue
-            failed += info["failed"]
-            bar.update(info["n"])
-            bar.set_postfix(failed=failed, refresh=False)
-        for line in errors:
-            log(f"sweep: task failed: {line}")
-        return failed
-    finally:
-        if own:
-            client.close()
+        )
+    log(f"sweep: {len(futures)} chunk tasks sent to {client.scheduler.address}")
+    failed, errors = 0, []
+    for fut in as_completed(futures):
+        try:
+            info = fut.result()
+        except Exception as e:  # a task that failed after its retries
+            errors.append(f"{fut.key}: {type(e).__name__}: {e}")
+            continue
+        store.record_chunks({info["chunk"]: info["sha256"]})
+        written.add(info["chunk"])
+        failed += info["failed"]
+        bar.update(info["n"])
+        bar.set_postfix(failed=failed, refresh=False)
+    for line in errors:
+        log(f"sweep: task failed: {line}")
+    return written

@@ -3,9 +3,10 @@ ever read.
 
 ```
 OUT/
-  manifest.json          the config, its fingerprint, the chunking (written first)
+  manifest.json          the config, its fingerprint, the chunking (written first),
+                         each finished chunk's sha256 (added as chunks come in)
   samples.npy            every sample, (n_samples, P), drawn once
-  chunks/chunk-000012.npz  one per finished chunk (the only progress record)
+  chunks/chunk-000012.npz  one per finished chunk
   sweep.parquet          the result table, written when every chunk is in
   traces.parquet         decimated traces (long format), when asked for
   plots/summaries.png    summaries against parameters
@@ -13,23 +14,31 @@ OUT/
 
 Every file is written to a temporary name in its own folder and renamed into
 place (`os.replace`, atomic on POSIX and Windows), so a chunk file that exists is
-complete; a sweep killed mid-write leaves only a hidden `.tmp-*` file, which
+complete; a sweep killed mid-write leaves only a hidden temporary file, which
 nothing reads. A chunk file is the whole record of its chunk, so workers on other
-machines that share the folder need no coordination: finished = the file exists.
+machines that share the folder need no coordination. The process that runs the
+sweep records each chunk's sha256 in the manifest (`chunk_sha256`) as the chunk
+comes in; a chunk is finished when its file matches that checksum. On resume a
+chunk file that fails it (damaged, truncated, altered) is reported by name and
+recomputed; one with no checksum yet (the run stopped between the chunk and the
+manifest) is kept if it reads back whole as a chunk of this sweep. The folder
+may hold other files: a sweep writes only `SWEEP_FILES` there.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
-import os
 import re
+import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from .. import _solve
-from .._atomic import atomic_path
+from .._atomic import atomic_path, write_bytes
 from ._config import SweepConfig
 from ._summaries import FLAGS, SUMMARIES, SUMMARY_UNITS, sensitivity_key, trace_times
 
@@ -38,14 +47,23 @@ FORMAT_VERSION = 1
 _CHUNK = re.compile(r"^chunk-(\d{6,})\.npz$")
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` whole or not at all, flushed to disk before the rename (a chunk
-    file must survive the machine that wrote it)."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+#: The files and folders a sweep writes into its output folder, and nothing else.
+SWEEP_FILES = (
+    "manifest.json",
+    "samples.npy",
+    "chunks/",
+    "sweep.parquet",
+    "traces.parquet",
+    "plots/",
+    "plots/summaries.png",
+)
+
+#: What `np.load` of a damaged npz file may raise.
+_UNREADABLE = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile)
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
 
 
 class SweepStore:
@@ -53,6 +71,7 @@ class SweepStore:
 
     def __init__(self, root: str | Path):
         self.root = Path(root).resolve()
+        self._manifest: dict | None = None
 
     # -- paths ------------------------------------------------------------------
 
@@ -90,7 +109,7 @@ class SweepStore:
         n = samples.shape[0]
         buf = io.BytesIO()
         np.save(buf, samples)
-        atomic_write_bytes(self.samples_path, buf.getvalue())
+        write_bytes(self.samples_path, buf.getvalue())
         manifest = {
             "format": FORMAT,
             "version": FORMAT_VERSION,
@@ -102,24 +121,52 @@ class SweepStore:
             "summaries": list(SUMMARIES),
             "config": config.to_dict(),
             "config_toml": config.to_toml(),
+            "chunk_sha256": {},
         }
-        atomic_write_bytes(self.manifest_path, json.dumps(manifest, indent=1).encode() + b"\n")
+        self._write_manifest(manifest)
         return manifest
 
+    def _write_manifest(self, manifest: dict) -> None:
+        write_bytes(self.manifest_path, json.dumps(manifest, indent=1).encode() + b"\n")
+        self._manifest = manifest
+
     def manifest(self) -> dict:
+        if self._manifest is not None:
+            return self._manifest
         try:
             m = json.loads(self.manifest_path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
             raise ValueError(f"{self.manifest_path}: not a readable manifest ({e})") from None
-        if m.get("format") != FORMAT or m.get("version") != FORMAT_VERSION:
+        if (
+            not isinstance(m, dict)
+            or m.get("format") != FORMAT
+            or m.get("version") != FORMAT_VERSION
+        ):
             raise ValueError(f"{self.manifest_path}: not a {FORMAT} v{FORMAT_VERSION} manifest")
+        sums = m.setdefault("chunk_sha256", {})
+        if not isinstance(sums, dict):
+            raise ValueError(f"{self.manifest_path}: chunk_sha256 must map chunk to checksum")
+        self._manifest = m
         return m
+
+    def record_chunks(self, sums: dict[int, str]) -> None:
+        """Record finished chunks' sha256 in the manifest (rewritten atomically)."""
+        if not sums:
+            return
+        m = dict(self.manifest())
+        m["chunk_sha256"] = {**m["chunk_sha256"], **{str(c): h for c, h in sums.items()}}
+        self._write_manifest(m)
 
     def config(self) -> SweepConfig:
         return SweepConfig.from_dict(self.manifest()["config"], source=str(self.manifest_path))
 
     def samples(self) -> np.ndarray:
-        return np.load(self.samples_path)
+        try:
+            return np.load(self.samples_path)
+        except _UNREADABLE as e:
+            raise ValueError(
+                f"{self.samples_path}: not a readable samples file ({type(e).__name__}: {e})"
+            ) from None
 
     # -- chunks -----------------------------------------------------------------
 
@@ -129,20 +176,87 @@ class SweepStore:
             return set()
         return {int(m.group(1)) for p in d.iterdir() if (m := _CHUNK.match(p.name))}
 
-    def write_chunk(self, chunk: int, fingerprint: str, index, results: dict):
-        """Persist one chunk's results (already stripped of padding)."""
+    def chunk_bytes(self, fingerprint: str, index, results: dict) -> bytes:
+        """One chunk's file contents (results already stripped of padding)."""
         arrays = {f"r_{k}": np.asarray(v) for k, v in results.items()}
         buf = io.BytesIO()
         np.savez(buf, index=np.asarray(index), fingerprint=np.asarray(fingerprint), **arrays)
-        atomic_write_bytes(self.chunk_path(chunk), buf.getvalue())
+        return buf.getvalue()
+
+    def write_chunk(self, chunk: int, fingerprint: str, index, results: dict) -> str:
+        """Persist one chunk's results; returns the file's sha256 (not recorded: the
+        caller records it, with `record_chunks`, once the file is in place)."""
+        data = self.chunk_bytes(fingerprint, index, results)
+        write_bytes(self.chunk_path(chunk), data)
+        return sha256(data)
+
+    def _parse_chunk(self, chunk: int, data: bytes, fingerprint: str):
+        """The chunk's `(index, results)` from its bytes; `ValueError` naming the
+        file when they are not a whole chunk of this sweep."""
+        path = self.chunk_path(chunk)
+        try:
+            with np.load(io.BytesIO(data)) as z:
+                index = z["index"]
+                results = {k[2:]: z[k] for k in z.files if k.startswith("r_")}
+                fp = str(z["fingerprint"])
+        except _UNREADABLE as e:
+            raise ValueError(f"{path}: not a readable chunk ({type(e).__name__}: {e})") from None
+        if fp != fingerprint:
+            raise ValueError(f"{path}: belongs to another sweep")
+        m = self.manifest()
+        want = np.arange(
+            chunk * m["chunk_size"], min((chunk + 1) * m["chunk_size"], m["n_samples"])
+        )
+        if not np.array_equal(index, want) or "status" not in results:
+            raise ValueError(f"{path}: does not hold chunk {chunk}'s samples")
+        return index, results
+
+    def load_chunk(self, chunk: int) -> tuple[str, np.ndarray, dict]:
+        """`(sha256, index, results)` of a chunk file that is finished and intact;
+        else `ValueError` naming the file and what is wrong (unreadable, fails its
+        recorded checksum, not a whole chunk of this sweep)."""
+        path = self.chunk_path(chunk)
+        try:
+            data = path.read_bytes()
+        except OSError as e:
+            raise ValueError(f"{path}: cannot be read ({e.strerror or e})") from None
+        digest = sha256(data)
+        m = self.manifest()
+        want = m["chunk_sha256"].get(str(chunk))
+        if want is not None and digest != want:
+            raise ValueError(
+                f"{path}: fails its sha256 checksum in the manifest (damaged or altered)"
+            )
+        return (digest, *self._parse_chunk(chunk, data, m["fingerprint"]))
+
+    def verified(self, log: Callable[[str], None] = lambda msg: None) -> set[int]:
+        """The finished chunks: files that read back whole, as chunks of this sweep,
+        matching their recorded checksum. Each that fails is reported by name
+        through `log` (and is to be recomputed); one that passes with no checksum
+        recorded yet gets it recorded."""
+        good, adopt = set(), {}
+        m = self.manifest()
+        sums = m["chunk_sha256"]
+        for chunk in sorted(c for c in self.finished() if c < m["n_chunks"]):
+            try:
+                digest = self.load_chunk(chunk)[0]
+            except ValueError as e:
+                log(f"sweep: {e}; recomputing it")
+                continue
+            good.add(chunk)
+            if str(chunk) not in sums:
+                adopt[chunk] = digest
+        self.record_chunks(adopt)
+        return good
 
     def read_chunk(self, chunk: int) -> tuple[np.ndarray, dict]:
-        with np.load(self.chunk_path(chunk)) as z:
-            index = z["index"]
-            results = {k[2:]: z[k] for k in z.files if k.startswith("r_")}
-            fp = str(z["fingerprint"])
-        if fp != self.manifest()["fingerprint"]:
-            raise ValueError(f"{self.chunk_path(chunk)}: belongs to another sweep")
+        """A finished chunk's `(index, results)`, checked as `verified` does; its
+        checksum must be recorded."""
+        if str(chunk) not in self.manifest()["chunk_sha256"]:
+            raise ValueError(
+                f"{self.chunk_path(chunk)}: no checksum in the manifest; resume the sweep"
+            )
+        _, index, results = self.load_chunk(chunk)
         return index, results
 
     # -- the result table -------------------------------------------------------
