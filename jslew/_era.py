@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._atomic import atomic_path
+from ._traces import MAX_ABS_VALUE
 
 __all__ = [
     "DEFAULT_CMI_THRESHOLD",
@@ -295,6 +296,13 @@ def _check_outputs(y) -> np.ndarray:
         raise ValueError(
             f"y contains NaN or inf ({int(bad.sum())} entries, first at sample "
             f"{first}); ERA needs finite samples: cut the window or fill the gaps"
+        )
+    big = np.abs(arr) >= MAX_ABS_VALUE
+    if big.any():
+        first = int(np.argwhere(big)[0, 0])
+        raise ValueError(
+            f"y must be finite and below {MAX_ABS_VALUE:g} in magnitude; sample {first} "
+            f"holds {arr[first][big[first]][0]!r}"
         )
     if np.all(np.ptp(arr, axis=0) == 0):
         raise ValueError(

@@ -60,8 +60,9 @@ def nrmse(measured: ArrayLike, model: ArrayLike, *, channel: str = "") -> float:
     **Raises:**
 
     `ValueError` if the shapes differ or are not `(T,)` with `T >= 1`, if a
-    value is not finite, or if the measured channel is constant
-    ($\mathrm{rms}(y - \bar y) = 0$), which leaves the figure undefined.
+    value is not finite, if a root-mean-square overflows a float64, or if the
+    measured channel is constant ($\mathrm{rms}(y - \bar y) = 0$): the figure
+    is undefined then, and no channel is ever left out of it silently.
     """
     label = f"channel {channel!r}" if channel else "channel"
     y = np.asarray(measured, dtype=np.float64)
@@ -76,14 +77,22 @@ def nrmse(measured: ArrayLike, model: ArrayLike, *, channel: str = "") -> float:
         raise ValueError(f"{label}: measured samples must be finite")
     if not np.all(np.isfinite(yhat)):
         raise ValueError(f"{label}: model samples must be finite")
-    scale = _rms(y - np.mean(y))
+    with np.errstate(over="ignore", invalid="ignore"):
+        scale = _rms(y - np.mean(y))
+        miss = _rms(yhat - y)
+    if not (math.isfinite(scale) and math.isfinite(miss)):
+        raise ValueError(
+            f"{label}: rms(y - mean(y)) or rms(model - y) overflows a float64 (largest "
+            f"|y| = {np.max(np.abs(y)):.3g}, |model| = {np.max(np.abs(yhat)):.3g}); "
+            "the channel cannot be scored"
+        )
     if np.ptp(y) == 0 or scale == 0:
         raise ValueError(
             f"{label}: measured samples are constant ({y[0]!r}), so "
             "rms(y - mean(y)) = 0 and the nrmse is undefined; leave the channel "
             "out of the measured trace"
         )
-    return _rms(yhat - y) / scale
+    return miss / scale
 
 
 def _name(trace: Trace) -> str:

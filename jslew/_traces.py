@@ -26,18 +26,20 @@ import dataclasses
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._atomic import write_bytes
+
 __all__ = [
     "ATMOSPHERES",
     "CHANNELS",
     "CONTROLLERS",
     "FORMAT_VERSION",
+    "MAX_ABS_VALUE",
     "Trace",
     "TraceError",
     "read_trace",
@@ -58,6 +60,11 @@ CONTROLLERS: tuple[str, ...] = ("output_feedback", "torque_shaping")
 FORMAT_VERSION = "1"
 """The one trace-file format version this module reads and writes
 (`# jslew-trace: 1`)."""
+
+MAX_ABS_VALUE = 1e100
+"""Every number of a trace (times and channels) is finite and below this in
+magnitude: a larger one is no measurement (a corrupted cell, a wrong unit), and
+its square, which the error figure and ERA take, would overflow a float64."""
 
 _VERSION_KEY = "jslew-trace"
 _RESERVED_KEYS = (_VERSION_KEY, "atmosphere", "controller", "slew_deg")
@@ -155,6 +162,12 @@ def _as_vector(value: Any, name: str, where: str) -> np.ndarray:
     bad = np.flatnonzero(~np.isfinite(out))
     if bad.size:
         raise TraceError(f"{where}{name} must be finite, got {out[bad[0]]} at sample {bad[0]}")
+    big = np.flatnonzero(np.abs(out) >= MAX_ABS_VALUE)
+    if big.size:
+        raise TraceError(
+            f"{where}{name} must be finite and below {MAX_ABS_VALUE:g} in magnitude, got "
+            f"{out[big[0]]!r} at sample {big[0]}"
+        )
     out.flags.writeable = False
     return out
 
@@ -170,7 +183,9 @@ class Trace:
 
     - `t`: sample times, s, shape `(T,)`, finite and strictly increasing, with
         `T >= 2`.
-    - `channels`: channel name to samples, V, each of shape `(T,)` and finite.
+    - `channels`: channel name to samples, V, each of shape `(T,)`.
+        Every number of `t` and the channels is finite and below
+        [`MAX_ABS_VALUE`][] (1e100) in magnitude.
         The names are a non-empty subset of [`CHANNELS`][]; they are stored in
         [`CHANNELS`][] order whatever order they are given in.
     - `atmosphere`: `"air"`, `"vacuum"` or `None` (unknown).
@@ -354,6 +369,8 @@ def _parse_number(text: str, refuse: Any, what: str) -> float:
     value = float(field)
     if not math.isfinite(value):
         refuse(f"{what} is not finite ({field!r} overflows a float64)")
+    if abs(value) >= MAX_ABS_VALUE:
+        refuse(f"{what} = {field}: must be finite and below {MAX_ABS_VALUE:g} in magnitude")
     return value
 
 
@@ -397,8 +414,9 @@ def read_trace(
     controller, a non-numeric or non-finite `slew_deg`; no header row, a header
     whose first column is not `t`, an empty, unknown or repeated column name,
     no channels; a `#` line after the header, a row with the wrong number of
-    fields, a non-numeric field, NaN or inf, `t` not strictly increasing; fewer
-    than 2 samples.
+    fields, a non-numeric field, NaN or inf, a number of magnitude
+    [`MAX_ABS_VALUE`][] (1e100) or more (the message names the field: its
+    column number and name), `t` not strictly increasing; fewer than 2 samples.
     """
     name = os.fspath(path)
     try:
@@ -574,7 +592,8 @@ def write_trace(
 
     **Arguments:**
 
-    - `path`: the file to write (replaced if it exists).
+    - `path`: the file to write (replaced if it exists; missing parent folders
+        are made).
     - `trace`: the [`Trace`][].
     - `precision`: significant digits of the samples, written `%.{precision}g`;
         reading back gives exactly `float("%.{precision}g" % x)`. `None` writes
@@ -621,30 +640,4 @@ def write_trace(
         out.append(",".join([t, *(column[i] for column in columns)]))
     content = "\n".join(out) + "\n"
 
-    target = Path(os.fspath(path))
-    directory = target.parent
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(content)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, _new_file_mode(target))
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def _new_file_mode(target: Path) -> int:
-    """The mode the written file gets: the old file's, else 0o666 less umask."""
-    try:
-        return target.stat().st_mode & 0o7777
-    except FileNotFoundError:
-        pass
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
+    write_bytes(path, content.encode("utf-8"))

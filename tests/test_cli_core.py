@@ -3,12 +3,15 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import jslew
 from jslew._cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_simulate_writes_canonical_trace(tmp_path):
@@ -83,3 +86,58 @@ def test_every_command_has_help(cmd):
         timeout=120,
     )
     assert r.returncode == 0 and "usage: jslew" in r.stdout
+
+
+@pytest.mark.parametrize(
+    "option, value",
+    [("--slew-deg", "nan"), ("--slew-deg", "inf"), ("--t-end", "nan"), ("--rate", "-inf")],
+)
+def test_non_finite_numbers_refused_at_parsing(tmp_path, capsys, option, value):
+    """Issue 12 item 6: `--slew-deg nan` was an equinox traceback about max_steps."""
+    out = tmp_path / "x.csv"
+    with pytest.raises(SystemExit) as exit_:
+        main(["simulate", f"{option}={value}", "--out", str(out)])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith(f"jslew simulate: error: argument {option}: '{value}' is not finite")
+    assert not out.exists()
+
+
+def test_fit_refuses_an_absurd_cell_naming_it(tmp_path, capsys):
+    """Issue 12 item 6: a 1e308 cell made `jslew fit` weigh its channel 0 (its scale
+    overflowed), silently; now the file is refused before any fitting."""
+    src = (ROOT / "jslew" / "examples" / "vacuum.csv").read_text().splitlines()
+    header = next(i for i, line in enumerate(src) if line.startswith("t,"))
+    fields = src[header + 40].split(",")
+    fields[2] = "1e308"
+    src[header + 40] = ",".join(fields)
+    path = tmp_path / "vacuum.csv"
+    path.write_text("\n".join(src) + "\n")
+    assert main(["fit", "--vacuum", str(path), "--json", str(tmp_path / "fit.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert f"vacuum.csv, line {header + 41}: field 3 (e_o1) = 1e308: must be finite" in err[0]
+    assert not (tmp_path / "fit.json").exists()
+
+
+def test_simulate_keeps_out_when_the_plot_fails(tmp_path, capsys, monkeypatch):
+    """Issue 12 item 8: `--out` was replaced although `--plot` then failed. Both are
+    written to temporaries and land together, or neither does."""
+    import jslew._cli_simulate as cli_simulate
+
+    out = tmp_path / "trace.csv"
+    out.write_text("the user's old trace\n")
+
+    def disk_full(traces, path):
+        with open(path, "w") as f:
+            f.write("half a png")
+        raise OSError(28, "No space left on device", path)
+
+    monkeypatch.setattr(cli_simulate, "plot_slew", disk_full)
+    argv = ["simulate", "--t-end", "1", "--rate", "10", "--out", str(out)]
+    assert main([*argv, "--plot", str(tmp_path / "plot.png")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"cannot write {tmp_path / 'plot.png'}: No space left" in err[0]
+    assert out.read_text() == "the user's old trace\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trace.csv"]

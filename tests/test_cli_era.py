@@ -99,6 +99,23 @@ def test_nan_in_the_trace(tmp_path, capsys):
         jslew.identify_slew(t, {"e_o1": y}, [1.0], channels=["e_o1"], t_start=1.0, order=2)
 
 
+def test_absurd_value_in_the_trace(tmp_path, capsys):
+    """Issue 12 item 6: one 1e308 cell was an OverflowError traceback in ERA's MPC;
+    now one line naming the file, the line and the column, before any work."""
+    path = tmp_path / "big.csv"
+    rows = [f"{k / 50:.2f},{np.cos(k / 10):.6f}" for k in range(100)]
+    rows[30] = f"{30 / 50:.2f},1e308"
+    path.write_text("t,e_o1\n" + "\n".join(rows) + "\n")
+    assert main(["era", str(path), "--json", str(tmp_path / "era.json")]) == 2
+    line = _one_error_line(capsys)
+    assert "big.csv, line 32: field 2 (e_o1) = 1e308" in line and "below 1e+100" in line
+    assert not (tmp_path / "era.json").exists()
+    y = np.cos(np.arange(100) / 10.0)
+    y[30] = 1e200  # the same rule in the library: ERA squares its samples
+    with pytest.raises(ValueError, match="below 1e\\+100 in magnitude; sample 30"):
+        jslew.era(y, 0.02)
+
+
 def test_bad_options(vacuum_trace, capsys):
     path, _ = vacuum_trace
     assert main(["era", str(path), "--channels", "e_o9"]) == 2

@@ -109,6 +109,16 @@ def test_constant_channel_refused():
         nrmse(np.zeros(5), np.zeros(5))
 
 
+def test_overflowing_channel_refused_not_dropped():
+    """A channel whose rms overflows a float64 would weigh 0 (scale inf) or score
+    NaN: it is refused, naming it, never silently left out of the figure."""
+    y = np.array([0.0, 1e200, 0.0, 1.0])
+    with pytest.raises(ValueError, match="channel 'e_o1'.*overflows a float64"):
+        nrmse(y, np.zeros(4), channel="e_o1")
+    with pytest.raises(ValueError, match="overflows a float64"):
+        nrmse(np.array([0.0, 1.0, 2.0]), np.array([0.0, 1e200, 0.0]))
+
+
 def test_model_lacking_channel_refused():
     y = _measured(channels=("e_p", "e_a"))
     model = Trace(t=y.t, channels={"e_p": y.channels["e_p"]})

@@ -144,6 +144,8 @@ def test_window():
         (dict(channels={"e_x": [1.0, 2.0, 3.0]}), "unknown channel 'e_x'"),
         (dict(channels={"e_p": [1.0, 2.0]}), "'e_p' has 2 samples but t has 3"),
         (dict(channels={"e_p": [1.0, np.inf, 2.0]}), "'e_p' must be finite"),
+        (dict(channels={"e_p": [1.0, -1e100, 2.0]}), "'e_p' must be finite and below 1e+100"),
+        (dict(t=[0.0, 1.0, 1e300]), "t must be finite and below 1e+100 in magnitude"),
         (dict(atmosphere="water"), "unknown atmosphere 'water'"),
         (dict(controller="pid"), "unknown controller 'pid'"),
         (dict(slew_deg=np.nan), "slew_deg must be finite"),
@@ -345,6 +347,21 @@ def test_refuses_non_finite_field(tmp_path, field):
     path = _file(tmp_path, f"t,e_p\n0,1\n0.1,{field}\n0.2,3\n")
     with _refused(path, 3, r"field 2 \(e_p\) is not finite"):
         read_trace(path)
+
+
+@pytest.mark.parametrize("field", ["1e308", "-1.7e308", "1e100", "-2.5e150"])
+def test_refuses_absurd_magnitude(tmp_path, field):
+    """Issue 12 item 6: a 1e308 cell crashed `jslew era` (OverflowError) and was
+    silently weighted out of `jslew fit`'s error figure; the reader refuses it,
+    naming the file, the line and the column."""
+    path = _file(tmp_path, f"t,e_p,e_o1\n0,1,2\n0.1,3,{field}\n0.2,3,4\n")
+    with _refused(path, 3, r"field 3 \(e_o1\) = .*must be finite and below 1e\+100 in magnitude"):
+        read_trace(path)
+
+
+def test_accepts_large_but_sane_values(tmp_path):
+    path = _file(tmp_path, "t,e_p\n0,-9.9e99\n0.1,1e-300\n")
+    assert read_trace(path).channels["e_p"].tolist() == [-9.9e99, 1e-300]
 
 
 def test_refuses_non_finite_time(tmp_path):
