@@ -58,8 +58,8 @@ IMAGE_OPTIONS = ("--plot",)
 
 
 def check_outputs(
-    files: Mapping[str, str | None] = {},  # noqa: B006 (read only)
-    folders: Mapping[str, tuple[str | None, Iterable[str]]] = {},  # noqa: B006
+    files: Mapping[str, str | None] | None = None,
+    folders: Mapping[str, tuple[str | None, Iterable[str]]] | None = None,
 ) -> None:
     """Check every output path of a command before it starts any work.
 
@@ -88,7 +88,7 @@ def check_outputs(
             raise ValueError(f"{option} {path}: the same file as {seen[key]}")
         seen[key] = option
 
-    for option, path in files.items():
+    for option, path in (files or {}).items():
         if path is None:
             continue
         try:
@@ -98,7 +98,7 @@ def check_outputs(
         if option.split(" ")[0] in IMAGE_OPTIONS:
             _check_image_format(option, path)
         claim(option, path)
-    for option, (path, owned) in folders.items():
+    for option, (path, owned) in (folders or {}).items():
         if path is None:
             continue
         owned = list(owned)
