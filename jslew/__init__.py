@@ -36,6 +36,7 @@ from ._era import (
     choose_order as choose_order,
     era as era,
     free_decay_window as free_decay_window,
+    largest_hankel as largest_hankel,
     plot_stabilisation as plot_stabilisation,
     stabilisation as stabilisation,
 )
@@ -43,6 +44,13 @@ from ._error import (
     channel_errors as channel_errors,
     error_figure as error_figure,
     nrmse as nrmse,
+)
+from ._import import (
+    ImportedTrace as ImportedTrace,
+    TraceImportError as TraceImportError,
+    TraceMapping as TraceMapping,
+    import_trace as import_trace,
+    write_imported as write_imported,
 )
 from ._lab import (
     LabExperiment as LabExperiment,
@@ -59,6 +67,7 @@ from ._linear import (
     modal_table as modal_table,
     state_matrix as state_matrix,
 )
+from ._mac import mac as mac, mac_matrix as mac_matrix
 from ._model import Assembled as Assembled, SlewModel as SlewModel, assemble as assemble
 from ._modes import (
     beta_roots as beta_roots,

@@ -17,6 +17,7 @@ from ._compile import set_process_flags
 # Sub-command modules, in the order `jslew --help` lists them.
 COMMAND_MODULES = [
     "jslew._cli_simulate",
+    "jslew._cli_import",
     "jslew._cli_sweep",
     "jslew._cli_era",
     "jslew._cli_fit",

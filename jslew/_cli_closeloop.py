@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib.resources
 
-from ._traces import read_trace
+from ._cli_common import add_mapping_options, read_input
 
 
 def register(sub) -> None:
@@ -36,6 +36,7 @@ def register(sub) -> None:
     p.add_argument("--alpha", type=float, default=0.01, help="significance level")
     p.add_argument("--max-rounds", type=int, default=3)
     p.add_argument("--starts", type=int, default=2, help="multistart count per fit")
+    add_mapping_options(p)
     p.set_defaults(func=run)
 
 
@@ -62,7 +63,9 @@ def run(args: argparse.Namespace) -> int:
     for atm, path in (("air", args.air), ("vacuum", args.vacuum)):
         if path:
             traces.append(
-                read_trace(path, atmosphere=atm, controller=args.controller, slew_deg=args.slew_deg)
+                read_input(
+                    path, args, atmosphere=atm, controller=args.controller, slew_deg=args.slew_deg
+                )
             )
     out = args.out or "closeloop-report"
     print(

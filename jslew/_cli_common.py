@@ -36,3 +36,120 @@ def model_from_args(args, *, atmosphere=None, controller=None) -> SlewModel:
         n_modes=positive_int("modes", args.modes),
         drag=args.drag,
     )
+
+
+def add_mapping_options(p: argparse.ArgumentParser, *, required: bool = False) -> None:
+    """The lab-file options of `jslew import`, also taken by `fit`, `closeloop` and
+    `era` (given any of them, the input files are read as lab files,
+    `jslew.TraceMapping`)."""
+    g = p.add_argument_group(
+        "lab files" + ("" if required else " (any of these reads the inputs as lab files)"),
+        "Read a CSV with any header, a .mat, TDMS or HDF5 file: map its columns to the "
+        "trace's channels, convert units, find the slew's start, resample (docs/import.md).",
+    )
+    g.add_argument("--map", action="append", default=[], metavar="CH=COLUMN,...",
+                   help='channel to column, e.g. e_p=Pot,e_o1="SG1 [mV]",t=Time '
+                   "(repeatable)")  # fmt: skip
+    g.add_argument("--unit", action="append", default=[], metavar="CH=UNIT,...",
+                   help="channel (or t) to unit, beating the file's: V, mV, ustrain, deg, "
+                   "ms, ...")  # fmt: skip
+    g.add_argument("--scale", action="append", default=[], metavar="CH=FACTOR,...",
+                   help="calibration factor after the unit's conversion")  # fmt: skip
+    g.add_argument("--sign", action="append", default=[], metavar="CH=-1,...",
+                   help="flip a channel's sign")  # fmt: skip
+    g.add_argument("--gauge-factor", type=float, metavar="G",
+                   help="strain-gauge factor for strain columns (default 2.115)")  # fmt: skip
+    g.add_argument("--excitation", type=float, metavar="V",
+                   help="bridge excitation for strain columns, V (default 5)")  # fmt: skip
+    g.add_argument("--pot-gain", type=float, metavar="V_PER_RAD",
+                   help="potentiometer gain for an angle column, V/rad (default 0.17)")  # fmt: skip
+    g.add_argument("--sample-rate", type=float, metavar="HZ",
+                   help="the file's sample rate, for a file without a clock")  # fmt: skip
+    g.add_argument("--rate", type=float, metavar="HZ",
+                   help="resample to this rate with an anti-alias filter")  # fmt: skip
+    g.add_argument("--trigger", metavar="auto|none|SECONDS",
+                   help="the slew's start: detected (auto, default), none, or a time on "
+                   "the file's clock")  # fmt: skip
+    g.add_argument("--trigger-channel", choices=("e_a", "e_p"),
+                   help="detect the start from the command e_a (default where mapped) or "
+                   "the pot e_p")  # fmt: skip
+    g.add_argument("--format", choices=("csv", "mat", "tdms", "hdf5"),
+                   help="the files' format (default from the suffix)")  # fmt: skip
+    g.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
+                   help="an extra metadata line for the trace (repeatable)")  # fmt: skip
+
+
+_MAPPING_DESTS = (
+    "map",
+    "unit",
+    "scale",
+    "sign",
+    "gauge_factor",
+    "excitation",
+    "pot_gain",
+    "sample_rate",
+    "rate",
+    "trigger",
+    "trigger_channel",
+    "format",
+    "meta",
+)
+
+
+def mapping_from_args(args, *, always: bool = False):
+    """The `jslew.TraceMapping` of the options, or `None` when none was given (and
+    not `always`): the inputs are then trace files."""
+    from ._import import TraceMapping, split_pairs
+
+    given = [d for d in _MAPPING_DESTS if getattr(args, d, None) not in (None, [])]
+    if not given and not always:
+        return None
+
+    def pairs(dest: str, option: str) -> dict[str, str]:
+        out: dict[str, str] = {}
+        for text in getattr(args, dest):
+            for k, v in split_pairs(text, option).items():
+                if k in out:
+                    raise ValueError(f"--{option}: {k} is given twice")
+                out[k] = v
+        return out
+
+    def numbers(dest: str, option: str, kind=float) -> dict:
+        out = {}
+        for k, v in pairs(dest, option).items():
+            try:
+                out[k] = kind(v)
+            except ValueError:
+                raise ValueError(f"--{option}: {k}={v!r} is not a number") from None
+        return out
+
+    kwargs = {}
+    for dest in ("gauge_factor", "excitation", "pot_gain", "sample_rate", "rate", "format"):
+        if getattr(args, dest) is not None:
+            kwargs[dest] = getattr(args, dest)
+    if args.trigger is not None:
+        kwargs["trigger"] = args.trigger
+    if args.trigger_channel is not None:
+        kwargs["trigger_channel"] = args.trigger_channel
+    meta = {}
+    for item in args.meta:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ValueError(f"--meta {item!r}: write KEY=VALUE")
+        meta[key.strip()] = value.strip()
+    return TraceMapping(
+        channels=pairs("map", "map"),
+        units=pairs("unit", "unit"),
+        scales=numbers("scale", "scale"),
+        signs=numbers("sign", "sign", int),
+        meta=meta,
+        **kwargs,
+    )
+
+
+def read_input(path: str, args, **metadata):
+    """A trace from `path`: through the mapping options where any is given, else as
+    a trace file (`jslew.read_trace`, `metadata` as its overrides)."""
+    from ._traces import read_trace
+
+    return read_trace(path, mapping=mapping_from_args(args), **metadata)

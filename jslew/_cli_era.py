@@ -8,9 +8,11 @@ import argparse
 import numpy as np
 
 from ._atomic import write_json, write_text
-from ._era import era, plot_stabilisation, stabilisation
+from ._cli_common import add_mapping_options, read_input
+from ._era import HANKEL_MAX_BYTES, era, largest_hankel, plot_stabilisation, stabilisation
+from ._mac import mac_matrix
 from ._table3 import DEFAULT_CHANNELS, parameter_readings, slew_window, table3
-from ._traces import CHANNELS, read_trace
+from ._traces import CHANNELS
 
 
 def register(sub) -> None:
@@ -23,7 +25,10 @@ def register(sub) -> None:
         "of the strain envelope to the end of the record (the closed loop has no input "
         "after t = 0, so the free decay is everything after the slew's transient); "
         "default channels: the strain channels present. A settled offset in a channel "
-        "shows as a real pole near 0.",
+        "shows as a real pole near 0. Default Hankel size: the largest the window allows "
+        "(half the samples as block rows) within a 512 MiB cap on H0. With the trace's "
+        "atmosphere and controller known, the modes are compared with the model's linear "
+        "modes (frequency, damping, MAC of the shapes at the gauges).",
     )
     p.add_argument("trace", metavar="TRACE.csv", help="the trace to identify from")
     p.add_argument("--t-start", type=float, help="window start, s (default: detected)")
@@ -41,8 +46,27 @@ def register(sub) -> None:
     p.add_argument(
         "--max-order", type=int, default=40, help="largest order tried and plotted (default 40)"
     )
+    p.add_argument(
+        "--rows",
+        type=int,
+        help="block rows of the Hankel matrix (default: the largest within the memory cap)",
+    )
+    p.add_argument(
+        "--cols",
+        type=int,
+        help="columns of the Hankel matrix (default: the samples the block rows leave)",
+    )
+    p.add_argument("--atmosphere", choices=("air", "vacuum"),
+                   help="override the trace's atmosphere (for the model's modes)")  # fmt: skip
+    p.add_argument("--controller", choices=("output_feedback", "torque_shaping"),
+                   help="override the trace's controller (for the model's modes)")  # fmt: skip
+    p.add_argument("--modes", type=int, default=3,
+                   help="panel modes of the model compared with (default 3)")  # fmt: skip
+    p.add_argument("--no-model", action="store_true",
+                   help="do not compare with the model's linear modes")  # fmt: skip
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write a stabilisation diagram")
+    add_mapping_options(p)
     p.set_defaults(func=run_era)
 
     p = sub.add_parser(
@@ -108,18 +132,59 @@ def _uniform_dt(t: np.ndarray, path: str) -> float:
     return dt
 
 
-def _stab_orders(y: np.ndarray, order: int, max_order: int) -> list[int]:
-    T, m = y.shape
-    top = max(max_order, order + 4)
-    rows = max(2, -(-4 * top // m), min(-(-T // 50), 1000 // m))
-    rows = min(rows, T // 2)
-    top = min(top, rows * m, T - rows)
+def _stab_orders(m: int, order: int, max_order: int, rows: int, cols: int) -> list[int]:
+    top = min(max(max_order, order + 4), rows * m, cols)
     return list(range(2, top + 1, 2))
+
+
+def _hankel(args, T: int, m: int) -> tuple[int, int, str]:
+    """Block rows and columns: as given, else the largest within the cap."""
+    for name in ("rows", "cols"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise ValueError(f"--{name} = {value}: must be >= 1")
+    if args.rows is not None and args.cols is not None:
+        return args.rows, args.cols, "given"
+    if args.rows is not None:
+        return args.rows, max(T - args.rows, 1), "rows given, columns the samples left"
+    if args.cols is not None:
+        return max(T - args.cols, 1), args.cols, "columns given, rows the samples left"
+    rows, cols = largest_hankel(T, m)
+    cap = f"{HANKEL_MAX_BYTES / 2**20:g} MiB"
+    return rows, cols, f"largest the window allows within {cap} for H0"
+
+
+def _shape(shape, chans) -> tuple[dict, dict]:
+    shape = np.asarray(shape, complex)
+    return (
+        {c: float(v.real) for c, v in zip(chans, shape, strict=True)},
+        {c: float(np.degrees(np.angle(v))) for c, v in zip(chans, shape, strict=True)},
+    )
+
+
+def _model_modes(args, tr, chans):
+    """The model's linear modes at the channels, or `(None, reason)`."""
+    if args.no_model:
+        return None, "not asked (--no-model)"
+    atm = args.atmosphere or tr.atmosphere
+    ctrl = args.controller or tr.controller
+    if atm is None or ctrl is None:
+        return (
+            None,
+            "the trace's atmosphere or controller is unknown (give --atmosphere, --controller)",
+        )
+    if args.modes < 1:
+        raise ValueError(f"--modes = {args.modes}: must be >= 1")
+    from ._linear import modal_table
+    from ._presets import paper
+
+    tab = modal_table(paper(atm, ctrl, n_modes=args.modes), channels=tuple(chans))
+    return (atm, ctrl, tab), ""
 
 
 def run_era(args: argparse.Namespace) -> int:
     path = args.trace
-    tr = read_trace(path)
+    tr = read_input(path, args)
     chans = _channels(args.channels, tr.channel_names)
     if args.order is not None and args.order < 2:
         raise ValueError(f"--order = {args.order}: must be >= 2 (a mode needs two states)")
@@ -138,8 +203,9 @@ def run_era(args: argparse.Namespace) -> int:
         raise ValueError(f"{path}: window [{t0:g}, {t1:g}] s holds {win.t.size} samples")
     dt = _uniform_dt(win.t, path)
     y = win.as_array(chans)
+    rows, cols, hankel_rule = _hankel(args, *y.shape)
     try:
-        res = era(y, dt, order=args.order, max_order=args.max_order)
+        res = era(y, dt, order=args.order, max_order=args.max_order, rows=rows, cols=cols)
     except ValueError as e:
         raise ValueError(
             f"{path}, window [{win.t[0]:g}, {win.t[-1]:g}] s ({win.t.size} samples), "
@@ -151,20 +217,64 @@ def run_era(args: argparse.Namespace) -> int:
         f"({reason})",
         f"channels: {', '.join(chans)}",
         f"order: {res.order} ({res.order_reason}); Hankel {res.rows} block rows x "
-        f"{res.cols} columns",
-        " mode  frequency_hz  damping_pct    cmi   emac    mpc  structural",
+        f"{res.cols} columns ({hankel_rule})",
+        " mode  frequency_hz  damping_pct    cmi   emac    mpc    msv  structural",
     ]
-    for row in res.table():
+    rows_out = res.table()
+    model, model_note = _model_modes(args, tr, chans)
+    shapes = [md.shape for md in res.modes]
+    for row, md in zip(rows_out, res.modes, strict=True):
+        row["shape"], row["shape_phase_deg"] = _shape(md.shape, chans)
+    model_json = None
+    if model is not None:
+        atm, ctrl, tab = model
+        model_shapes = [[m.shape[c] for c in chans] for m in tab.modes]
+        cross = mac_matrix(shapes, model_shapes) if shapes else np.zeros((0, len(tab.modes)))
+        for i, row in enumerate(rows_out):
+            j = int(np.argmax(cross[i])) if cross.shape[1] else None
+            row["model_mode"] = None if j is None else j + 1
+            row["model_mac"] = None if j is None else float(cross[i, j])
+        model_json = {
+            "atmosphere": atm,
+            "controller": ctrl,
+            "n_modes": args.modes,
+            "rule": "jslew.modal_table of the preset paper, linearised at rest; shapes at "
+            "the channels, C psi, divided by the largest element",
+            "modes": [
+                {
+                    "mode": m.mode,
+                    "frequency_hz": m.frequency_hz,
+                    "damping_pct": m.damping_pct,
+                    **dict(zip(("shape", "shape_phase_deg"),
+                               _shape([m.shape[c] for c in chans], chans), strict=True)),
+                }
+                for m in tab.modes
+            ],
+            "mac": cross.tolist(),
+        }  # fmt: skip
+    for row in rows_out:
         lines.append(
             f" {row['mode']:4d}  {row['frequency_hz']:12.4f}  {row['damping_pct']:11.3f}"
-            f"  {row['cmi']:5.1f}  {row['emac']:5.3f}  {row['mpc']:5.3f}  "
+            f"  {row['cmi']:5.1f}  {row['emac']:5.3f}  {row['mpc']:5.3f}  {row['msv']:5.3f}  "
             f"{'yes' if row['is_structural'] else 'no'}"
+            + (
+                f"   model mode {row['model_mode']} (MAC {row['model_mac']:.3f})"
+                if row.get("model_mode")
+                else ""
+            )
         )
     reals = [p.eigenvalue.real for p in res.real_poles]
     lines.append(
         " real poles (1/s): " + (", ".join(f"{r:.4g}" for r in reals) if reals else "none")
     )
     lines.append(f" structural: CMI >= 50 %; {len(res.structural_modes)} of {len(res.modes)} modes")
+    if model is None:
+        lines.append(f" model: no comparison ({model_note})")
+    else:
+        lines.append(
+            f" model ({model[0]}, {model[1]}, linear): "
+            + ", ".join(f"{m.frequency_hz:.4f} Hz / {m.damping_pct:.2f} %" for m in model[2].modes)
+        )
     print("\n".join(lines))
     if args.json:
         write_json(
@@ -185,16 +295,24 @@ def run_era(args: argparse.Namespace) -> int:
                 "order_reason": res.order_reason,
                 "rows": res.rows,
                 "cols": res.cols,
-                "modes": res.table(),
+                "hankel_rule": hankel_rule,
+                "modes": rows_out,
                 "real_poles": [
-                    {"rate_per_s": float(p.eigenvalue.real), "cmi": float(p.cmi)}
+                    {
+                        "rate_per_s": float(p.eigenvalue.real),
+                        "cmi": float(p.cmi),
+                        "msv": float(p.msv),
+                    }
                     for p in res.real_poles
                 ],
+                "mac_modes": mac_matrix(shapes).tolist() if shapes else [],
+                "model": model_json,
+                "model_note": model_note,
             },
         )
     if args.plot:
-        orders = _stab_orders(y, res.order, args.max_order)
-        stab = stabilisation(y, dt, orders)
+        orders = _stab_orders(y.shape[1], res.order, args.max_order, res.rows, res.cols)
+        stab = stabilisation(y, dt, orders, rows=res.rows, cols=res.cols)
         found = [md.frequency_hz for e in stab for md in e.modes if md.is_structural]
         top = min(0.5 / dt, 1.25 * max(found)) if found else 0.5 / dt
         plot_stabilisation(

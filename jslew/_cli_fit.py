@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from ._traces import read_trace
+from ._cli_common import add_mapping_options, read_input
 
 DEFAULT_FREE = ("C1", "C2", "C_v")
 
@@ -56,6 +56,7 @@ def register(sub) -> None:
     p.add_argument("--max-ode-steps", type=int, default=16384, help="ODE step limit")
     p.add_argument("--profile", action="append", default=[], metavar="NAME",
                    help="also compute the profile likelihood of NAME (repeatable)")  # fmt: skip
+    add_mapping_options(p)
     p.set_defaults(func=run)
 
 
@@ -104,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     for atm, path in (("air", args.air), ("vacuum", args.vacuum)):
         if not path:
             continue
-        trace = read_trace(path, controller=args.controller, slew_deg=args.slew_deg)
+        trace = read_input(path, args, controller=args.controller, slew_deg=args.slew_deg)
         if trace.atmosphere not in (None, atm):
             notes.append(f"{path} says atmosphere {trace.atmosphere}; --{atm} overrides it")
         experiments.append(fitting.Experiment(trace, atmosphere=atm, t_max=args.t_max))

@@ -42,7 +42,7 @@ import math
 import numbers
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -50,12 +50,14 @@ from ._atomic import atomic_path
 
 __all__ = [
     "DEFAULT_CMI_THRESHOLD",
+    "HANKEL_MAX_BYTES",
     "EraMode",
     "EraResult",
     "StabilisationOrder",
     "choose_order",
     "era",
     "free_decay_window",
+    "largest_hankel",
     "plot_stabilisation",
     "stabilisation",
 ]
@@ -75,6 +77,11 @@ DEFAULT_CMI_THRESHOLD = 50.0
 #: Hankel matrix, where the stabilisation step of `choose_order` has to absorb
 #: the extra noise states).
 DEFAULT_NOISE_FACTOR = 3.0
+
+#: The memory cap of [`largest_hankel`][]: $H_0$, of `rows * m` by `cols` float64
+#: entries, at most this many bytes (512 MiB). With $H_1$ and the SVD's factors the
+#: peak is about four times that.
+HANKEL_MAX_BYTES = 512 * 2**20
 
 # The phase error at which an element's EMAC contribution falls to zero
 # (Pappa et al. 1993: 45 degrees).
@@ -125,6 +132,11 @@ class EraMode:
       \mathrm{MPC}$ in %.
     - `is_structural`: `cmi >= cmi_threshold` (default
       [`DEFAULT_CMI_THRESHOLD`][] = 50 %).
+    - `msv`: modal singular value (Juang 1994, *Applied System Identification*, eq.
+      5.50) $\sqrt{\|\phi\|\,|b|\,\sum_{k=0}^{T-2}|z|^k}$, $b$ the modal initial
+      state, divided by the largest over the modes and real poles of the
+      realisation: each mode's share of the response, in $(0, 1]$ (as
+      `pyyeti.era.ERA`'s MSV, there normalised over its pairs).
     """
 
     frequency_hz: float
@@ -140,6 +152,7 @@ class EraMode:
     emac_out: float = 0.0
     emac_in: float = 0.0
     mac: float = 0.0
+    msv: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -184,8 +197,8 @@ class EraResult:
         **Returns:**
 
         A list of dicts with keys `mode` (1-based index in order of frequency),
-        `frequency_hz`, `damping_pct`, `emac`, `mpc`, `cmi`, `is_structural`,
-        sorted by frequency.
+        `frequency_hz`, `damping_pct`, `emac`, `mpc`, `cmi`, `msv`,
+        `is_structural`, sorted by frequency.
         """
         ordered = sorted(self.modes, key=lambda md: md.frequency_hz)
         return [
@@ -196,6 +209,7 @@ class EraResult:
                 "emac": float(md.emac),
                 "mpc": float(md.mpc),
                 "cmi": float(md.cmi),
+                "msv": float(md.msv),
                 "is_structural": bool(md.is_structural),
             }
             for i, md in enumerate(ordered)
@@ -394,6 +408,7 @@ class _Realiser:
     def __init__(self, y: np.ndarray, dt: float, rows: int, cols: int, n_max: int):
         m = y.shape[1]
         self.m, self.dt, self.rows, self.cols, self.n_max = m, dt, rows, cols, n_max
+        self.T = y.shape[0]
         idx = np.arange(rows)[:, None] + np.arange(cols)[None, :]
         h0 = y[idx].transpose(0, 2, 1).reshape(rows * m, cols)
         h1 = y[idx + 1].transpose(0, 2, 1).reshape(rows * m, cols)
@@ -441,18 +456,40 @@ class _Realiser:
         z, psi = np.linalg.eig(a)
         p_modal = p @ psi
         q_modal = np.linalg.solve(psi, q)
-        modes: list[EraMode] = []
-        reals: list[EraMode] = []
+        found: list[tuple[EraMode, float, bool]] = []
         for j in range(n):
             zj = z[j]
             if zj.imag < 0:
                 continue  # the conjugate of a pair member kept below
-            is_pair = zj.imag > 0
+            is_pair = bool(zj.imag > 0)
             md = self._mode(zj, p_modal[:, j], q_modal[j], is_pair, cmi_threshold)
-            (modes if is_pair else reals).append(md)
+            found.append((md, self._log_msv(zj, p_modal[: self.m, j], q_modal[j, 0]), is_pair))
+        finite = [v for _, v, _ in found if np.isfinite(v)]
+        top = max(finite) if finite else 0.0
+        modes: list[EraMode] = []
+        reals: list[EraMode] = []
+        for md, log_msv, is_pair in found:
+            msv = float(np.exp(log_msv - top)) if np.isfinite(log_msv) else 0.0
+            (modes if is_pair else reals).append(replace(md, msv=msv))
         modes.sort(key=lambda md: md.frequency_hz)
         reals.sort(key=lambda md: md.frequency_hz)
         return modes, reals, a, c, x0
+
+    def _log_msv(self, z, phi, b) -> float:
+        r"""$\log$ of the modal singular value before normalisation (see
+        [`EraMode`][]), with the geometric sum $\sum_{k=0}^{T-2}|z|^k$ in closed
+        form."""
+        r, count = float(abs(z)), self.T - 1
+        c_norm, b_abs = float(np.linalg.norm(phi)), float(abs(b))
+        if not (c_norm > 0 and b_abs > 0 and r > 0):
+            return -math.inf
+        if math.isclose(r, 1.0, rel_tol=1e-12):
+            log_sum = math.log(count)
+        elif r < 1:
+            log_sum = math.log1p(-(r**count)) - math.log1p(-r)
+        else:
+            log_sum = count * math.log(r) + math.log1p(-(r**-count)) - math.log(r - 1)
+        return 0.5 * (math.log(c_norm) + math.log(b_abs) + log_sum)
 
     def _mode(self, z, obs_col, q_hat, is_pair, cmi_threshold) -> EraMode:
         m, rows, cols, dt = self.m, self.rows, self.cols, self.dt
@@ -605,6 +642,36 @@ def _choose(
 # --------------------------------------------------------------------------- #
 # Public API
 # --------------------------------------------------------------------------- #
+
+
+def largest_hankel(T: int, m: int, *, max_bytes: int = HANKEL_MAX_BYTES) -> tuple[int, int]:
+    r"""The largest block Hankel matrix a window allows within a memory cap.
+
+    `rows = T // 2` block rows and `cols = T - rows` columns use every sample (as
+    `pyyeti.era.ERA` does by default); where $H_0$ (`rows * m` by `cols` float64
+    entries) would exceed `max_bytes`, both shrink by the same factor. Long block rows
+    let the slowest mode's decay show in each column, which its damping needs
+    ([`era`][]'s `rows`).
+
+    **Arguments:**
+
+    - `T`: samples in the window, at least 3.
+    - `m`: outputs, at least 1.
+    - `max_bytes`: the cap on $H_0$'s size, bytes (default [`HANKEL_MAX_BYTES`][]).
+
+    **Returns:** `(rows, cols)`, with `rows + cols <= T`.
+    """
+    T = _check_int("T", T, 3, "samples in the window")
+    m = _check_int("m", m, 1, "outputs")
+    max_bytes = _check_int("max_bytes", max_bytes, 8 * m * 4, "the memory cap on H0, bytes")
+    rows = T // 2
+    cols = T - rows
+    entries = max_bytes // 8
+    if rows * m * cols > entries:
+        shrink = math.sqrt(entries / (rows * m * cols))
+        rows = max(2, int(rows * shrink))
+        cols = max(2, min(T - rows, int(cols * shrink)))
+    return rows, cols
 
 
 def choose_order(

@@ -21,7 +21,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from ._model import SlewModel, assemble
-from ._vector_field import initial_state, vector_field
+from ._vector_field import initial_state, recorded_outputs, vector_field
 
 
 def _rest(model: SlewModel):
@@ -38,6 +38,21 @@ def _linearise(model: SlewModel):
         return ravel_pytree(vector_field(0.0, unravel(x), sys))[0]
 
     return jax.jacfwd(f)(flat), jnp.linalg.inv(sys.mass_inv)
+
+
+@eqx.filter_jit
+def _output_matrix(model: SlewModel):
+    """The recorded channels' Jacobian in the state at rest, rows in the order of
+    `recorded_outputs`."""
+    sys = assemble(model)
+    flat, unravel = _rest(model)
+
+    def g(x):
+        out = recorded_outputs(sys, unravel(x))
+        return jnp.stack([out[k] for k in out])
+
+    names = list(recorded_outputs(sys, unravel(flat)))
+    return jax.jacfwd(g)(flat), names
 
 
 def state_matrix(model: SlewModel):
@@ -58,6 +73,9 @@ class Mode:
     - `hub_share`: the share of the mode's kinetic energy in the hub rotation
       $\\tfrac12\\bar m_{00}|\\dot\\theta|^2$ against the bending
       $\\tfrac12\\dot q^H m_{qq}\\dot q$, in [0, 1].
+    - `shape`: channel to the mode's complex amplitude in that recorded channel
+      ($C\\psi$, $\\psi$ the eigenvector, $C$ the channels' linearisation), divided by
+      the largest-magnitude one; only the channels asked of `modal_table`.
     """
 
     mode: int
@@ -65,6 +83,7 @@ class Mode:
     damping_pct: float
     eigenvalue: complex
     hub_share: float
+    shape: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,9 +110,22 @@ class ModalTable:
         ]
 
 
-def modal_table(model: SlewModel, *, imag_tol: float = 1e-9) -> ModalTable:
-    """Closed-loop eigen-analysis of `model` linearised at rest (eager; numpy)."""
+def modal_table(
+    model: SlewModel, *, imag_tol: float = 1e-9, channels: tuple[str, ...] = ()
+) -> ModalTable:
+    """Closed-loop eigen-analysis of `model` linearised at rest (eager; numpy).
+
+    `channels`: recorded channels (`e_p`, `e_o1`, ...) at which to give each mode's
+    `shape` (the mode shapes at the gauges; one more compilation); default none.
+    """
     a, m_bar = _linearise(model)
+    c_out = None
+    if channels:
+        c_mat, names = _output_matrix(model)
+        missing = [c for c in channels if c not in names]
+        if missing:
+            raise ValueError(f"channels {missing}: the model records {', '.join(names)}")
+        c_out = np.asarray(c_mat)[[names.index(c) for c in channels]]
     unravel = _rest(model)[1]
     lam, vec = np.linalg.eig(np.asarray(a))
     m_bar = np.asarray(m_bar)
@@ -110,9 +142,18 @@ def modal_table(model: SlewModel, *, imag_tol: float = 1e-9) -> ModalTable:
         e_hub = m_bar[0, 0] * abs(wd[0]) ** 2
         e_bend = float(np.real(np.conj(wd[1:]) @ m_bar[1:, 1:] @ wd[1:]))
         share = float(e_hub / (e_hub + e_bend)) if e_hub + e_bend > 0 else 0.0
-        modes.append((abs(z) / (2 * np.pi), -100 * z.real / abs(z), complex(z), share))
+        shape = {}
+        if c_out is not None:
+            phi = c_out @ vec[:, k]
+            ref = phi[int(np.argmax(np.abs(phi)))]
+            phi = phi / ref if abs(ref) > 0 else phi
+            shape = {c: complex(v) for c, v in zip(channels, phi, strict=True)}
+        modes.append((abs(z) / (2 * np.pi), -100 * z.real / abs(z), complex(z), share, shape))
     modes.sort(key=lambda m: m[0])
     return ModalTable(
-        modes=[Mode(i + 1, float(f), float(d), z, s) for i, (f, d, z, s) in enumerate(modes)],
+        modes=[
+            Mode(i + 1, float(f), float(d), z, s, shape)
+            for i, (f, d, z, s, shape) in enumerate(modes)
+        ],
         real_poles=sorted(real),
     )

@@ -363,8 +363,9 @@ def read_trace(
     atmosphere: str | None = None,
     controller: str | None = None,
     slew_deg: float | str | None = None,
+    mapping: Any = None,
 ) -> Trace:
-    """Read a trace file (MODEL-SPEC section 8).
+    """Read a trace file (MODEL-SPEC section 8), or a lab file through a mapping.
 
     The file is UTF-8 (a byte-order mark is allowed), with any line endings.
     Blank lines are skipped. Before the header, every line starting with `#`
@@ -384,6 +385,10 @@ def read_trace(
         `None` they beat the file's metadata. They are checked like metadata.
         A file whose own metadata breaks a rule is refused even where an
         override would replace that value.
+    - `mapping`: a `jslew.TraceMapping`: read `path` as a lab file (CSV with any
+        header, `.mat`, TDMS, HDF5) through `jslew.import_trace` with it, and
+        return its trace (`docs/import.md`). `None` (default): `path` is a trace
+        file.
 
     **Returns:**
 
@@ -400,6 +405,12 @@ def read_trace(
     fields, a non-numeric field, NaN or inf, `t` not strictly increasing; fewer
     than 2 samples.
     """
+    if mapping is not None:
+        from ._import import import_trace
+
+        return import_trace(
+            path, mapping, atmosphere=atmosphere, controller=controller, slew_deg=slew_deg
+        ).trace
     name = os.fspath(path)
     try:
         text = Path(name).read_text(encoding="utf-8-sig")
