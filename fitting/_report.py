@@ -50,9 +50,18 @@ def plot_fit(result: FitResult, path: str | os.PathLike, *, extrapolation=None) 
         for p in extrapolation.predictions:
             predicted[p.experiment.label] = p
     nrow, ncol = 2 * len(channels), len(exps)
-    fig = Figure(figsize=(4.8 * ncol, 1.6 * nrow + 0.6))
+    names = list(result.names)
+    table_h = 0.22 * (len(names) + 1) + 0.2
+    fig = Figure(figsize=(max(4.8 * ncol, 6.0), 1.6 * nrow + 0.6 + table_h))
     FigureCanvasAgg(fig)
-    axes = fig.subplots(nrow, ncol, sharex="col", squeeze=False)
+    grid = fig.add_gridspec(nrow + 1, ncol, height_ratios=[1.6] * nrow + [table_h])
+    axes = np.empty((nrow, ncol), dtype=object)
+    for j in range(ncol):
+        for i in range(nrow):
+            share = axes[0, j] if i else None
+            axes[i, j] = fig.add_subplot(grid[i, j], sharex=share)
+            if i < nrow - 1:
+                axes[i, j].tick_params(labelbottom=False)
     for j, e in enumerate(exps):
         t = e.measured.t
         label = e.experiment.label
@@ -82,10 +91,32 @@ def plot_fit(result: FitResult, path: str | os.PathLike, *, extrapolation=None) 
         axes[-1, j].set_xlabel("t, s", fontsize=8)
     for j in range(ncol):
         axes[0, j].legend(fontsize=7, loc="best")
-    values = ", ".join(f"{n} = {result.values[n]:.4g}" for n in result.names)
-    fig.suptitle(f"jslew fit: {values}", fontsize=9)
+    _parameter_table(fig.add_subplot(grid[nrow, :]), result)
+    fig.suptitle(f"jslew fit: {len(names)} free parameter(s), error {result.error:.4g}", fontsize=9)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def _parameter_table(ax, result: FitResult) -> None:
+    """The fitted parameters as a table (value, standard error) on `ax`, which holds
+    nothing else: a title line with every value would run off the figure."""
+    ax.axis("off")
+    rows = []
+    for n in result.names:
+        se = result.stderr.get(n, math.nan)
+        rows.append([n, f"{result.values[n]:.6g}", "n/a" if not math.isfinite(se) else f"{se:.3g}"])
+    if not rows:
+        return
+    table = ax.table(
+        cellText=rows,
+        colLabels=["parameter", "value", "std. error"],
+        loc="center",
+        cellLoc="left",
+        colLoc="left",
+    )
+    table.auto_set_font_size(False)
+    table.set_fontsize(8)
+    table.auto_set_column_width([0, 1, 2])
 
 
 def plot_profile(prof, path: str | os.PathLike) -> None:

@@ -60,8 +60,8 @@ def _check_clock(raw: RawRecord, t: np.ndarray, column: str) -> None:
     if bad.size:
         i = int(bad[0])
         raise raw.refuse(
-            f"the clock is not strictly increasing: sample {i + 1} is at {t[i + 1]!r} s, "
-            f"sample {i} at {t[i]!r} s",
+            f"the clock is not strictly increasing: sample {i + 1} is at {float(t[i + 1])!r} s, "
+            f"sample {i} at {float(t[i])!r} s",
             column,
         )
 

@@ -21,6 +21,7 @@ TRIGGER_CHANNELS = ("e_a", "e_p")
 """The channels the slew's start can be detected from."""
 
 _TARGETS = ("t", *CHANNELS)
+_OPTION = {"channels": "--map", "units": "--unit", "scales": "--scale", "signs": "--sign"}
 
 
 def _positive(name: str, value: Any) -> float:
@@ -89,7 +90,8 @@ class TraceMapping:
             for key in keys:
                 if key not in allowed:
                     raise TraceImportError(
-                        f"mapping {field}: unknown channel {key!r} (known: {', '.join(allowed)})"
+                        f"mapping {field} ({_OPTION[field]}): unknown channel {key!r} "
+                        f"(known: {', '.join(allowed)})"
                     )
 
         channels = {str(k): str(v) for k, v in dict(self.channels).items()}
@@ -97,10 +99,12 @@ class TraceMapping:
         by_column: dict[str, str] = {}
         for target, column in channels.items():
             if not column.strip():
-                raise TraceImportError(f"mapping channels: {target} is mapped to an empty name")
+                raise TraceImportError(
+                    f"mapping channels (--map): {target} is mapped to an empty name"
+                )
             if column in by_column:
                 raise TraceImportError(
-                    f"mapping channels: column {column!r} is mapped to both "
+                    f"mapping channels (--map): column {column!r} is mapped to both "
                     f"{by_column[column]} and {target}"
                 )
             by_column[column] = target
@@ -109,7 +113,8 @@ class TraceMapping:
         for key, text in units.items():
             if parse_unit(text) is None:
                 raise TraceImportError(
-                    f"mapping units: {key}={text!r}: unit not understood (known: {known_units()})"
+                    f"mapping units (--unit): {key}={text!r}: unit not understood "
+                    f"(known: {known_units()})"
                 )
         scales = {}
         for key, value in dict(self.scales).items():
@@ -117,16 +122,18 @@ class TraceMapping:
             try:
                 scales[key] = float(value)
             except (TypeError, ValueError):
-                raise TraceImportError(f"mapping scales: {key}={value!r} is not a number") from None
+                raise TraceImportError(
+                    f"mapping scales (--scale): {key}={value!r} is not a number"
+                ) from None
             if not (math.isfinite(scales[key]) and scales[key] != 0):
                 raise TraceImportError(
-                    f"mapping scales: {key}={value!r} must be finite and non-zero"
+                    f"mapping scales (--scale): {key}={value!r} must be finite and non-zero"
                 )
         signs = {}
         for key, value in dict(self.signs).items():
             check_keys("signs", [key], CHANNELS)
             if value not in (1, -1) or isinstance(value, bool):
-                raise TraceImportError(f"mapping signs: {key}={value!r} must be +1 or -1")
+                raise TraceImportError(f"mapping signs (--sign): {key}={value!r} must be +1 or -1")
             signs[key] = int(value)
         object.__setattr__(self, "channels", channels)
         object.__setattr__(self, "units", units)
@@ -152,12 +159,13 @@ class TraceMapping:
                 trigger = float(trigger)
             except ValueError:
                 raise TraceImportError(
-                    f"mapping trigger = {self.trigger!r}: must be 'auto', 'none' or a time in s"
+                    f"mapping trigger (--trigger) = {self.trigger!r}: must be 'auto', 'none' "
+                    "or a time in s"
                 ) from None
         if not isinstance(trigger, str):
             if isinstance(trigger, bool) or not math.isfinite(float(trigger)):
                 raise TraceImportError(
-                    f"mapping trigger = {self.trigger!r}: must be a finite time, s"
+                    f"mapping trigger (--trigger) = {self.trigger!r}: must be a finite time, s"
                 )
             trigger = float(trigger)
         object.__setattr__(self, "trigger", trigger)

@@ -19,6 +19,7 @@ import numpy as np
 # Sample times uniform to this fraction of the median step count as one rate.
 UNIFORM_TOL = 1e-3
 _MAX_DENOMINATOR = 1000
+_MAX_NUMERATOR = 50
 _KAISER_BETA = 5.0
 
 
@@ -56,18 +57,18 @@ def rate_change(file_rate: float, rate: float) -> RateChange | None:
     """The ratio `up / down` (small integers) taking `file_rate` to `rate`; `None`
     when they are equal.
 
-    **Raises:** `ValueError` when no ratio with a denominator up to 1000 gives `rate`
-    to 1 part in 1e6.
+    **Raises:** `ValueError` when no ratio with `up <= 50`, `down <= 1000` gives
+    `rate` to 1 part in 1e6 (the filter has `20 max(up, down) + 1` taps).
     """
     if math.isclose(file_rate, rate, rel_tol=1e-9):
         return None
     ratio = Fraction(rate / file_rate).limit_denominator(_MAX_DENOMINATOR)
-    if ratio.numerator == 0 or not math.isclose(
+    if not 0 < ratio.numerator <= _MAX_NUMERATOR or not math.isclose(
         file_rate * ratio.numerator / ratio.denominator, rate, rel_tol=1e-6
     ):
         raise ValueError(
             f"rate {rate:g} Hz is not the file's {file_rate:g} Hz times a ratio of small "
-            f"integers (up/down with down <= {_MAX_DENOMINATOR})"
+            f"integers (up/down, up <= {_MAX_NUMERATOR}, down <= {_MAX_DENOMINATOR})"
         )
     return RateChange(file_rate, rate, ratio.numerator, ratio.denominator)
 
