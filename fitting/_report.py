@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import textwrap
 
 import numpy as np
 
@@ -68,7 +69,8 @@ def plot_fit(result: FitResult, path: str | os.PathLike, *, extrapolation=None) 
         if e.experiment.trace.source:
             label = f"{e.experiment.atmosphere}: {os.path.basename(e.experiment.trace.source)}"
         label += " (held out)" if e.held_out else ""
-        axes[0, j].set_title(f"{label}\nerror {e.error:.4g}", fontsize=9)
+        title = "\n".join(textwrap.wrap(label, 48))
+        axes[0, j].set_title(f"{title}\nerror {e.error:.4g}", fontsize=9)
         pred = predicted.get(e.experiment.label)
         for i, c in enumerate(channels):
             ax, axr = axes[2 * i, j], axes[2 * i + 1, j]

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -1092,7 +1093,7 @@ def plot_stabilisation(
         ax.set_xlim(left=0)
     ax.grid(True, alpha=0.3)
     if title:
-        ax.set_title(title)
+        ax.set_title("\n".join(textwrap.wrap(title, 70)), fontsize=10)
     if pts:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     with atomic_path(path, ".png") as tmp:

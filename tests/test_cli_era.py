@@ -120,3 +120,40 @@ def test_window_rule_handles_a_command_that_never_settles():
     t0, t1, reason = jslew.slew_window(t, strain, command)
     assert t0 == pytest.approx(t[np.argmax(np.abs(strain))]) and t1 == t[-1]
     assert "never holds" in reason
+
+
+def test_era_hankel_size_shapes_msv_and_model_mac(vacuum_trace, tmp_path, capsys):
+    """The Hankel size by default fills the window (within the memory cap) or is given;
+    the JSON adds each mode's shape at the gauges, its MSV, the MAC between the modes
+    and against the model's linear modes, beside every key it had."""
+    path, lin = vacuum_trace
+    out = tmp_path / "era.json"
+    assert main(["era", str(path), "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    n = res["window"]["samples"]
+    assert (res["rows"], res["cols"]) == (n // 2, n - n // 2)
+    assert "largest the window allows" in res["hankel_rule"]
+    assert {"trace", "window", "channels", "dt", "order", "order_reason", "rows", "cols",
+            "modes", "real_poles"} <= set(res)  # fmt: skip
+    model = res["model"]
+    assert (model["atmosphere"], model["controller"]) == ("vacuum", "output_feedback")
+    for k, md in enumerate(lin.modes):
+        row = min(res["modes"], key=lambda r: abs(r["frequency_hz"] - md.frequency_hz))
+        assert row["model_mode"] == k + 1 and row["model_mac"] > 0.999
+        assert set(row["shape"]) == {"e_o1", "e_o2", "e_o3"} and 0 < row["msv"] <= 1
+        assert max(abs(v) for v in row["shape"].values()) == pytest.approx(1.0)
+        assert model["modes"][k]["frequency_hz"] == pytest.approx(md.frequency_hz)
+    mac = np.array(res["mac_modes"])
+    np.testing.assert_allclose(np.diag(mac), 1.0)
+    assert "model mode 1 (MAC" in capsys.readouterr().out
+
+    args = ["era", str(path), "--rows", "40", "--cols", "900", "--order", "6"]
+    assert main(args + ["--no-model", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert (res["rows"], res["cols"], res["hankel_rule"]) == (40, 900, "given")
+    assert res["model"] is None and "--no-model" in res["model_note"]
+    capsys.readouterr()
+    assert main(["era", str(path), "--rows", "0"]) == 2
+    assert "--rows = 0: must be >= 1" in _one_error_line(capsys)
+    assert main(["era", str(path), "--rows", "1000", "--cols", "1000", "--order", "6"]) == 2
+    assert "need rows + cols <= T" in _one_error_line(capsys)
