@@ -26,7 +26,9 @@ def register(sub) -> None:
         "after t = 0, so the free decay is everything after the slew's transient); "
         "default channels: the strain channels present. A settled offset in a channel "
         "shows as a real pole near 0. Default Hankel size: the largest the window allows "
-        "(half the samples as block rows) within a 512 MiB cap on H0. With the trace's "
+        "(half the samples as block rows) within a 512 MiB cap on H0; its SVD grows as the "
+        "cube of the samples, so resample a heavily oversampled record first (--rate). "
+        "With the trace's "
         "atmosphere and controller known, the modes are compared with the model's linear "
         "modes (frequency, damping, MAC of the shapes at the gauges).",
     )

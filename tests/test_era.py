@@ -86,8 +86,10 @@ def test_noise_free_exact_given_order():
         "emac",
         "mpc",
         "cmi",
+        "msv",
         "is_structural",
     }
+    assert max(r["msv"] for r in rows) == 1.0 and all(0 < r["msv"] <= 1 for r in rows)
     freqs = [r["frequency_hz"] for r in rows]
     assert freqs == sorted(freqs)
 
