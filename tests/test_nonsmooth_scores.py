@@ -101,7 +101,7 @@ def test_gap_score_after_gear_compliance_is_the_same_for_every_variant():
         gap = scores["backlash"][1]
         b = float(np.asarray(gap.constrained_direction)[0])
         decisions.append((sp, rtol, seed, order[0], gap.p_value, b))
-    for sp, rtol, seed, top, p, b in decisions:
+    for *_, top, p, b in decisions:
         assert top == "backlash", decisions
         assert p < ALPHA / 6, decisions  # Bonferroni over the round's candidates
         assert 0.25 < b / CASES["backlash"]["b"] < 4, decisions
@@ -119,5 +119,5 @@ def test_dead_zone_and_friction_scores_are_significant_for_every_variant(effect)
         assert not failed, failed
         sc = scores[effect][1]
         decisions.append((sp, rtol, seed, sc.p_value, float(sc.statistic)))
-    for sp, rtol, seed, p, _ in decisions:
+    for *_, p, _ in decisions:
         assert p < ALPHA / 7, decisions
