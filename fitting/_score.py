@@ -29,8 +29,7 @@ Silvey (1959), "The Lagrangian multiplier test"; Breusch & Pagan (1980), "The
 Lagrange multiplier test and its applications to model specification in
 econometrics"; Frisch & Waugh (1933) / Lovell (1963) for the projection; Self & Liang
 (1987) and Silvapulle & Sen (2005), *Constrained Statistical Inference*, ch. 3, for the
-chi-bar-square; Schwarz (1978) for the BIC; Numerical Recipes, 3rd ed., section 6.2,
-for the incomplete gamma function.
+chi-bar-square; Schwarz (1978) for the BIC.
 """
 
 from __future__ import annotations
@@ -41,6 +40,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import scipy.special
 
 __all__ = [
     "KeepDecision",
@@ -56,7 +56,6 @@ __all__ = [
 ]
 
 _EPS = np.finfo(float).eps
-_MAX_ITER = 100_000
 
 
 # --------------------------------------------------------------------------------------
@@ -64,69 +63,18 @@ _MAX_ITER = 100_000
 # --------------------------------------------------------------------------------------
 
 
-def _gammainc_upper(a: float, x: float) -> float:
-    r"""Regularised upper incomplete gamma function $Q(a, x) = \Gamma(a, x)/\Gamma(a)$.
-
-    The series for $P = 1 - Q$ where it converges fast ($x < a + 1$), otherwise the
-    continued fraction for $Q$ by the modified Lentz method (Numerical Recipes, 3rd ed.,
-    `gser` and `gcf`), so that a tiny tail keeps its relative accuracy.
-    """
-    if x <= 0.0:
-        return 1.0
-    if math.isinf(x):
-        return 0.0
-    log_prefactor = -x + a * math.log(x) - math.lgamma(a)
-    if x < a + 1.0:
-        term = total = 1.0 / a
-        ap = a
-        for _ in range(_MAX_ITER):
-            ap += 1.0
-            term *= x / ap
-            total += term
-            if abs(term) < abs(total) * _EPS:
-                break
-        return max(0.0, 1.0 - total * math.exp(log_prefactor))
-    tiny = 1e-300
-    b = x + 1.0 - a
-    c = 1.0 / tiny
-    d = 1.0 / b
-    h = d
-    for i in range(1, _MAX_ITER):
-        an = -i * (i - a)
-        b += 2.0
-        d = an * d + b
-        d = tiny if abs(d) < tiny else d
-        c = b + an / c
-        c = tiny if abs(c) < tiny else c
-        d = 1.0 / d
-        delta = d * c
-        h *= delta
-        if abs(delta - 1.0) < _EPS:
-            break
-    return math.exp(log_prefactor) * h
-
-
-def _chi2_sf_scalar(x: float, k: float) -> float:
-    if math.isnan(x) or math.isnan(k):
-        return math.nan
-    if k < 0:
-        raise ValueError(f"chi2_sf: dof k = {k!r} must be >= 0")
-    if k == 0:
-        # The point mass at 0 (the chi-bar-square's zero-dimensional component).
-        return 1.0 if x <= 0.0 else 0.0
-    return _gammainc_upper(0.5 * k, 0.5 * x)
-
-
 def chi2_sf(x, k):
     r"""Survival function of the chi-square distribution,
     $P(\chi^2_k \ge x) = Q(k/2, x/2)$, $Q$ the regularised upper incomplete gamma
     function.
 
-    Computed by the series for $P = 1 - Q$ when $x/2 < k/2 + 1$ and the Lentz
-    continued fraction for $Q$ otherwise (Numerical Recipes, 3rd ed., section 6.2), so a
-    far tail keeps full relative accuracy (`chi2_sf(100, 1)` is $1.54 \times 10^{-23}$)
-    until it underflows. $k = 0$ is the point mass at zero: 1 for $x \le 0$, else 0.
-    (No scipy at run time; the tests compare with the closed forms for $k = 1, 2, 3$.)
+    `scipy.special.chdtrc` for $k > 0$ and $x > 0$: it keeps full relative accuracy in
+    a far tail (`chi2_sf(100, 1)` is $1.54 \times 10^{-23}$) until it underflows to 0.
+    This wrapper adds the conventions `chdtrc` lacks: $x \le 0$ gives 1 (scipy: NaN for
+    $x < 0$); $k = 0$ is the point mass at zero, 1 for $x \le 0$ and 0 above, the
+    zero-dimensional component of a chi-bar-square mixture (scipy requires $k > 0$);
+    a negative $k$ is refused rather than answered with NaN. NaN in `x` or `k` gives
+    NaN.
 
     **Arguments:**
 
@@ -135,26 +83,15 @@ def chi2_sf(x, k):
 
     **Returns:** a float for scalar arguments, else a float array.
     """
-    xa = np.asarray(x, dtype=float)
-    ka = np.asarray(k, dtype=float)
-    out = np.vectorize(_chi2_sf_scalar, otypes=[float])(xa, ka)
+    xa, ka = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(k, dtype=float))
+    if np.any(ka < 0):
+        raise ValueError(f"chi2_sf: dof k = {float(ka[ka < 0].flat[0])!r} must be >= 0")
+    tail = scipy.special.chdtrc(np.where(ka > 0, ka, 1.0), np.where(xa > 0, xa, 1.0))
+    out = np.where(xa <= 0, 1.0, np.where(ka == 0, 0.0, tail))
+    out = np.where(np.isnan(xa) | np.isnan(ka), np.nan, out)
     if out.ndim == 0:
         return float(out)
     return out
-
-
-def _chi2_isf(p: float, k: int) -> float:
-    """The quantile $x$ with `chi2_sf(x, k) = p`, by bisection (for messages and tests)."""
-    lo, hi = 0.0, max(1.0, float(k))
-    while chi2_sf(hi, k) > p:
-        hi *= 2.0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if chi2_sf(mid, k) > p:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
 
 
 # --------------------------------------------------------------------------------------
@@ -238,7 +175,8 @@ def chi_bar_square_sf(x: float, weights: Sequence[float], offset: int = 0) -> fl
 
     **Returns:** the $p$-value.
     """
-    return float(sum(w * chi2_sf(x, offset + j) for j, w in enumerate(weights)))
+    w = np.asarray(weights, dtype=float)
+    return float(w @ chi2_sf(np.full(w.shape, float(x)), offset + np.arange(w.size)))
 
 
 # --------------------------------------------------------------------------------------

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from fitting._score import (
-    _chi2_isf,
     bic,
     chi2_sf,
     chi_bar_square_sf,
@@ -78,7 +77,44 @@ def test_chi2_sf_against_scipy():
     x = np.array([0.01, 0.5, 1.0, 3.0, 10.0, 40.0, 150.0])
     for k in (1, 2, 5, 20, 57):
         np.testing.assert_allclose(chi2_sf(x, k), stats.chi2.sf(x, k), rtol=1e-10, atol=0)
-    assert _chi2_isf(0.05, 1) == pytest.approx(CRIT_05_1, rel=1e-10)
+    assert stats.chi2.isf(0.05, 1) == pytest.approx(CRIT_05_1, rel=1e-10)
+
+
+def test_chi2_sf_conventions_scipy_lacks():
+    # The wrapper's own conventions over random arguments: x <= 0 gives 1 for every
+    # k >= 0 (k = 0 included, where scipy answers NaN); k = 0 is the point mass at 0;
+    # NaN in gives NaN out; a negative k in an array is refused.
+    rng = np.random.default_rng(3)
+    k = np.concatenate([[0.0, 0.0], rng.uniform(0.0, 60.0, 40), rng.integers(1, 30, 20)])
+    x_neg = -rng.exponential(10.0, k.size)
+    x_neg[:3] = 0.0
+    x_neg[3] = -np.inf
+    np.testing.assert_array_equal(chi2_sf(x_neg, k), 1.0)
+    x_pos = np.concatenate([[1e-300, np.inf], rng.exponential(10.0, 50)])
+    np.testing.assert_array_equal(chi2_sf(x_pos, 0), 0.0)
+    grid = chi2_sf(x_pos[:, None], np.array([0, 1, 2]))
+    assert grid.shape == (x_pos.size, 3)
+    np.testing.assert_array_equal(grid[:, 0], 0.0)
+    np.testing.assert_allclose(grid[:, 2], np.exp(-x_pos / 2), rtol=1e-12, atol=0)
+    for x, dof in [(math.nan, 0), (math.nan, 3), (1.0, math.nan), (-1.0, math.nan)]:
+        assert math.isnan(chi2_sf(x, dof))
+    assert np.all(np.isnan(chi2_sf(np.array([math.nan, 1.0]), np.array([0.0, math.nan]))))
+    with pytest.raises(ValueError, match=r"dof k = -0\.5 must be >= 0"):
+        chi2_sf(1.0, np.array([1.0, -0.5]))
+
+
+def test_chi_bar_square_point_mass_drops_out_above_zero():
+    # The weight w_0 of the zero-dimensional component counts only at x <= 0.
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        w = rng.dirichlet(np.ones(3))
+        offset = int(rng.integers(0, 3))
+        x = float(rng.exponential(5.0))
+        mixed = w[1] * chi2_sf(x, offset + 1) + w[2] * chi2_sf(x, offset + 2)
+        if offset:
+            mixed += w[0] * chi2_sf(x, offset)
+        assert chi_bar_square_sf(x, w, offset) == pytest.approx(mixed, rel=1e-12)
+        assert chi_bar_square_sf(-x, w, offset) == pytest.approx(1.0, rel=1e-12)
 
 
 # --------------------------------------------------------------------------------------
