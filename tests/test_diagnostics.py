@@ -162,6 +162,30 @@ def test_correlation_p_value_matches_student_t():
     assert correlation_p_value(0.5, 0) == 1.0
 
 
+def test_correlation_p_value_closed_forms_and_conventions():
+    # nu = 1: t is Cauchy, p = 1 - (2/pi) asin|rho|; nu = 2: p = 1 - |rho|.
+    rng = np.random.default_rng(5)
+    for rho in rng.uniform(-0.999, 0.999, 30):
+        one = 1 - 2 / math.pi * math.asin(abs(rho))
+        assert correlation_p_value(rho, 1) == pytest.approx(one, rel=1e-10)
+        assert correlation_p_value(rho, 2) == pytest.approx(1 - abs(rho), rel=1e-10)
+        # No degrees of freedom left: no evidence (scipy's betainc answers NaN).
+        assert correlation_p_value(rho, -float(rng.exponential(3.0))) == 1.0
+    assert correlation_p_value(1.0, 50) == 0.0 and correlation_p_value(-1.0, 50) == 0.0
+    assert math.isnan(correlation_p_value(math.nan, 50))
+    assert math.isnan(correlation_p_value(0.3, math.nan))
+
+
+def test_normal_quantile_is_two_sided():
+    # P(|N(0, 1)| > z) = 1 - confidence, checked with math.erfc.
+    for conf in np.random.default_rng(6).uniform(0.01, 0.999999, 30):
+        z = _normal_quantile(float(conf))
+        assert math.erfc(z / math.sqrt(2)) == pytest.approx(1 - conf, rel=1e-9)
+    for bad in (0.0, 1.0, 1.5, math.nan):
+        with pytest.raises(ValueError, match="confidence"):
+            _normal_quantile(bad)
+
+
 def test_regressor_correlation_finds_coulomb_signature():
     rng = np.random.default_rng(7)
     dt, n = 0.01, 1500
