@@ -182,6 +182,14 @@ def values(layout: Layout, u: Float[Array, " k"]) -> Float[Array, " p"]:
     return jnp.where(s.free, v, s.pinned)
 
 
+def signed_names(layout: Layout) -> tuple[str, ...]:
+    """The parameters fitted in a signed (identity) coordinate: the caller's word that
+    they may cross their physical bound (`C2`, `C_v` whose truth may be 0), so the
+    solves check only their finiteness."""
+    pairs = zip(layout.names, layout.transforms, strict=True)
+    return tuple(n for n, t in pairs if t.kind == "identity")
+
+
 def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensitivities: bool):
     def setup(uu):
         v = values(layout, uu)
@@ -203,6 +211,9 @@ def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensiti
         solver=layout.solver,
         max_steps=layout.max_ode_steps,
         sensitivities=sensitivities,
+        signed=[
+            n for n, t in zip(layout.names, layout.transforms, strict=True) if t.kind == "identity"
+        ],
     )
     out = jnp.stack([outputs[c] for c in layout.channels], axis=1)
     if tangents is None:

@@ -41,12 +41,16 @@ done.
 
 A member whose state leaves `divergence_bound` or turns non-finite is frozen (states
 and tangents) and gets status `diverged` / `nonfinite`; `max_steps_reached` fails the
-whole group, as in `jslew.simulate_batch`. Status codes are `jslew.STATUS`'s.
+whole group, as in `jslew.simulate_batch`. A member whose parameters break a physical
+rule (`jslew._parameters.parameter_checks`: a few comparisons once per solve; a fit's
+signed coordinates keep only their finiteness) is frozen from the start with status
+`invalid_parameter`, so the fit sees a failed trial point. Status codes are
+`jslew.STATUS`'s.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 
 import diffrax
 import equinox as eqx
@@ -58,7 +62,8 @@ from jax.flatten_util import ravel_pytree
 from jaxtyping import Array, Float, Int
 
 import jslew
-from jslew._solve import _status
+from jslew._parameters import parameter_checks
+from jslew._solve import INVALID, _status
 
 
 def linearise_leaves(fn: Callable, u: Float[Array, " p"]):
@@ -98,9 +103,12 @@ def simulate_lockstep(
     max_steps: int = 16_384,
     divergence_bound: float = 1e6,
     sensitivities: bool = False,
+    signed: Collection[str] = (),
 ) -> tuple[dict[str, Array], Int[Array, " E"], dict[str, Array] | None]:
     """Simulate the members `setup(u)` (a `SlewModel` whose array leaves carry a leading
-    member axis `E`) from the slews `slew` `(E,)`, saving at `ts` `(T,)`.
+    member axis `E`) from the slews `slew` `(E,)`, saving at `ts` `(T,)`. `signed`:
+    parameters whose sign rule is waived (the fit's identity coordinates), only their
+    finiteness checked.
 
     **Returns:** `(outputs, status, tangents)`: a dict channel -> `(E, T)`, the `(E,)`
     status codes (0 ok), and with `sensitivities` a dict channel -> `(E, T, p)` of
@@ -109,6 +117,9 @@ def simulate_lockstep(
     """
     batch = jnp.shape(slew)[0]
     structure: dict = {}
+    signed = tuple(signed)
+    invalid = jax.vmap(lambda m: jnp.any(parameter_checks(m, signed=signed)))(setup(u))
+    invalid = invalid | ~jnp.isfinite(slew)
 
     def prepared(v):  # the members' assembled-model leaves and flat initial states (E, N)
         models = setup(v)
@@ -150,7 +161,7 @@ def simulate_lockstep(
     def member_max(x):  # (E, N) -> (E,)
         return jnp.max(jnp.abs(x), axis=-1)
 
-    def field(t, Y, args):
+    def derivative(t, Y, args):
         y = Y[0]
         if sensitivities:
             d, d_t = args
@@ -164,7 +175,11 @@ def simulate_lockstep(
             dY = dy[None]
         rates = jnp.max(jnp.abs(dY), axis=(0, 2))  # states' and tangents' per member
         bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(rates)
-        return jnp.where(bad[None, :, None], 0.0, dY)
+        return dY, bad
+
+    def field(t, Y, args):
+        dY, bad = derivative(t, Y, args)
+        return jnp.where((bad | invalid)[None, :, None], 0.0, dY)
 
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
@@ -186,9 +201,12 @@ def simulate_lockstep(
     group = _status(sol.result, 0.0)  # the solve's code; the members' come below
     peak = jnp.max(jnp.abs(ys), axis=(0, 2))
     finite = jnp.all(jnp.isfinite(sol.ys), axis=(0, 1, 3))
+    # A member frozen where its field is non-finite keeps finite states: ask the field.
+    stuck = derivative(ts[-1], sol.ys[-1], (dyn, dyn_t) if sensitivities else dyn)[1]
     status = jnp.broadcast_to(group, (batch,))
     status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
-    status = jnp.where((status == 0) & ~finite, 4, status)
+    status = jnp.where((status == 0) & (~finite | stuck), 4, status)
+    status = jnp.where(invalid, INVALID, status)
     ok = status == 0
 
     def recorded(d, y):  # (T, E, N) -> channel -> (E, T)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 import equinox as eqx
 from jaxtyping import Array, Float
@@ -31,8 +31,9 @@ class Atmosphere(eqx.Module):
     C1: Float[Array, ""]
     C2: Float[Array, ""]
 
+    rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("rho_a", "C1", "C2")
+
     def __check_init__(self):
         if self.name not in ("air", "vacuum"):
             raise ValueError(f"Atmosphere.name = {self.name!r}: must be 'air' or 'vacuum'")
-        for name in ("rho_a", "C1", "C2"):
-            v.non_negative("Atmosphere", name, getattr(self, name))
+        v.enforce(self)

@@ -44,7 +44,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ._sweeps._config import SweepConfig
-    from ._sweeps._run import run_sweep
+    from ._sweeps._run import failures, run_sweep
 
     if args.max_chunks is not None and args.max_chunks < 1:
         raise ValueError(f"--max-chunks = {args.max_chunks}: must be >= 1")
@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"stopped after {args.max_chunks} chunk(s); continue with --resume")
         return 0
     ok = df["status"] == 0
-    print(f"{len(df)} samples, {int((~ok).sum())} failed -> {args.out}/sweep.parquet")
+    print(f"{len(df)} samples, {failures(df)} -> {args.out}/sweep.parquet")
     cols = [c for c in df.attrs["jslew"]["summaries"]]
     q = df.loc[ok, cols].quantile([0.05, 0.5, 0.95]).T
     q.columns = ["p5", "median", "p95"]

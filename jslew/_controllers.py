@@ -7,6 +7,7 @@ in Table 2's sign convention.
 from __future__ import annotations
 
 import abc
+from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -26,6 +27,10 @@ class AbstractController(eqx.Module):
 
     k_p: eqx.AbstractVar[Float[Array, ""]]
     k_o: eqx.AbstractVar[Float[Array, " g"]]
+    rules: ClassVar[tuple[v.Rule, ...]] = ()
+
+    def __check_init__(self):
+        v.enforce(self)
 
     @property
     @abc.abstractmethod
@@ -51,9 +56,7 @@ class OutputFeedback(AbstractController):
     k_p: Float[Array, ""]
     k_o: Float[Array, " g"]
 
-    def __check_init__(self):
-        v.finite("OutputFeedback", "k_p", self.k_p)
-        v.finite("OutputFeedback", "k_o", self.k_o)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.finite("k_p", "k_o")
 
     @property
     def n_states(self) -> int:
@@ -79,10 +82,7 @@ class TorqueShaping(AbstractController):
     k_o: Float[Array, " g"]
     a: Float[Array, ""]
 
-    def __check_init__(self):
-        v.finite("TorqueShaping", "k_p", self.k_p)
-        v.finite("TorqueShaping", "k_o", self.k_o)
-        v.finite("TorqueShaping", "a", self.a)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.finite("k_p", "k_o", "a")
 
     @property
     def n_states(self) -> int:

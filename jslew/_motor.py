@@ -6,6 +6,8 @@ $\tau = (N_g k_t/R_a) e_a - (k_t k_b/R_a + C_v) N_g^2\dot\theta - I_m N_g^2\ddot
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 from jaxtyping import Array, Float
 
@@ -34,11 +36,12 @@ class Motor(eqx.Module):
     N_g: Float[Array, ""]
     C_v: Float[Array, ""]
 
+    rules: ClassVar[tuple[v.Rule, ...]] = v.positive("R_a", "N_g") + v.non_negative(
+        "k_t", "k_b", "I_m", "C_v"
+    )
+
     def __check_init__(self):
-        for name in ("R_a", "N_g"):
-            v.positive("Motor", name, getattr(self, name))
-        for name in ("k_t", "k_b", "I_m", "C_v"):
-            v.non_negative("Motor", name, getattr(self, name))
+        v.enforce(self)
 
     @property
     def output_inertia(self) -> Float[Array, ""]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -28,9 +30,10 @@ class Panel(eqx.Module):
     rho: Float[Array, ""]
     thickness: Float[Array, ""]
 
+    rules: ClassVar[tuple[v.Rule, ...]] = v.positive("length", "width", "EI", "rho", "thickness")
+
     def __check_init__(self):
-        for name in ("length", "width", "EI", "rho", "thickness"):
-            v.positive("Panel", name, getattr(self, name))
+        v.enforce(self)
 
 
 class Structure(eqx.Module):

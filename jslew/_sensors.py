@@ -5,6 +5,8 @@ $e_p = c_p\theta$, $e_{oj} = -c_s\sum_i \phi_i''(x_j) q_i$.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -29,16 +31,12 @@ class Sensors(eqx.Module):
     c_s: Float[Array, ""]
     gauge_xi: Float[Array, " g"]
 
+    rules: ClassVar[tuple[v.Rule, ...]] = v.finite("c_p", "c_s") + (
+        v.Bound("gauge_xi", 0.0, 1.0, text="gauges must lie on the panel: every x_j/l in [0, 1]"),
+    )
+
     def __check_init__(self):
-        v.finite("Sensors", "c_p", self.c_p)
-        v.finite("Sensors", "c_s", self.c_s)
-        v.check(
-            "Sensors",
-            "gauge_xi",
-            self.gauge_xi,
-            "gauges must lie on the panel: every x_j/l in [0, 1]",
-            lambda g: (g >= 0) & (g <= 1),
-        )
+        v.enforce(self)
         if jnp.ndim(self.gauge_xi) != 1 or jnp.shape(self.gauge_xi)[0] < 1:
             raise ValueError(
                 f"Sensors.gauge_xi has shape {jnp.shape(self.gauge_xi)}: must be a "

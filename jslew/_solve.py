@@ -15,12 +15,23 @@ from jaxtyping import Array, Float, Int, PyTree
 
 from ._controllers import controller_name
 from ._model import SlewModel, assemble
+from ._parameters import parameter_checks, parameter_rules
 from ._traces import Trace
 from ._validation import check
 from ._vector_field import initial_state, recorded_outputs, vector_field
 
 #: Status codes of a `Simulation` (`STATUS[code]` is its name).
-STATUS = ("ok", "max_steps_reached", "diverged", "step_size_collapsed", "nonfinite")
+STATUS = (
+    "ok",
+    "max_steps_reached",
+    "diverged",
+    "step_size_collapsed",
+    "nonfinite",
+    "invalid_parameter",
+)
+#: The status of a member whose parameters break a physical rule (`jslew._validation`:
+#: checked on traced values too, once per solve); it is not solved.
+INVALID = STATUS.index("invalid_parameter")
 STATUS_MESSAGES = (
     "",
     "jslew.simulate: the solver reached max_steps before t_end; raise max_steps or "
@@ -29,6 +40,8 @@ STATUS_MESSAGES = (
     "closed loop is unstable or the parameters are unphysical",
     "jslew.simulate: the step size collapsed (the problem is too stiff or singular for the solver)",
     "jslew.simulate: the solution became non-finite (NaN or inf)",
+    "jslew.simulate: a parameter breaks its physical rule (non-finite, or a positive "
+    "quantity <= 0, a non-negative one < 0): not simulated",
 )
 
 
@@ -135,8 +148,8 @@ def simulate(
     - `rtol`, `atol`: the step-size controller's tolerances (max-norm over states).
     - `solver`: a diffrax solver; default `diffrax.Dopri8()`.
     - `max_steps`: solver step limit.
-    - `throw`: raise on failure (eager or jit). Under `jax.vmap` pass `False` and
-      read `status` per sample.
+    - `throw`: raise on failure (eager or jit; the message names the broken rule of an
+      invalid parameter). Under `jax.vmap` pass `False` and read `status` per sample.
     - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint` (reverse
       mode). For `jax.jacfwd` / `jax.jvp` pass `diffrax.ForwardMode()`.
     - `divergence_bound`: the solve stops as `diverged` when any state's magnitude
@@ -144,7 +157,10 @@ def simulate(
     - `y0`: initial state pytree instead of the slew's (see `initial_state`).
     - `dt0`: initial step, s; default chosen by the controller.
 
-    **Returns:** a `Simulation`.
+    **Returns:** a `Simulation`. A model whose parameters break a physical rule (the
+    construction rules of its parts, here evaluated on traced values too: under `jit`,
+    `vmap`, `grad`), or a non-finite `slew_deg` or `y0`, is not solved: its status is
+    `invalid_parameter` and its outputs NaN.
     """
     ts = _check_times(ts, rtol, atol)
     f = jnp.asarray
@@ -174,17 +190,39 @@ class _Diverged(eqx.Module):
         return optx.max_norm(y) > self.bound
 
 
+def _invalid(model, slew_deg, y0):
+    """`(broken, rules)`: per rule of `model` (and the finiteness of the slew and of a
+    given initial state), whether it is broken, and the rules in words."""
+    flags = [parameter_checks(model), ~jnp.isfinite(slew_deg)[None]]
+    rules = [*parameter_rules(model), "slew_deg: must be finite"]
+    if y0 is not None:
+        finite = [jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(y0)]
+        flags.append(~jnp.all(jnp.stack(finite))[None])
+        rules.append("y0: must be finite")
+    return jnp.concatenate(flags), tuple(rules)
+
+
+def _frozen(invalid, dy):
+    return jax.tree_util.tree_map(lambda d: jnp.where(invalid, 0.0, d), dy)
+
+
 @eqx.filter_jit
 def _simulate(
     model, ts, slew_deg, rtol, atol, solver, max_steps, throw, adjoint, divergence_bound, y0, dt0
 ):
     sys = assemble(model)
+    broken, rules = _invalid(model, slew_deg, y0)
+    invalid = jnp.any(broken)
     if y0 is None:
         y0 = initial_state(model, slew_deg)
     solver = diffrax.Dopri8() if solver is None else solver
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+
+    def field(t, y, args):  # an invalid model is held still: it finishes in a few steps
+        return _frozen(invalid, vector_field(t, y, args))
+
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
+        diffrax.ODETerm(field),
         solver,
         t0=0.0,
         t1=ts[-1],
@@ -198,12 +236,15 @@ def _simulate(
         event=diffrax.Event(_Diverged(divergence_bound)),
         throw=False,
     )
-    status = _status(sol.result, sol.ys)
+    status = jnp.where(invalid, INVALID, _status(sol.result, sol.ys))
     ok = status == 0
     states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), sol.ys)
     outputs = jax.vmap(lambda y: recorded_outputs(sys, y))(states)
     if throw:
-        outputs = eqx.branched_error_if(outputs, ~ok, status, STATUS_MESSAGES)
+        # The message of an invalid model names its first broken rule.
+        which = jnp.where(invalid, len(STATUS_MESSAGES) + jnp.argmax(broken), status)
+        messages = STATUS_MESSAGES + tuple(f"jslew.simulate: invalid parameter: {r}" for r in rules)
+        outputs = eqx.branched_error_if(outputs, ~ok, which, messages)
     return Simulation(
         ts=ts,
         outputs=outputs,
@@ -235,7 +276,10 @@ def simulate_batch(
     its hardest member needs, which is what a vmapped solve costs anyway) and the
     save loop is unbatched. A member that diverges (a state beyond
     `divergence_bound`) or turns non-finite is frozen, so it cannot stall the
-    others, and gets its own status; `max_steps_reached` fails the whole batch.
+    others, and gets its own status; `max_steps_reached` fails the whole batch. A
+    member whose parameters break a physical rule (as `simulate`) is frozen from the
+    start with status `invalid_parameter`; one whose vector field is non-finite
+    where it stopped (frozen without its states turning non-finite) is `nonfinite`.
 
     **Arguments:**
 
@@ -257,6 +301,7 @@ def simulate_batch(
         lambda m: assemble(dataclasses.replace(m, small_products="dot"))
     )(models)
     slew = jnp.broadcast_to(jnp.asarray(slew_deg, float), (batch,))
+    invalid = jax.vmap(lambda m, s: jnp.any(_invalid(m, s, None)[0]))(models, slew)
     y0 = jax.vmap(initial_state)(models, slew)
     solver = diffrax.Dopri8() if solver is None else solver
     one = jax.vmap(vector_field, in_axes=(None, 0, 0))
@@ -274,7 +319,7 @@ def simulate_batch(
 
     def field(t, y, args):
         dy = one(t, y, args)
-        bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(member_max(dy))
+        bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(member_max(dy)) | invalid
         return jax.tree_util.tree_map(
             lambda d: jnp.where(bad.reshape((batch,) + (1,) * (d.ndim - 1)), 0.0, d), dy
         )
@@ -300,9 +345,13 @@ def simulate_batch(
             jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(y)])
         )
     )(ys)
+    # A member frozen where its field is non-finite keeps finite states: ask the field.
+    last = jax.tree_util.tree_map(lambda x: x[-1], sol.ys)
+    stuck = ~jnp.isfinite(member_max(one(ts[-1], last, sys)))
     status = jnp.broadcast_to(_status(sol.result, 0.0), (batch,))
     status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
-    status = jnp.where((status == 0) & ~finite, 4, status)
+    status = jnp.where((status == 0) & (~finite | stuck), 4, status)
+    status = jnp.where(invalid, INVALID, status)
     ok = status == 0
 
     def mask(x):

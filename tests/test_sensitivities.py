@@ -122,3 +122,28 @@ def test_other_solvers_by_name_reach_the_same_estimate(name):
     for n in lm.names:
         assert other.values[n] == pytest.approx(lm.values[n], rel=1e-5), (n, other.values)
     assert other.error_before == pytest.approx(lm.error_before, rel=1e-9)
+
+
+def test_lockstep_invalid_member_fails_but_a_signed_coordinate_may_cross_its_bound():
+    """Issue 12 item 3: the fits' lockstep gives a member whose parameters break a
+    physical rule the status `invalid_parameter` (a failed trial point); a fit's signed
+    coordinate (`C_v` in the loop's baseline) keeps only its finiteness."""
+    from fitting._lockstep import simulate_lockstep
+
+    base = jslew.paper("air", n_modes=2)
+    ts = jnp.linspace(0.0, 2.0, 21)
+    ei = jnp.array([float(base.panel.EI), -1.0])
+
+    def setup(u):
+        return jax.vmap(lambda e: jslew.set_parameters(base, {"EI": e, "C_v": u[0]}))(ei)
+
+    @jax.jit
+    def status(u):
+        kw = dict(rtol=1e-8, atol=1e-10, signed=("C_v",))
+        return simulate_lockstep(setup, u, ts, jnp.full(2, 30.0), **kw)[:2]
+
+    outputs, codes = status(jnp.array([-1e-7]))
+    assert [jslew.STATUS[int(c)] for c in codes] == ["ok", "invalid_parameter"]
+    assert np.all(np.isfinite(outputs["e_o1"][0])) and np.all(np.isnan(outputs["e_o1"][1]))
+    _, codes = status(jnp.array([jnp.nan]))  # a signed coordinate must still be finite
+    assert [jslew.STATUS[int(c)] for c in codes] == ["invalid_parameter"] * 2

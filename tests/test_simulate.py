@@ -237,3 +237,38 @@ def test_lockstep_batch_equals_single_solves_and_isolates_a_diverging_member():
         for k in single.outputs:
             # different (shared) steps: equal to the solver tolerance
             assert np.allclose(out.outputs[k][i], single.outputs[k], rtol=1e-7, atol=1e-9)
+
+
+def test_simulate_batch_nan_parameter_is_a_status_not_a_frozen_trace():
+    """Issue 12 item 2: a NaN member of a lockstep batch was status 0 with a trace
+    frozen at its initial value."""
+    base = model("air", "output_feedback", n_modes=2)
+    ms = jax.vmap(lambda c: jslew.set_parameters(base, {"C1": c}))(jnp.array([2.78, jnp.nan]))
+    out = jslew.simulate_batch(ms, TS_SHORT)
+    assert [jslew.STATUS[int(s)] for s in out.status] == ["ok", "invalid_parameter"]
+    assert np.all(np.isnan(out.outputs["e_o1"][1])) and np.all(np.isnan(out.states["w"][1]))
+    single = sim(jslew.set_parameters(base, {"C1": 2.78}), TS_SHORT)
+    np.testing.assert_allclose(out.outputs["e_o1"][0], single.outputs["e_o1"], atol=1e-8)
+
+
+def test_traced_invalid_parameter_is_refused_under_jit_and_vmap():
+    """Issue 12 item 3: `set_parameters` under jit skips its construction checks, and a
+    negative EI then simulated as 'ok'. The same rules now hold on traced values."""
+    base = model("air", "output_feedback", n_modes=2)
+    bad = jax.jit(lambda e: jslew.set_parameters(base, {"EI": e}))(-1.0)
+    with pytest.raises(Exception, match=r"invalid parameter: Panel\.EI: must be finite and > 0"):
+        jslew.simulate(bad, TS_SHORT)
+
+    def one(ei, c2):
+        m = jslew.set_parameters(base, {"EI": ei, "C2": c2})
+        return jslew.simulate(m, TS_SHORT, throw=False)
+
+    ei = jnp.array([float(base.panel.EI), -1.0, float(base.panel.EI), jnp.inf])
+    c2 = jnp.array([0.0, 0.0, -0.5, 0.0])
+    out = jax.jit(jax.vmap(one))(ei, c2)
+    names = [jslew.STATUS[int(s)] for s in out.status]
+    assert names == ["ok", "invalid_parameter", "invalid_parameter", "invalid_parameter"]
+    assert np.all(np.isfinite(out.outputs["e_o1"][0]))
+    assert np.all(np.isnan(out.outputs["e_o1"][1:]))
+    # An invalid member is held still: it cannot stall the vmapped loop.
+    assert np.all(np.asarray(out.num_steps[1:]) < int(out.num_steps[0]))

@@ -29,7 +29,7 @@ from jslew._sweeps._distributions import (
     draw_samples,
     unit_design,
 )
-from jslew._sweeps._run import chunk_runner, run_sweep
+from jslew._sweeps._run import chunk_runner, failures, run_sweep
 from jslew._sweeps._store import SweepStore, sensitivity_column
 from jslew._sweeps._summaries import (
     SUMMARIES,
@@ -72,6 +72,7 @@ TINY = textwrap.dedent(
     """
 )
 DIVERGING = 4  # this sample gets a positive-feedback angle gain: it diverges
+INVALID = 1  # this one a negative C1: it breaks a physical rule
 
 
 def tiny_config(**changes) -> SweepConfig:
@@ -83,6 +84,7 @@ def tiny_samples() -> np.ndarray:
     cfg = tiny_config()
     s = draw_samples(cfg.parameters, cfg.n_samples, method=cfg.method, seed=cfg.seed)
     s[DIVERGING, 1] = 1e5
+    s[INVALID, 0] = -1.0
     return s
 
 
@@ -191,6 +193,36 @@ def test_bad_model_names_the_key(edit, key):
         build_model(SweepConfig.from_dict(d, source="tiny.toml"))
 
 
+def test_distribution_leaving_the_physical_range_is_refused_or_truncated(tmp_path):
+    """Issue 12 item 3: `C1 ~ N(2, 5^2)` simulated negative C1 as 'ok'. The config
+    reader refuses a support outside the parameter's physical range (the model's own
+    rule table), in one line naming the file, the key and the rule; `truncate = true`
+    draws the distribution conditioned on the range instead."""
+    path = tmp_path / "normal.toml"
+    normal = 'C1 = { dist = "normal", mean = 2.0, std = 5.0 }'
+    path.write_text(TINY.replace('C1 = { dist = "uniform", low = 2.0, high = 3.5 }', normal))
+    with pytest.raises(ValueError) as info:
+        SweepConfig.from_toml(path)
+    msg = str(info.value)
+    assert len(msg.splitlines()) == 1
+    assert msg.startswith(f"{path}: key 'parameters.C1': dist = 'normal' has support [-inf, inf]")
+    assert "Atmosphere.C1 (must be >= 0)" in msg and "truncate = true" in msg
+    path.write_text(path.read_text().replace("std = 5.0 }", "std = 5.0, truncate = true }"))
+    cfg = SweepConfig.from_toml(path)
+    c1 = draw_samples(cfg.parameters, 4096, method="sobol", seed=0)[:, 0]
+    assert c1.min() >= 0.0
+    # scipy's truncated normal on [0, inf): its mean and median.
+    from scipy.stats import truncnorm
+
+    law = truncnorm(-2.0 / 5.0, np.inf, loc=2.0, scale=5.0)
+    assert abs(c1.mean() - law.mean()) < 0.01 * law.std()
+    assert abs(np.median(c1) - law.median()) < 0.01 * law.std()
+    assert SweepConfig.from_dict(tomllib.loads(cfg.to_toml())) == cfg
+    # A finite end outside the range names that end.
+    with pytest.raises(ValueError, match=r"key 'parameters.EI.low': .*Panel.EI \(must be > 0\)"):
+        SweepConfig.from_dict({**tomllib.loads(TINY), "parameters": {"EI": Uniform(0.0, 20.0)}})
+
+
 def test_cli_bad_config_exits_2_naming_key(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(TINY.replace("rate = 10.0", "rate = -10.0"))
@@ -268,14 +300,21 @@ def test_local_sweep_table(local):
     assert np.isnan(bad["peak_root_strain"]) and np.isnan(bad["drag_energy"])
     assert not bad["settled"]
     assert np.isfinite(bad["first_mode_damping_pct"])  # from the linear model
-    ok = df.drop(index=DIVERGING)
+    # An invalid sample is failed with its reason, every summary NaN.
+    invalid = df.loc[INVALID]
+    assert invalid["status_name"] == "invalid_parameter" and not invalid["settled"]
+    assert np.all(np.isnan(invalid[list(SUMMARIES)].to_numpy(float)))
+    assert failures(df) == "2 failed (1 diverged, 1 invalid_parameter)"
+    ok = df.drop(index=[DIVERGING, INVALID])
     assert (ok["status"] == 0).all() and (ok["status_name"] == "ok").all()
     assert np.all(np.isfinite(ok[list(SUMMARIES)].to_numpy()))
     assert (ok["drag_energy"] > 0).all() and (ok["settling_time"] <= 3.0).all()
     # Peak = max |e_o1| of the (undecimated) trace; first mode = modal_table.
     traces = pd.read_parquet(out / "traces.parquet")
     peaks = traces.groupby("sample")["e_o1"].apply(lambda e: e.abs().max())
-    np.testing.assert_allclose(ok["peak_root_strain"], peaks.drop(index=DIVERGING), rtol=0)
+    np.testing.assert_allclose(
+        ok["peak_root_strain"], peaks.drop(index=[DIVERGING, INVALID]), rtol=0
+    )
     m = jslew.set_parameters(jslew.paper("air", n_modes=2), {"C1": df.C1[0], "k_p": df.k_p[0]})
     assert df.first_mode_damping_pct[0] == pytest.approx(
         jslew.modal_table(m).modes[0].damping_pct, rel=1e-9

@@ -39,8 +39,7 @@ class AddedMass(AbstractEffect):
     name: ClassVar[str] = "added_mass"
     parameters: ClassVar[dict[str, str]] = {"mu_a": "mu_a"}
 
-    def __check_init__(self):
-        v.non_negative("AddedMass", "mu_a", self.mu_a)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("mu_a")
 
     def mass_per_length(self, rho, model: SlewModel):
         if model.atmosphere.name != "air":

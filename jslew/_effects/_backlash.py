@@ -37,7 +37,6 @@ from typing import ClassVar
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
 
 from .. import _validation as v
@@ -74,17 +73,17 @@ class Backlash(AbstractEffect):
     role: ClassVar[str | None] = "transmission"
     n_states: ClassVar[int] = 2
 
-    def __check_init__(self):
-        v.non_negative("Backlash", "b", self.b)
-        v.non_negative("Backlash", "compliance", self.compliance)
-        v.non_negative("Backlash", "c_g", self.c_g)
-        v.positive("Backlash", "width", self.width)
-        b, c = v.concrete(self.b), v.concrete(self.compliance)
-        if b is not None and c is not None and np.any((b > 0) & (c <= 0)):
-            raise ValueError(
-                f"Backlash.b = {b.tolist()!r} with compliance = {c.tolist()!r}: a gap "
-                "needs a compliant mesh (compliance > 0), or b must be 0"
-            )
+    rules: ClassVar[tuple[v.Rule, ...]] = (
+        v.non_negative("b", "compliance", "c_g")
+        + v.positive("width")
+        + (
+            v.Relation(
+                ("b", "compliance"),
+                "a gap needs a compliant mesh (compliance > 0), or b must be 0",
+                lambda b, c: (b <= 0) | (c > 0),
+            ),
+        )
+    )
 
     def initial_state(self, w0, model) -> Array:
         # Centred in the gap, mesh relaxed: theta_m = theta.

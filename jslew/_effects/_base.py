@@ -32,6 +32,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .. import _validation
+
 if TYPE_CHECKING:
     from .._model import SlewModel
 
@@ -73,6 +75,12 @@ class AbstractEffect(eqx.Module):
     parameters: ClassVar[dict[str, str]]
     role: ClassVar[str | None] = None
     n_states: ClassVar[int] = 0
+    #: The fields' physical rules (`jslew._validation`), checked at construction and,
+    #: traced, in every solve.
+    rules: ClassVar[tuple[_validation.Rule, ...]] = ()
+
+    def __check_init__(self):
+        _validation.enforce(self)
 
     def initial_state(self, w0: Float[Array, " n+1"], model: SlewModel) -> Array:
         """The effect's states at $t = 0$, shape `(n_states,)`."""

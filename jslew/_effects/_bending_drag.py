@@ -51,8 +51,7 @@ class BendingDrag(AbstractEffect):
     name: ClassVar[str] = "bending_drag"
     parameters: ClassVar[dict[str, str]] = {"kappa": "kappa"}
 
-    def __check_init__(self):
-        v.non_negative("BendingDrag", "kappa", self.kappa)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("kappa")
 
     def hub_forces(self, state, s: Signals, model) -> Array:
         if model.drag != "reduced":

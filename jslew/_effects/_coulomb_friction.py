@@ -46,9 +46,7 @@ class CoulombFriction(AbstractEffect):
     parameters: ClassVar[dict[str, str]] = {"T_c": "T_c"}
     settings: ClassVar[tuple[str, ...]] = ("width",)
 
-    def __check_init__(self):
-        v.non_negative("CoulombFriction", "T_c", self.T_c)
-        v.positive("CoulombFriction", "width", self.width)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("T_c") + v.positive("width")
 
     def torque(self, theta_dot) -> Array:
         """$-T_c\\tanh(\\dot\\theta/\\varepsilon)$, N m."""

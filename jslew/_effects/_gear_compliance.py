@@ -41,9 +41,7 @@ class GearCompliance(AbstractEffect):
     role: ClassVar[str | None] = "transmission"
     n_states: ClassVar[int] = 2
 
-    def __check_init__(self):
-        v.non_negative("GearCompliance", "compliance", self.compliance)
-        v.non_negative("GearCompliance", "c_g", self.c_g)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("compliance", "c_g")
 
     def initial_state(self, w0, model) -> Array:
         return jnp.stack([w0[0], jnp.zeros_like(w0[0])])

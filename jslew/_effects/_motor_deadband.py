@@ -47,9 +47,7 @@ class MotorDeadband(AbstractEffect):
     parameters: ClassVar[dict[str, str]] = {"e_0": "e_0"}
     settings: ClassVar[tuple[str, ...]] = ("width",)
 
-    def __check_init__(self):
-        v.non_negative("MotorDeadband", "e_0", self.e_0)
-        v.positive("MotorDeadband", "width", self.width)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("e_0") + v.positive("width")
 
     def command(self, e_a, model) -> Array:
         return dead_zone(e_a, self.e_0, self.width)

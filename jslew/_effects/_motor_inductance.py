@@ -36,8 +36,7 @@ class MotorInductance(AbstractEffect):
     role: ClassVar[str | None] = "electrical"
     n_states: ClassVar[int] = 1
 
-    def __check_init__(self):
-        v.non_negative("MotorInductance", "L_a", self.L_a)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("L_a")
 
     def motor_torque(self, state, s: Signals, model):
         m = model.motor

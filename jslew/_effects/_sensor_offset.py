@@ -45,9 +45,7 @@ class SensorOffset(AbstractEffect):
     name: ClassVar[str] = "sensor_offset"
     parameters: ClassVar[dict[str, str]] = {f"offset_{c}": c for c in OFFSET_CHANNELS}
 
-    def __check_init__(self):
-        for c in OFFSET_CHANNELS:
-            v.finite("SensorOffset", c, getattr(self, c))
+    rules: ClassVar[tuple[v.Rule, ...]] = v.finite(*OFFSET_CHANNELS)
 
     def recorded(self, outputs: dict[str, Array], model):
         return {k: y + getattr(self, k) if k in OFFSET_CHANNELS else y for k, y in outputs.items()}

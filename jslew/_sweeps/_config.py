@@ -31,6 +31,7 @@ C1 = { dist = "uniform", low = 2.0, high = 3.5 }
 C_v = { dist = "loguniform", low = 1e-5, high = 1e-3 }
 k_p = { dist = "normal", mean = -43.48, std = 2.0 }
 k_1 = { dist = "truncated_normal", mean = 6.5, std = 1.0, low = 5.0, high = 8.0 }
+C2 = { dist = "normal", mean = 0.1, std = 0.1, truncate = true }   # within C2 >= 0
 
 [fixed]                      # set once for every sample
 k_3 = 0.0
@@ -66,6 +67,7 @@ from ._distributions import (
     DISTRIBUTIONS,
     METHODS,
     AbstractDistribution,
+    Truncated,
 )
 
 if sys.version_info >= (3, 11):
@@ -226,6 +228,8 @@ class SweepConfig:
       `seed`.
     - `[parameters]`: name -> distribution (`uniform`, `loguniform`, `normal`,
       `truncated_normal`); names are `jslew.parameter_names(model)` or `slew_deg`.
+      A support that leaves the parameter's physical range is refused, unless the
+      distribution says `truncate = true` (then it is conditioned on the range).
     - `[fixed]`: name -> value set for every sample.
     - `[output]` `sensitivities`, `trace_channels`, `trace_every`.
     - `[run]` `memory_mb`, `chunk_size` (0: from `memory_mb`), `sharding`,
@@ -310,7 +314,9 @@ class SweepConfig:
                 elif default is _REQUIRED:
                     _fail(source, f"{section}.{key}", "is required")
         kwargs["effects"] = _effects(source, data.get("model", {}).get("effects", {}))
-        kwargs["parameters"] = _parameters(source, data.get("parameters", {}))
+        kwargs["parameters"] = _parameters(
+            source, data.get("parameters", {}), tuple(kwargs["effects"])
+        )
         kwargs["fixed"] = _fixed(source, data.get("fixed", {}))
         if kwargs.get("batching") == "lockstep" and kwargs.get("sensitivities"):
             _fail(
@@ -385,7 +391,22 @@ def _effects(source, table) -> dict[str, dict[str, float]]:
     return out
 
 
-def _parameters(source, table) -> dict[str, AbstractDistribution]:
+def _physical_range(name: str, effects) -> tuple[str, str, float, bool, float] | None:
+    """`(field, rule, low, low_open, high)` of parameter `name` from the model parts'
+    rule tables (`jslew._validation`), or `None` when it has no bound."""
+    from .._parameters import parameter_bounds
+
+    field, bounds = parameter_bounds(name, effects)
+    bounds = [b for b in bounds if not (math.isinf(b.low) and math.isinf(b.high))]
+    if not bounds:
+        return None
+    low = max(b.low for b in bounds)
+    low_open = any(b.low_open and b.low == low for b in bounds)
+    high = min(b.high for b in bounds)
+    return field, "; ".join(b.rule for b in bounds), low, low_open, high
+
+
+def _parameters(source, table, effects=()) -> dict[str, AbstractDistribution]:
     if not isinstance(table, Mapping):
         _fail(source, "parameters", "must be a table: name = { dist = ..., ... }")
     out = {}
@@ -404,24 +425,56 @@ def _parameters(source, table) -> dict[str, AbstractDistribution]:
             )
         need = _DIST_KEYS[kind]
         for k in spec:
-            if k != "dist" and k not in need:
+            if k not in ("dist", "truncate") and k not in need:
                 _fail(
                     source,
                     f"{key}.{k}",
-                    f"unknown key for dist = {kind!r}; it takes {', '.join(need)}",
+                    f"unknown key for dist = {kind!r}; it takes {', '.join(need)} (and truncate)",
                 )
         args = {}
         for k in need:
             if k not in spec:
                 _fail(source, f"{key}.{k}", f"is required for dist = {kind!r}")
             args[k] = float(_number(source, f"{key}.{k}", spec[k]))
+        truncate = _bool(source, f"{key}.truncate", spec.get("truncate", False))
         dist = DISTRIBUTIONS[kind](**args)
         try:
             dist.check(key)
         except ValueError as e:
             raise ValueError(f"{source}: {e}") from None
-        out[name] = dist
+        out[name] = _within_range(source, key, name, dist, truncate, effects)
     return out
+
+
+def _within_range(source, key, name, dist, truncate, effects) -> AbstractDistribution:
+    """`dist`, refused if its support leaves the parameter's physical range, or
+    conditioned on that range with `truncate = true`."""
+    found = _physical_range(name, effects)
+    if found is None:
+        return Truncated(dist, -math.inf, math.inf) if truncate else dist
+    field, rule, low, low_open, high = found
+    a, b = dist.bounds()
+    inside = (a > low if low_open else a >= low) and b <= high
+    if truncate:
+        out = Truncated(dist, low, high)
+        if not out.mass() > 0:
+            _fail(
+                source,
+                key,
+                f"truncate = true, but dist = {dist.kind!r} puts no probability in the "
+                f"physical range of {field} ({rule})",
+            )
+        return out
+    if not inside:
+        low_bad = math.isfinite(a) and not (a > low if low_open else a >= low)
+        high_bad = math.isfinite(b) and b > high
+        _fail(
+            source,
+            f"{key}.low" if low_bad else (f"{key}.high" if high_bad else key),
+            f"dist = {dist.kind!r} has support [{a:g}, {b:g}], outside the physical range of "
+            f"{field} ({rule}); narrow it, or add truncate = true to draw within the range",
+        )
+    return dist
 
 
 def _fixed(source, table) -> dict[str, float]:

@@ -32,6 +32,10 @@ class AbstractDistribution(abc.ABC):
         """Inverse CDF at `u` in (0, 1)."""
 
     @abc.abstractmethod
+    def cdf(self, x: np.ndarray) -> np.ndarray:
+        """CDF at `x` (infinite `x` allowed)."""
+
+    @abc.abstractmethod
     def bounds(self) -> tuple[float, float]:
         """Support `(low, high)`, possibly infinite."""
 
@@ -63,6 +67,9 @@ class Uniform(AbstractDistribution):
     def ppf(self, u):
         return self.low + (self.high - self.low) * u
 
+    def cdf(self, x):
+        return np.clip((np.asarray(x, float) - self.low) / (self.high - self.low), 0.0, 1.0)
+
     def bounds(self):
         return self.low, self.high
 
@@ -91,6 +98,12 @@ class LogUniform(AbstractDistribution):
         a, b = math.log(self.low), math.log(self.high)
         return np.exp(a + (b - a) * u)
 
+    def cdf(self, x):
+        a, b = math.log(self.low), math.log(self.high)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (np.log(np.maximum(np.asarray(x, float), 0.0)) - a) / (b - a)
+        return np.clip(z, 0.0, 1.0)
+
     def bounds(self):
         return self.low, self.high
 
@@ -115,6 +128,11 @@ class Normal(AbstractDistribution):
         from scipy.special import ndtri
 
         return self.mean + self.std * ndtri(u)
+
+    def cdf(self, x):
+        from scipy.special import ndtr
+
+        return ndtr((np.asarray(x, float) - self.mean) / self.std)
 
     def bounds(self):
         return -math.inf, math.inf
@@ -160,8 +178,51 @@ class TruncatedNormal(AbstractDistribution):
         x = self.mean + self.std * ndtri(pa + (pb - pa) * u)
         return np.clip(x, self.low, self.high)
 
+    def cdf(self, x):
+        from scipy.special import ndtr
+
+        pa, pb = self._cdf_bounds()
+        x = np.clip(np.asarray(x, float), self.low, self.high)
+        return np.clip((ndtr((x - self.mean) / self.std) - pa) / (pb - pa), 0.0, 1.0)
+
     def bounds(self):
         return self.low, self.high
+
+
+@dataclasses.dataclass(frozen=True)
+class Truncated(AbstractDistribution):
+    r"""`base` conditioned on `low <= x <= high`: a swept parameter's distribution kept
+    inside its physical range (`truncate = true` in a config). Its inverse CDF is
+    `base`'s at $F(\mathrm{low}) + (F(\mathrm{high}) - F(\mathrm{low}))\,u$, so it
+    is `base` itself where `base` lies inside the range."""
+
+    base: AbstractDistribution
+    low: float
+    high: float
+
+    @property
+    def kind(self) -> str:
+        return self.base.kind
+
+    def to_dict(self) -> dict:
+        return {**self.base.to_dict(), "truncate": True}
+
+    def mass(self) -> float:
+        """The probability of `base` inside the range."""
+        return float(self.base.cdf(self.high) - self.base.cdf(self.low))
+
+    def ppf(self, u):
+        fa, fb = float(self.base.cdf(self.low)), float(self.base.cdf(self.high))
+        lo, hi = self.bounds()
+        return np.clip(self.base.ppf(fa + (fb - fa) * np.asarray(u, float)), lo, hi)
+
+    def cdf(self, x):
+        fa, fb = float(self.base.cdf(self.low)), float(self.base.cdf(self.high))
+        return np.clip((self.base.cdf(x) - fa) / (fb - fa), 0.0, 1.0)
+
+    def bounds(self):
+        lo, hi = self.base.bounds()
+        return max(lo, self.low), min(hi, self.high)
 
 
 DISTRIBUTIONS: dict[str, type[AbstractDistribution]] = {

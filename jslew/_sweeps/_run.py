@@ -381,9 +381,18 @@ def run_sweep(
         from ._plots import plot_summaries
 
         plot_summaries(df, list(config.parameter_names), store.plots_dir / "summaries.png")
-    n_failed = int((df["status"] != 0).sum())
-    log(f"sweep: {n} samples, {n_failed} failed -> {store.table_path}")
+    log(f"sweep: {n} samples, {failures(df)} -> {store.table_path}")
     return df
+
+
+def failures(df) -> str:
+    """`"3 failed (2 diverged, 1 invalid_parameter)"`: the failed samples of a result
+    table and why."""
+    failed = df["status"] != 0
+    counts = df.loc[failed, "status_name"].astype(str).value_counts()
+    ranked = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+    why = ", ".join(f"{v} {k}" for k, v in ranked)
+    return f"{int(failed.sum())} failed" + (f" ({why})" if why else "")
 
 
 def _run_local(runner, store, samples, todo, fp, bar) -> int:

@@ -15,7 +15,9 @@ summary grid $t_k = k/\text{rate}$, $k = 0..K$ (`t_K = t_end`), and reduced to:
   lowest undamped frequency of the closed loop linearised at rest
   (`jslew.state_matrix`; the definitions of `jslew.modal_table`). They come from
   the linear model, so a sample whose solve failed still has them (a negative
-  damping says why it diverged). NaN when the loop has no complex pair.
+  damping says why it diverged), unless its parameters break a physical rule
+  (status `invalid_parameter`: no summary at all). NaN when the loop has no complex
+  pair.
 - `drag_energy` (J): $\int_0^{t_{end}} -Q_{drag}\cdot\dot w\,dt$, the work done
   by the air (`jslew.drag_force` of the model's own drag law), by the trapezoid
   rule on the summary grid. The integrand $\int C_1|v|^3 + C_2 v^2\,dx$ is
@@ -58,7 +60,7 @@ from .._drag import drag_force
 from .._effects._base import AbstractEffect
 from .._linear import state_matrix
 from .._model import SlewModel, assemble
-from .._parameters import parameter_names, set_parameters
+from .._parameters import parameter_checks, parameter_names, set_parameters
 from .._presets import paper
 from .._solve import simulate, simulate_batch
 from .._vector_field import initial_state, recorded_outputs
@@ -318,8 +320,14 @@ def sweep_function(
         return set_parameters(model, values), slew
 
     def linear(theta):
-        damping, freq = first_mode(parameters(theta)[0], eig)
-        return {"first_mode_damping_pct": damping, "first_mode_hz": freq}
+        m = parameters(theta)[0]
+        damping, freq = first_mode(m, eig)
+        invalid = jnp.any(parameter_checks(m))  # as the solve's invalid_parameter
+        nan = jnp.nan
+        return {
+            "first_mode_damping_pct": jnp.where(invalid, nan, damping),
+            "first_mode_hz": jnp.where(invalid, nan, freq),
+        }
 
     def reduce(m, sim):
         ok = sim.status == 0
