@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from ._memory import DEFAULT_MAX_MEMORY, format_size, parse_size
 from ._model import SlewModel
 from ._presets import CONTROLLER_NAMES, paper
 
@@ -36,3 +37,20 @@ def model_from_args(args, *, atmosphere=None, controller=None) -> SlewModel:
         n_modes=positive_int("modes", args.modes),
         drag=args.drag,
     )
+
+
+def add_memory_option(p: argparse.ArgumentParser) -> None:
+    """`--max-memory SIZE`: the request's memory estimate is checked before any work."""
+    p.add_argument(
+        "--max-memory",
+        metavar="SIZE",
+        help="refuse, before any work, a request whose memory estimate exceeds SIZE "
+        f"(e.g. 16GB, 512MB; default {format_size(DEFAULT_MAX_MEMORY)}: 4 GB, or half "
+        "the physical memory where that is less)",
+    )
+
+
+def max_memory(args) -> int:
+    """The `--max-memory` limit in bytes."""
+    text = getattr(args, "max_memory", None)
+    return DEFAULT_MAX_MEMORY if text is None else parse_size(text)

@@ -8,7 +8,9 @@ import argparse
 import numpy as np
 
 from ._atomic import write_json, write_text
-from ._era import era, plot_stabilisation, stabilisation
+from ._cli_common import add_memory_option, max_memory
+from ._era import _hankel_sizes, era, plot_stabilisation, stabilisation
+from ._memory import check_memory
 from ._table3 import DEFAULT_CHANNELS, parameter_readings, slew_window, table3
 from ._traces import CHANNELS, read_trace
 
@@ -41,6 +43,17 @@ def register(sub) -> None:
     p.add_argument(
         "--max-order", type=int, default=40, help="largest order tried and plotted (default 40)"
     )
+    p.add_argument(
+        "--max-hankel",
+        type=float,
+        default=DEFAULT_MAX_HANKEL,
+        metavar="N",
+        help="largest Hankel matrix H0, in entries (block rows x channels x columns): a "
+        "longer window is cut to its first samples that fit, and the output says so "
+        f"(default {DEFAULT_MAX_HANKEL:.0e}, seconds of work; 0: no cap, bounded by "
+        "--max-memory)",
+    )
+    add_memory_option(p)
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write a stabilisation diagram")
     p.set_defaults(func=run_era)
@@ -108,6 +121,38 @@ def _uniform_dt(t: np.ndarray, path: str) -> float:
     return dt
 
 
+#: `jslew era`'s default cap on the entries of the Hankel matrix $H_0$: 4e6 (32 MB),
+#: a window of 10,000 samples of two channels; the SVD and the stabilisation take
+#: seconds. A 2e5-sample record uncapped: a 1000 x 2e5 $H_0$, 5.7 GB and minutes.
+DEFAULT_MAX_HANKEL = 4e6
+
+
+def _hankel_entries(n: int, m: int, order: int | None, max_order: int) -> int:
+    """Entries of ERA's default $H_0$ for `n` samples of `m` channels (0 where the
+    window is too short for it)."""
+    try:
+        rows, cols, _ = _hankel_sizes(n, m, order or max_order, None, None, clip=order is None)
+    except ValueError:
+        return 0
+    return rows * m * cols
+
+
+def _capped_samples(n: int, m: int, order: int | None, max_order: int, cap: float) -> int:
+    """The leading samples of an `n`-sample window ERA uses: all, or the most whose
+    $H_0$ holds at most `cap` entries (`cap <= 0`: all). A free decay's signal is at its
+    start, so the samples left out are its quietest."""
+    if cap <= 0 or _hankel_entries(n, m, order, max_order) <= cap:
+        return n
+    lo, hi = 4, n  # entries(lo) <= cap < entries(hi)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if _hankel_entries(mid, m, order, max_order) <= cap:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def _stab_orders(y: np.ndarray, order: int, max_order: int) -> list[int]:
     T, m = y.shape
     top = max(max_order, order + 4)
@@ -125,6 +170,8 @@ def run_era(args: argparse.Namespace) -> int:
         raise ValueError(f"--order = {args.order}: must be >= 2 (a mode needs two states)")
     if args.max_order < 2:
         raise ValueError(f"--max-order = {args.max_order}: must be >= 2")
+    if not (np.isfinite(args.max_hankel) and args.max_hankel >= 0):
+        raise ValueError(f"--max-hankel = {args.max_hankel}: must be >= 0 (0: no cap)")
     strain = [c for c in chans if c.startswith("e_o")] or chans
     t0, t1, reason = slew_window(
         tr.t,
@@ -137,6 +184,19 @@ def run_era(args: argparse.Namespace) -> int:
     if win.t.size < 4:
         raise ValueError(f"{path}: window [{t0:g}, {t1:g}] s holds {win.t.size} samples")
     dt = _uniform_dt(win.t, path)
+    available = win.t.size
+    used = _capped_samples(available, len(chans), args.order, args.max_order, args.max_hankel)
+    capped = used < available
+    if capped:
+        win = tr.window(win.t[0], win.t[used - 1])
+    entries = _hankel_entries(win.t.size, len(chans), args.order, args.max_order)
+    # H0, H1, the SVD's factors and its workspace: about five copies of H0.
+    check_memory(
+        f"{path}: ERA of {win.t.size} samples x {len(chans)} channels ({entries} Hankel entries)",
+        5 * 8 * entries + 8 * tr.t.size * (len(tr.channels) + 1),
+        max_memory(args),
+        "shorten the window (--t-start, --t-end) or keep the --max-hankel cap",
+    )
     y = win.as_array(chans)
     try:
         res = era(y, dt, order=args.order, max_order=args.max_order)
@@ -165,6 +225,13 @@ def run_era(args: argparse.Namespace) -> int:
         " real poles (1/s): " + (", ".join(f"{r:.4g}" for r in reals) if reals else "none")
     )
     lines.append(f" structural: CMI >= 50 %; {len(res.structural_modes)} of {len(res.modes)} modes")
+    if capped:
+        lines.append(
+            f"note: window cut to its first {used} of {available} samples (to "
+            f"{win.t[-1]:g} s) so that the Hankel matrix H0 holds at most "
+            f"{args.max_hankel:.3g} entries (--max-hankel; 0 for no cap); decimate the "
+            "record to keep a longer span"
+        )
     print("\n".join(lines))
     if args.json:
         write_json(
@@ -185,6 +252,12 @@ def run_era(args: argparse.Namespace) -> int:
                 "order_reason": res.order_reason,
                 "rows": res.rows,
                 "cols": res.cols,
+                "hankel_cap": {
+                    "max_entries": float(args.max_hankel),
+                    "limited": capped,
+                    "samples_available": int(available),
+                    "samples_used": int(win.t.size),
+                },
                 "modes": res.table(),
                 "real_poles": [
                     {"rate_per_s": float(p.eigenvalue.real), "cmi": float(p.cmi)}

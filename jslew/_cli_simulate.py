@@ -8,11 +8,18 @@ import os
 import numpy as np
 
 from ._atomic import write_json, write_text
-from ._cli_common import add_model_options, model_from_args
+from ._cli_common import (
+    add_memory_option,
+    add_model_options,
+    max_memory,
+    model_from_args,
+    positive_int,
+)
 from ._linear import modal_table
+from ._memory import check_memory
 from ._plots import plot_slew
 from ._presets import CONTROLLER_NAMES, paper
-from ._solve import simulate
+from ._solve import simulate, simulation_bytes
 from ._traces import write_trace
 
 
@@ -31,6 +38,7 @@ def register(sub) -> None:
     p.add_argument("--atol", type=float, default=1e-10)
     p.add_argument("--out", required=True, help="trace CSV to write")
     p.add_argument("--plot", help="PNG: angle, root strain and command against time")
+    add_memory_option(p)
     p.set_defaults(func=run_simulate)
 
     p = sub.add_parser(
@@ -55,17 +63,29 @@ def register(sub) -> None:
     p.add_argument("--modes", type=int, default=3)
     p.add_argument("--t-end", type=float, default=20.0)
     p.add_argument("--rate", type=float, default=100.0)
+    add_memory_option(p)
     p.set_defaults(func=run_paper)
 
 
-def sample_times(t_end: float, rate: float) -> np.ndarray:
+def sample_times(t_end: float, rate: float, models=(), limit: int | None = None) -> np.ndarray:
+    """The sample times `0, 1/rate, .., t_end`; with `models`, the memory of simulating
+    each of them is checked against `limit` first (before anything is allocated)."""
     if not t_end > 0:
         raise ValueError(f"--t-end = {t_end}: must be > 0")
     if not rate > 0:
         raise ValueError(f"--rate = {rate}: must be > 0")
+    if not np.isfinite(t_end * rate):
+        raise ValueError(f"--t-end * --rate = {t_end * rate}: must be finite")
     n = int(round(t_end * rate))
     if n < 1:
         raise ValueError(f"--t-end * --rate = {t_end * rate}: need at least 2 samples")
+    for model in models:
+        check_memory(
+            f"{n + 1} samples (--t-end {t_end:g} s at --rate {rate:g} Hz)",
+            simulation_bytes(model, n + 1),
+            limit,
+            "lower --t-end or --rate",
+        )
     return np.arange(n + 1) / rate
 
 
@@ -80,7 +100,7 @@ def _simulate_trace(model, slew_deg, ts, rtol=1e-8, atol=1e-10):
 
 def run_simulate(args: argparse.Namespace) -> int:
     model = model_from_args(args)
-    ts = sample_times(args.t_end, args.rate)
+    ts = sample_times(args.t_end, args.rate, [model], max_memory(args))
     trace = _simulate_trace(model, args.slew_deg, ts, args.rtol, args.atol)
     write_trace(args.out, trace)
     if args.plot:
@@ -120,7 +140,8 @@ def run_modes(args: argparse.Namespace) -> int:
 
 
 def run_paper(args: argparse.Namespace) -> int:
-    ts = sample_times(args.t_end, args.rate)
+    model = paper("air", "torque_shaping", n_modes=positive_int("modes", args.modes))
+    ts = sample_times(args.t_end, args.rate, [model], max_memory(args))
     os.makedirs(args.out, exist_ok=True)
     summary = []
     for controller in CONTROLLER_NAMES:

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ._cli_common import add_memory_option, max_memory
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -39,6 +41,7 @@ def register(subparsers) -> None:
         help="stop after N chunks (resume later with --resume)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_memory_option(p)
     p.set_defaults(func=run)
 
 
@@ -61,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         progress=False if args.no_progress else None,
         max_chunks=args.max_chunks,
         log=log,
+        max_memory=max_memory(args),
     )
     if df is None:
         print(f"stopped after {args.max_chunks} chunk(s); continue with --resume")

@@ -254,6 +254,19 @@ def _simulate(
     )
 
 
+def simulation_bytes(model: SlewModel, n_samples: int) -> int:
+    """A generous estimate of the memory `simulate` of `model` and the trace of its
+    outputs need for `n_samples` saved samples: 8 bytes x (8 per state + 12 per
+    channel and the time), covering the solver's save buffer, the masked states and
+    the outputs on the device, their numpy copies and the text of a CSV (measured
+    with `jslew simulate`, 3 modes, output feedback: 870 bytes a sample; this gives
+    1088)."""
+    states = jax.eval_shape(initial_state, model, 0.0)
+    channels = jax.eval_shape(lambda m: recorded_outputs(assemble(m), initial_state(m, 0.0)), model)
+    n_states = sum(int(np.prod(x.shape)) for x in jax.tree_util.tree_leaves(states))
+    return int(n_samples) * 8 * (8 * n_states + 12 * (len(channels) + 1))
+
+
 def simulate_batch(
     models: SlewModel,
     ts: Float[Array, " T"],

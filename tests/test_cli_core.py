@@ -1,6 +1,7 @@
 """The core CLI contract: `jslew simulate`, `jslew modes`, errors."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -83,3 +84,36 @@ def test_every_command_has_help(cmd):
         timeout=120,
     )
     assert r.returncode == 0 and "usage: jslew" in r.stdout
+
+
+def test_requests_beyond_the_memory_limit_are_refused_before_any_work(tmp_path, capsys):
+    """Issue 12 item 4: `jslew simulate --t-end 1e7` was killed by the kernel at 24 GB and
+    a sweep of 1e11 samples died with a MemoryError. The memory is estimated from the
+    request and refused, estimate and limit named, before anything is allocated or
+    written (so these are fast)."""
+    out = tmp_path / "x.csv"
+    argv = ["simulate", "--t-end", "1e7", "--out", str(out), "--max-memory", "4GB"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "1000000001 samples" in err[0], err
+    assert re.search(r"needs about [0-9.]+ TB of memory, above the limit of 4 GB", err[0])
+    assert "--max-memory" in err[0] and not out.exists()
+    # A small request is under even a small limit; a larger one is not.
+    assert main(["simulate", "--t-end", "4", "--rate", "10", "--out", str(out),
+                 "--max-memory", "1MB"]) == 0  # fmt: skip
+    assert main(["simulate", "--t-end", "20", "--rate", "1e4", "--out", str(out),
+                 "--max-memory", "1MB"]) == 2  # fmt: skip
+    assert "above the limit of 1 MB" in capsys.readouterr().err
+    assert main(["simulate", "--t-end", "4", "--out", str(out), "--max-memory", "lots"]) == 2
+    assert "--max-memory = 'lots': write a size such as 4GB" in capsys.readouterr().err
+
+    config = tmp_path / "big.toml"
+    config.write_text(
+        "[sampling]\nn_samples = 100000000000\n"
+        '[parameters]\nC1 = { dist = "uniform", low = 2.0, high = 3.5 }\n'
+    )
+    sweep = tmp_path / "sweep"
+    assert main(["sweep", str(config), "--out", str(sweep), "--max-memory", "4GB"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{config}: the sweep of 100000000000 samples needs about" in err[0]
+    assert "above the limit of 4 GB" in err[0] and not sweep.exists()

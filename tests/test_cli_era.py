@@ -120,3 +120,31 @@ def test_window_rule_handles_a_command_that_never_settles():
     t0, t1, reason = jslew.slew_window(t, strain, command)
     assert t0 == pytest.approx(t[np.argmax(np.abs(strain))]) and t1 == t[-1]
     assert "never holds" in reason
+
+
+def test_era_caps_the_hankel_matrix_and_bounds_its_memory(vacuum_trace, tmp_path, capsys):
+    """Issue 12 item 4: ERA of a 2e5-row record sat in the SVD for minutes at 5.7 GB. A
+    window whose Hankel matrix exceeds the cap is cut to its first samples that fit, and
+    the output says so (a note, and `hankel_cap` in the JSON); without the cap the memory
+    estimate is checked against --max-memory before the SVD."""
+    path, lin = vacuum_trace
+    out_json = tmp_path / "era.json"
+    assert main(["era", str(path), "--max-hankel", "60000", "--json", str(out_json)]) == 0
+    text = capsys.readouterr().out
+    res = json.loads(out_json.read_text())
+    cap = res["hankel_cap"]
+    assert cap["limited"] is True and cap["max_entries"] == 60000
+    assert cap["samples_used"] < cap["samples_available"] == 1475
+    assert res["window"]["samples"] == cap["samples_used"]
+    assert res["rows"] * len(res["channels"]) * res["cols"] <= 60000
+    assert f"note: window cut to its first {cap['samples_used']} of 1475 samples" in text
+    first = min(res["modes"], key=lambda r: abs(r["frequency_hz"] - lin.modes[0].frequency_hz))
+    assert first["frequency_hz"] == pytest.approx(lin.modes[0].frequency_hz, rel=1e-3)
+    # The default cap leaves this record alone: the JSON says so.
+    assert main(["era", str(path), "--order", "8", "--json", str(out_json)]) == 0
+    assert "window cut" not in capsys.readouterr().out
+    assert json.loads(out_json.read_text())["hankel_cap"]["limited"] is False
+    # No cap, and a memory limit the Hankel matrices exceed: refused before the SVD.
+    assert main(["era", str(path), "--max-hankel", "0", "--max-memory", "1MB"]) == 2
+    line = _one_error_line(capsys)
+    assert "Hankel entries) needs about" in line and "above the limit of 1 MB" in line

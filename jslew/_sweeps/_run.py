@@ -35,10 +35,11 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec, SingleDeviceSharding
 
 from .._compile import COMPILER_OPTIONS
+from .._memory import DEFAULT_MAX_MEMORY, check_memory
 from ._config import _RESULT_SECTIONS, SweepConfig
 from ._distributions import draw_samples
 from ._store import SweepStore
-from ._summaries import resolve_eig, summary_grid, sweep_function
+from ._summaries import SUMMARIES, resolve_eig, summary_grid, sweep_function, trace_times
 
 #: The sharding `auto` takes on several devices: the faster in median and the
 #: steadier on a busy host (benchmarks/README.md, "sweep").
@@ -72,6 +73,30 @@ def bytes_per_sample(config: SweepConfig) -> int:
     if config.sensitivities:
         per *= 1 + len(config.parameters)
     return 2 * per + 4096
+
+
+def sweep_bytes(config: SweepConfig, chunk_size: int) -> int:
+    """A generous estimate of a whole sweep's memory in the process that runs it: the
+    samples (drawn, a design and its copies: 4 x P numbers a sample), the result table
+    at the end (every chunk read back, concatenated, as a DataFrame and as a parquet
+    table: 5 copies of the summaries, flags, parameters and sensitivities, and of the
+    decimated traces in long format), and one chunk's working memory
+    (`bytes_per_sample`)."""
+    n, p = config.n_samples, len(config.parameters)
+    columns = 11 + p + (len(SUMMARIES) * p if config.sensitivities else 0)
+    if config.trace_channels:
+        columns += (2 + len(config.trace_channels)) * trace_times(config).size
+    return 8 * n * (4 * p + 5 * columns) + chunk_size * bytes_per_sample(config)
+
+
+def check_sweep_memory(config: SweepConfig, chunk_size: int, limit: int | None) -> None:
+    """Refuse a sweep whose `sweep_bytes` exceed `limit` (bytes; `None`: no limit)."""
+    check_memory(
+        f"{config.source}: the sweep of {config.n_samples} samples",
+        sweep_bytes(config, chunk_size),
+        limit,
+        "lower [sampling] n_samples, keep fewer [output] trace_channels or a larger trace_every",
+    )
 
 
 def local_devices() -> list:
@@ -264,7 +289,7 @@ def _progress(total: int, initial: int, progress: bool | None):
     )
 
 
-def _open(config, store, resume, samples, devices, log):
+def _open(config, store, resume, samples, devices, log, max_memory):
     if store.exists():
         if not resume:
             raise ValueError(
@@ -282,9 +307,12 @@ def _open(config, store, resume, samples, devices, log):
                 f"{store.root}: was started with another configuration (key "
                 f"'{key}' differs); a resumed sweep must keep every section but [run]"
             )
+        check_sweep_memory(config, manifest["chunk_size"], max_memory)
         return config, manifest, store.samples()
     if config is None:
         raise ValueError(f"{store.root}: holds no sweep to resume; give a config")
+    chunk_size = choose_chunk_size(config, len(devices), devices[0].platform)
+    check_sweep_memory(config, chunk_size, max_memory)
     if samples is None:
         samples = draw_samples(
             config.parameters, config.n_samples, method=config.method, seed=config.seed
@@ -294,7 +322,6 @@ def _open(config, store, resume, samples, devices, log):
         want = (config.n_samples, len(config.parameters))
         if samples.shape != want:
             raise ValueError(f"samples has shape {samples.shape}: must be {want}")
-    chunk_size = choose_chunk_size(config, len(devices), devices[0].platform)
     manifest = store.create(config, samples, chunk_size)
     log(
         f"sweep: {config.n_samples} samples of {', '.join(config.parameter_names)} "
@@ -313,6 +340,7 @@ def run_sweep(
     samples: np.ndarray | None = None,
     max_chunks: int | None = None,
     log: Callable[[str], None] | None = None,
+    max_memory: int | None = DEFAULT_MAX_MEMORY,
 ):
     """Run (or resume) a Monte Carlo sweep and write its results to `out_dir`.
 
@@ -334,6 +362,9 @@ def run_sweep(
     - `max_chunks`: compute at most this many chunks, then return `None` without
       writing the table (a time-boxed job; resume later).
     - `log`: a callable for one-line messages (default: none).
+    - `max_memory`: bytes; a sweep whose memory estimate (`sweep_bytes`: samples,
+      result table, one chunk) exceeds it is refused before anything is drawn or
+      written (`None`: no limit).
 
     **Returns:** the result table as a `pandas.DataFrame` (also in
     `out_dir/sweep.parquet`), or `None` when `max_chunks` stopped it early.
@@ -343,7 +374,7 @@ def run_sweep(
         config = SweepConfig.from_toml(config)
     store = SweepStore(out_dir)
     devices = local_devices()
-    config, manifest, samples = _open(config, store, resume, samples, devices, log)
+    config, manifest, samples = _open(config, store, resume, samples, devices, log, max_memory)
     n, cs, fp = manifest["n_samples"], manifest["chunk_size"], manifest["fingerprint"]
     done = store.finished()
     todo = [c for c in range(manifest["n_chunks"]) if c not in done]
