@@ -301,7 +301,8 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
     for k in range(p):
         if not det[k]:
             undetermined |= (np.abs(vt[k]) > 1e-6) if np.all(np.isfinite(vt[k])) else True
-    cov_u = cov_s / np.outer(scale, scale)
+    # js = J S: the scaled coordinates are u / S, so Cov(u) = S Cov_s S.
+    cov_u = cov_s * np.outer(scale, scale)
     se_u = np.sqrt(np.maximum(np.diag(cov_u), 0.0))
     se_u[undetermined] = math.inf
     cov_u[undetermined, :] = np.nan

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from ._traces import read_trace
 
@@ -101,13 +102,27 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--starts = {args.starts}: must be >= 1")
     notes: list[str] = []
     experiments = []
+    controllers = {}
     for atm, path in (("air", args.air), ("vacuum", args.vacuum)):
         if not path:
             continue
         trace = read_trace(path, controller=args.controller, slew_deg=args.slew_deg)
         if trace.atmosphere not in (None, atm):
-            notes.append(f"{path} says atmosphere {trace.atmosphere}; --{atm} overrides it")
+            raise ValueError(
+                f"{path}: its header says atmosphere: {trace.atmosphere}, but it is given as "
+                f"--{atm}; pass it as --{trace.atmosphere} (or correct its header)"
+            )
+        controllers[path] = trace.controller
         experiments.append(fitting.Experiment(trace, atmosphere=atm, t_max=args.t_max))
+    if len(set(controllers.values())) > 1:
+        (a, ca), (v, cv) = controllers.items()
+        warning = (
+            f"{a} was recorded with {ca} and {v} with {cv}: each is fitted with its own "
+            "controller, and the vacuum predicted from the air changes controller too "
+            "(pass --controller if the headers are wrong)"
+        )
+        print(f"jslew fit: warning: {warning}", file=sys.stderr)
+        notes.append(f"warning: {warning}")
 
     free = _names(args.free, "free")
     if free is None:
@@ -118,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     unknown = [n for n in initial if n not in free]
     if unknown:
         raise ValueError(f"--initial: {', '.join(unknown)} not among the free parameters")
-    free_params = [fitting.FreeParameter(n, initial=initial.get(n)) for n in free]
+    free_params = [_free_parameter(n, initial.get(n), args.drag) for n in free]
     effects = tuple(jslew.make_effect(name) for name in args.effect)
     problem = fitting.Problem(
         experiments,
@@ -171,6 +186,23 @@ def run(args: argparse.Namespace) -> int:
     if failures:
         raise ValueError("; ".join(failures) + (f" (report: {args.json})" if args.json else ""))
     return 0
+
+
+def _free_parameter(name: str, initial: float | None, drag: str):
+    """`name` as the fit frees it: `C1`, `C2`, `C_v` in the close-the-loop baseline's
+    coordinates (`fitting._loop.baseline_parameters`: signed `C2`, `C_v`, whose truth may
+    be 0, where a log coordinate runs off towards 0 and never converges: the bundled
+    example's air-only fit did), the others with the library's default transform."""
+    import dataclasses
+
+    import fitting
+    from fitting._loop import baseline_parameters
+
+    baseline = {p.name: p for p in baseline_parameters(drag)}
+    if name in baseline:
+        p = baseline[name]
+        return dataclasses.replace(p, initial=p.initial if initial is None else initial)
+    return fitting.FreeParameter(name, initial=initial)
 
 
 def _fit_section(result) -> dict:

@@ -294,3 +294,67 @@ def test_cli_reports_a_failed_fit(tmp_path, noisy, noisy_fit, monkeypatch, capsy
     assert report["converged"] is False
     assert report["params"] is None and report["stderr"] is None and report["error"] is None
     assert report["last_iterate"]["params"]["C1"] == pytest.approx(noisy_fit.values["C1"])
+
+
+def test_standard_errors_do_not_depend_on_the_coordinate():
+    """The delta method: a parameter fitted in a log or in a signed (identity) coordinate
+    has the same standard error at the same estimate (issue 12: identity coordinates
+    were scaled the wrong way, se(C_v) = 1.4e4 for C_v = 9e-6)."""
+    from fitting._result import analyse
+    from fitting._transform import make_transform
+
+    rng = np.random.default_rng(0)
+    values = np.array([4.5, 8.7e-3, 9.3e-6])
+    jac_v = rng.standard_normal((400, 3)) * np.array([1.0, 20.0, 3e4])  # dr/dv
+    r = 0.01 * rng.standard_normal(400)
+    log = [make_transform("log")] * 3
+    signed = [make_transform("log"), make_transform("identity"), make_transform("identity")]
+    a = analyse(FREE, log, np.log(values), jac_v * values, r, 400)
+    b = analyse(FREE, signed, np.array([np.log(values[0]), *values[1:]]),
+                jac_v * np.array([values[0], 1.0, 1.0]), r, 400)  # fmt: skip
+    for n in FREE:
+        assert b["stderr"][n] == pytest.approx(a["stderr"][n], rel=1e-9), n
+    np.testing.assert_allclose(b["correlation"], a["correlation"], atol=1e-9)
+
+
+EXAMPLES = os.path.join(os.path.dirname(jslew.__file__), "examples")
+
+
+@pytest.mark.slow
+def test_bundled_example_fits_with_default_options(tmp_path, capsys):
+    """Issue 12 item 7: `jslew fit` on the README's example records exited 2, the air-only
+    fit at its step limit (log C2 running off towards the truth 0). In the loop's signed
+    coordinates both fits converge, and C_v (truth > 0) is established by the data."""
+    out = tmp_path / "fit.json"
+    air, vacuum = os.path.join(EXAMPLES, "air.csv"), os.path.join(EXAMPLES, "vacuum.csv")
+    assert main(["fit", "--air", air, "--vacuum", vacuum, "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["converged"] is True and report["vacuum_from_air"]["converged"] is True
+    for section in (report, report["vacuum_from_air"]):
+        lo, hi = section["intervals_95"]["C_v"]
+        assert 0 < lo < section["params"]["C_v"] < hi
+    assert "NOT CONVERGED" not in capsys.readouterr().out
+
+
+def test_cli_refuses_swapped_records_and_warns_of_mixed_controllers(
+    tmp_path, noisy, monkeypatch, capsys
+):
+    """Issue 12 item 8: an air record given as --vacuum is refused in one line, before
+    any fit; records of different controllers are fitted with a warning."""
+    a, v = tmp_path / "A.csv", tmp_path / "V.csv"
+    jslew.write_trace(a, noisy["air"], precision=None)
+    jslew.write_trace(v, noisy["vacuum"], precision=None)
+    assert main(["fit", "--air", str(a), "--vacuum", str(a)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "atmosphere: air, but it is given as --vacuum" in err[0], err
+
+    other = tmp_path / "V_ts.csv"
+    jslew.write_trace(other, dataclasses.replace(noisy["vacuum"], controller="torque_shaping"))
+
+    def stop(*args, **kwargs):
+        raise ValueError("stopped before the fit")
+
+    monkeypatch.setattr(fitting, "Problem", stop)
+    assert main(["fit", "--air", str(a), "--vacuum", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert "warning: " in err and "with output_feedback and" in err and "torque_shaping" in err
