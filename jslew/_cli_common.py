@@ -9,6 +9,7 @@ import os
 from collections.abc import Iterable, Mapping
 
 from ._atomic import check_file_target, check_folder_target
+from ._memory import DEFAULT_MAX_MEMORY, format_size, parse_size
 from ._model import SlewModel
 from ._presets import CONTROLLER_NAMES, paper
 
@@ -257,3 +258,20 @@ def read_input(path: str, args, **metadata):
     from ._traces import read_trace
 
     return read_trace(path, mapping=mapping_from_args(args), **metadata)
+
+
+def add_memory_option(p: argparse.ArgumentParser) -> None:
+    """`--max-memory SIZE`: the request's memory estimate is checked before any work."""
+    p.add_argument(
+        "--max-memory",
+        metavar="SIZE",
+        help="refuse, before any work, a request whose memory estimate exceeds SIZE "
+        f"(e.g. 16GB, 512MB; default {format_size(DEFAULT_MAX_MEMORY)}: 4 GB, or half "
+        "the physical memory where that is less)",
+    )
+
+
+def max_memory(args) -> int:
+    """The `--max-memory` limit in bytes."""
+    text = getattr(args, "max_memory", None)
+    return DEFAULT_MAX_MEMORY if text is None else parse_size(text)

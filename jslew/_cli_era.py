@@ -8,9 +8,23 @@ import argparse
 import numpy as np
 
 from ._atomic import write_json, write_text
-from ._cli_common import add_mapping_options, check_outputs, finite_float, read_input
-from ._era import HANKEL_MAX_BYTES, era, largest_hankel, plot_stabilisation, stabilisation
+from ._cli_common import (
+    add_mapping_options,
+    add_memory_option,
+    check_outputs,
+    finite_float,
+    max_memory,
+    read_input,
+)
+from ._era import (
+    HANKEL_MAX_BYTES,
+    era,
+    largest_hankel,
+    plot_stabilisation,
+    stabilisation,
+)
 from ._mac import mac_matrix
+from ._memory import check_memory
 from ._table3 import DEFAULT_CHANNELS, parameter_readings, slew_window, table3
 from ._traces import CHANNELS
 
@@ -66,6 +80,17 @@ def register(sub) -> None:
                    help="panel modes of the model compared with (default 3)")  # fmt: skip
     p.add_argument("--no-model", action="store_true",
                    help="do not compare with the model's linear modes")  # fmt: skip
+    p.add_argument(
+        "--max-hankel",
+        type=finite_float,
+        default=DEFAULT_MAX_HANKEL,
+        metavar="N",
+        help="largest default Hankel matrix H0, in entries (block rows x channels x "
+        "columns): the block rows and columns shrink to fit, a long window then uses its "
+        f"first samples, and the output says so (default {DEFAULT_MAX_HANKEL:.0e}, seconds "
+        f"of work; 0: the {HANKEL_MAX_BYTES / 2**20:g} MiB cap, and --max-memory)",
+    )
+    add_memory_option(p)
     p.add_argument("--json", metavar="FILE", help="write the result as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="write a stabilisation diagram")
     add_mapping_options(p)
@@ -134,6 +159,13 @@ def _uniform_dt(t: np.ndarray, path: str) -> float:
     return dt
 
 
+#: `jslew era`'s default cap on the entries of the Hankel matrix $H_0$: 4e6 (32 MB),
+#: so that its SVD and the stabilisation take seconds whatever the record's length;
+#: a longer window uses its first `rows + cols` samples (a free decay's signal is at
+#: its start) and the output says so.
+DEFAULT_MAX_HANKEL = 4e6
+
+
 def _stab_orders(m: int, order: int, max_order: int, rows: int, cols: int) -> list[int]:
     top = min(max(max_order, order + 4), rows * m, cols)
     return list(range(2, top + 1, 2))
@@ -151,8 +183,12 @@ def _hankel(args, T: int, m: int) -> tuple[int, int, str]:
         return args.rows, max(T - args.rows, 1), "rows given, columns the samples left"
     if args.cols is not None:
         return max(T - args.cols, 1), args.cols, "columns given, rows the samples left"
-    rows, cols = largest_hankel(T, m)
-    cap = f"{HANKEL_MAX_BYTES / 2**20:g} MiB"
+    if args.max_hankel > 0:
+        rows, cols = largest_hankel(T, m, max_bytes=max(int(8 * args.max_hankel), 32 * m))
+        cap = f"{args.max_hankel:.3g} entries (--max-hankel)"
+    else:
+        rows, cols = largest_hankel(T, m)
+        cap = f"{HANKEL_MAX_BYTES / 2**20:g} MiB (--max-hankel 0)"
     return rows, cols, f"largest the window allows within {cap} for H0"
 
 
@@ -193,6 +229,8 @@ def run_era(args: argparse.Namespace) -> int:
         raise ValueError(f"--order = {args.order}: must be >= 2 (a mode needs two states)")
     if args.max_order < 2:
         raise ValueError(f"--max-order = {args.max_order}: must be >= 2")
+    if not (np.isfinite(args.max_hankel) and args.max_hankel >= 0):
+        raise ValueError(f"--max-hankel = {args.max_hankel}: must be >= 0 (0: no cap)")
     strain = [c for c in chans if c.startswith("e_o")] or chans
     t0, t1, reason = slew_window(
         tr.t,
@@ -207,6 +245,16 @@ def run_era(args: argparse.Namespace) -> int:
     dt = _uniform_dt(win.t, path)
     y = win.as_array(chans)
     rows, cols, hankel_rule = _hankel(args, *y.shape)
+    available, used = win.t.size, min(win.t.size, rows + cols)
+    capped = used < available and args.rows is None and args.cols is None
+    entries = rows * len(chans) * cols
+    # H0, H1, the SVD's factors and its workspace: about five copies of H0.
+    check_memory(
+        f"{path}: ERA of {win.t.size} samples x {len(chans)} channels ({entries} Hankel entries)",
+        5 * 8 * entries + 8 * tr.t.size * (len(tr.channels) + 1),
+        max_memory(args),
+        "shorten the window (--t-start, --t-end), set --rows/--cols or keep the --max-hankel cap",
+    )
     try:
         res = era(y, dt, order=args.order, max_order=args.max_order, rows=rows, cols=cols)
     except ValueError as e:
@@ -271,6 +319,13 @@ def run_era(args: argparse.Namespace) -> int:
         " real poles (1/s): " + (", ".join(f"{r:.4g}" for r in reals) if reals else "none")
     )
     lines.append(f" structural: CMI >= 50 %; {len(res.structural_modes)} of {len(res.modes)} modes")
+    if capped:
+        lines.append(
+            f"note: the Hankel matrix uses the first {used} of the window's {available} "
+            f"samples (to {win.t[used - 1]:g} s) so that H0 holds at most "
+            f"{args.max_hankel:.3g} entries (--max-hankel; 0 for the {HANKEL_MAX_BYTES / 2**20:g} "
+            "MiB cap); resample the record to span more of it"
+        )
     if model is None:
         lines.append(f" model: no comparison ({model_note})")
     else:
@@ -299,6 +354,12 @@ def run_era(args: argparse.Namespace) -> int:
                 "rows": res.rows,
                 "cols": res.cols,
                 "hankel_rule": hankel_rule,
+                "hankel_cap": {
+                    "max_entries": float(args.max_hankel),
+                    "limited": capped,
+                    "samples_available": int(available),
+                    "samples_used": int(used),
+                },
                 "modes": rows_out,
                 "real_poles": [
                     {

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ._cli_common import add_memory_option, max_memory
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -40,13 +42,14 @@ def register(subparsers) -> None:
         help="stop after N chunks (resume later with --resume)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_memory_option(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ._cli_common import check_outputs
     from ._sweeps._config import SweepConfig
-    from ._sweeps._run import run_sweep
+    from ._sweeps._run import failures, run_sweep
     from ._sweeps._store import SWEEP_FILES
 
     check_outputs(folders={"--out": (args.out, SWEEP_FILES)})
@@ -65,12 +68,13 @@ def run(args: argparse.Namespace) -> int:
         progress=False if args.no_progress else None,
         max_chunks=args.max_chunks,
         log=log,
+        max_memory=max_memory(args),
     )
     if df is None:
         print(f"stopped after {args.max_chunks} chunk(s); continue with --resume")
         return 0
     ok = df["status"] == 0
-    print(f"{len(df)} samples, {int((~ok).sum())} failed -> {args.out}/sweep.parquet")
+    print(f"{len(df)} samples, {failures(df)} -> {args.out}/sweep.parquet")
     cols = [c for c in df.attrs["jslew"]["summaries"]]
     q = df.loc[ok, cols].quantile([0.05, 0.5, 0.95]).T
     q.columns = ["p5", "median", "p95"]

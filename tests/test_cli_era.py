@@ -174,3 +174,30 @@ def test_era_hankel_size_shapes_msv_and_model_mac(vacuum_trace, tmp_path, capsys
     assert "--rows = 0: must be >= 1" in _one_error_line(capsys)
     assert main(["era", str(path), "--rows", "1000", "--cols", "1000", "--order", "6"]) == 2
     assert "need rows + cols <= T" in _one_error_line(capsys)
+
+
+def test_era_caps_the_hankel_matrix_and_bounds_its_memory(vacuum_trace, tmp_path, capsys):
+    """Issue 12 item 4: ERA of a 2e5-row record sat in the SVD for minutes at 5.7 GB. The
+    default Hankel matrix shrinks to the --max-hankel cap (the window's first samples
+    then), and the output says so (a note, and `hankel_cap` in the JSON); the memory
+    estimate of the matrices is checked against --max-memory before the SVD."""
+    path, lin = vacuum_trace
+    out_json = tmp_path / "era.json"
+    assert main(["era", str(path), "--max-hankel", "60000", "--json", str(out_json)]) == 0
+    text = capsys.readouterr().out
+    res = json.loads(out_json.read_text())
+    cap = res["hankel_cap"]
+    assert cap["limited"] is True and cap["max_entries"] == 60000
+    assert cap["samples_used"] == res["rows"] + res["cols"] < cap["samples_available"]
+    assert res["rows"] * len(res["channels"]) * res["cols"] <= 60000
+    assert f"uses the first {cap['samples_used']} of the window's" in text
+    first = min(res["modes"], key=lambda r: abs(r["frequency_hz"] - lin.modes[0].frequency_hz))
+    assert first["frequency_hz"] == pytest.approx(lin.modes[0].frequency_hz, rel=1e-3)
+    # The default cap leaves this record alone: the JSON says so.
+    assert main(["era", str(path), "--order", "8", "--json", str(out_json)]) == 0
+    assert "uses the first" not in capsys.readouterr().out
+    assert json.loads(out_json.read_text())["hankel_cap"]["limited"] is False
+    # A memory limit the Hankel matrices exceed: refused before the SVD.
+    assert main(["era", str(path), "--max-hankel", "0", "--max-memory", "1MB"]) == 2
+    line = _one_error_line(capsys)
+    assert "Hankel entries) needs about" in line and "above the limit of 1 MB" in line
