@@ -4,9 +4,14 @@ At the estimate $\hat u$ (fit coordinates), with $J$ the Jacobian of the weighte
 residuals $r$ (forward mode through diffrax), $n$ data and $p$ parameters:
 
 - residual variance $s^2 = \sum r^2 / (n - p)$;
-- covariance $\mathrm{Cov}(\hat u) = s^2 (J^T J)^{-1}$ (Gauss-Newton), by the SVD
-  $J = U \Sigma V^T$: $s^2 \sum_k v_k v_k^T / \sigma_k^2$; a direction with
-  $\sigma_k < 10^{-8}\sigma_1$ is undetermined (infinite variance);
+- covariance $\mathrm{Cov}(\hat u) = s^2 (J^T J)^{-1}$ (Gauss-Newton), by the SVD in
+  the scaled coordinates $w = D^{-1} u$, $D = \mathrm{diag}(d)$ with $d_j = |\hat v_j|$
+  for an identity coordinate and 1 otherwise (so that the columns compare like with
+  like: $C_v \sim 10^{-5}$ beside $C_1 \sim 3$): $J D = U \Sigma V^T$,
+  $\mathrm{Cov}(\hat u) = D \bigl(s^2 \sum_k v_k v_k^T / \sigma_k^2\bigr) D$; a
+  direction with $\sigma_k < 10^{-8}\sigma_1$ is undetermined (infinite variance). An
+  identity coordinate's standard error in physical units is then the log
+  coordinate's to first order, $\mathrm{se}(v) = |v|\,\mathrm{se}(\log v)$;
 - values and standard errors by the delta method, $\mathrm{se}(v_j) = |dv_j/du_j|\,
   \mathrm{se}(u_j)$; correlations are the same in either coordinate;
 - 95 % intervals $\hat u_j \pm t_{0.975, n-p}\,\mathrm{se}(u_j)$ mapped through the
@@ -282,6 +287,9 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
     dof = int(n_obs) - p
     ssr = float(r @ r)
     s2 = ssr / dof if dof > 0 else math.inf
+    # Scaled coordinates w = u / scale: an identity coordinate relative to its value
+    # (dr/dw = scale dr/du), so that the SVD compares columns of like size (C_v ~ 1e-5
+    # beside C1 ~ 3) and a combination's spread reads as a relative one.
     scale = np.array([(abs(value[j]) or 1.0) if kinds[j] == "identity" else 1.0 for j in range(p)])
     js = jac * scale
     if not np.all(np.isfinite(js)):
@@ -301,7 +309,8 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
     for k in range(p):
         if not det[k]:
             undetermined |= (np.abs(vt[k]) > 1e-6) if np.all(np.isfinite(vt[k])) else True
-    cov_u = cov_s / np.outer(scale, scale)
+    # u = scale w: Cov(u) = diag(scale) Cov(w) diag(scale).
+    cov_u = cov_s * np.outer(scale, scale)
     se_u = np.sqrt(np.maximum(np.diag(cov_u), 0.0))
     se_u[undetermined] = math.inf
     cov_u[undetermined, :] = np.nan
@@ -339,9 +348,15 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
                 "parameters or add data that separate them"
             )
         elif math.sqrt(s2) / sv[k] > COMBINATION_LIMIT:
+            big = np.abs(vt[k]) >= 0.1 * np.max(np.abs(vt[k]))
+            relative = any(kinds[i] == "identity" for i in np.flatnonzero(big))
             warnings.append(
                 f"the data hardly determine {what}: standard error {math.sqrt(s2) / sv[k]:.2g} "
-                "in the fit coordinates"
+                + (
+                    "in the scaled fit coordinates (identity ones relative to their value)"
+                    if relative
+                    else "in the fit coordinates"
+                )
             )
     for i in range(p):
         for j in range(i + 1, p):

@@ -294,3 +294,35 @@ def test_cli_reports_a_failed_fit(tmp_path, noisy, noisy_fit, monkeypatch, capsy
     assert report["converged"] is False
     assert report["params"] is None and report["stderr"] is None and report["error"] is None
     assert report["last_iterate"]["params"]["C1"] == pytest.approx(noisy_fit.values["C1"])
+
+
+def test_covariance_is_the_least_squares_one_in_any_coordinates():
+    """`analyse` on a linear least-squares problem with columns of very different
+    scales (a value of order 3 beside one of order 1e-5): the standard errors are the
+    textbook s^2 (X^T X)^-1, whether the coordinates are the values themselves
+    (identity, scaled relative to the value inside) or their logs (delta method)."""
+    from fitting._result import analyse
+    from fitting._transform import make_transform
+
+    rng = np.random.default_rng(3)
+    n = 400
+    v = np.array([3.0, 2e-5, -0.04])
+    x = np.stack([rng.normal(size=n), 1e5 * rng.normal(size=n), rng.normal(size=n)], axis=1)
+    x[:, 2] += 0.5 * x[:, 0]  # correlated columns
+    r = 0.01 * rng.normal(size=n)
+    r -= x @ np.linalg.lstsq(x, r, rcond=None)[0]  # residuals at the least-squares estimate
+    s2 = float(r @ r) / (n - 3)
+    expected = np.sqrt(np.diag(s2 * np.linalg.inv(x.T @ x)))
+    identity = make_transform("identity")
+    names = ("a", "b", "c")
+    plain = analyse(names, [identity] * 3, v, x, r, n)
+    # a and b as log coordinates: u = log v, dr/du = v dr/dv.
+    log = make_transform("log")
+    u = np.array([math.log(v[0]), math.log(v[1]), v[2]])
+    logs = analyse(names, [log, log, identity], u, x * np.array([v[0], v[1], 1.0]), r, n)
+    for stats in (plain, logs):
+        se = np.array([stats["stderr"][k] for k in names])
+        assert np.allclose(se, expected, rtol=1e-8), (se, expected)
+        assert not stats["warnings"], stats["warnings"]
+    scale = np.outer(expected, expected)
+    assert np.allclose(plain["covariance"] / scale, s2 * np.linalg.inv(x.T @ x) / scale, atol=1e-8)
