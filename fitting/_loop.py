@@ -40,7 +40,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import jax.numpy as jnp
 import numpy as np
@@ -527,6 +527,7 @@ def close_loop(
     fit_atol: float = 1e-8,
     max_steps: int = 60,
     vacuum_from_air: bool = True,
+    progress: Callable[[str], None] | None = None,
 ) -> LoopResult:
     """Run the loop on measured traces (air and/or vacuum, any controller).
 
@@ -552,7 +553,13 @@ def close_loop(
       its null, e.g. $L_a \to 0$) is not a result.
     - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
       before and after.
+    - `progress`: called with one line of text as each stage starts, in this order:
+      `"baseline fit ..."`; per round `"round k: diagnostics"`, `"round k: score
+      tests"`, then `"round k: refit <candidate>"` for each candidate refitted; then
+      `"vacuum from air ..."`. `None` (default): silent. (`jslew closeloop` prints
+      them to stderr with the elapsed time.)
     """
+    say = progress if progress is not None else _silent
     timings = {}
     t_all = time.perf_counter()
     base = Problem(
@@ -568,6 +575,7 @@ def close_loop(
     comp = _composite_model(base, specs, base.free)
     options = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
     t0 = time.perf_counter()
+    say(f"baseline fit ({', '.join(base.names)} free; {starts} start(s))")
     current = comp.fit(base.free, starts=starts, throw=False, **options)
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
@@ -578,9 +586,11 @@ def close_loop(
     rounds = []
     for index in range(max_rounds):
         t0 = time.perf_counter()
+        say(f"round {index + 1}: diagnostics")
         diagnostics = _diagnostics(current, current.context.problem)
         timings[f"round {index + 1} diagnostics"] = time.perf_counter() - t0
         t0 = time.perf_counter()
+        say(f"round {index + 1}: score tests")
         scores, untestable = _score_all(current, base, selected, selected_values, specs)
         timings[f"round {index + 1} score tests"] = time.perf_counter() - t0
         n_cand = len(scores) + len(untestable)
@@ -637,6 +647,7 @@ def close_loop(
                     "nothing is left for another effect to explain"
                 )
             elif name in will_refit:
+                say(f"round {index + 1}: refit {name}")
                 refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
                 if refit.converged:
                     error, method = refit.error, "refitted with its parameters free"
@@ -751,6 +762,7 @@ def close_loop(
     vfa = None
     if vacuum_from_air and {"air", "vacuum"} <= {e.atmosphere for e in base.experiments}:
         t0 = time.perf_counter()
+        say("vacuum from air (the air traces fitted alone, before and after)")
 
         def air_only(result, effects):
             free = [
@@ -785,6 +797,10 @@ def close_loop(
         timings=timings,
         problem_config=current.context.problem.describe(),
     )
+
+
+def _silent(_: str) -> None:
+    """No progress report."""
 
 
 def _best(kept, n_params: int):

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import importlib.resources
+import sys
+import time
+from collections.abc import Callable
 
 from ._cli_common import add_mapping_options, check_outputs, finite_float, read_input
 
@@ -40,6 +43,11 @@ def register(sub) -> None:
     p.add_argument("--alpha", type=finite_float, default=0.01, help="significance level")
     p.add_argument("--max-rounds", type=int, default=3)
     p.add_argument("--starts", type=int, default=2, help="multistart count per fit")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress lines on stderr (one a stage of the loop, with the elapsed time)",
+    )
     add_mapping_options(p)
     p.set_defaults(func=run)
 
@@ -47,6 +55,17 @@ def register(sub) -> None:
 def example_paths() -> tuple[str, str]:
     root = importlib.resources.files("jslew") / "examples"
     return str(root / "air.csv"), str(root / "vacuum.csv")
+
+
+def progress_printer() -> Callable[[str], None]:
+    """A `close_loop` progress callback: each stage on a line of stderr, after the
+    seconds since this printer was made."""
+    start = time.perf_counter()
+
+    def say(stage: str) -> None:
+        print(f"[{time.perf_counter() - start:7.1f} s] {stage}", file=sys.stderr, flush=True)
+
+    return say
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
         "every section 7 effect ...",
         flush=True,
     )
+    say = None if args.quiet else progress_printer()
     res = close_loop(
         traces,
         n_modes=args.modes,
@@ -86,7 +106,10 @@ def run(args: argparse.Namespace) -> int:
         alpha=args.alpha,
         max_rounds=args.max_rounds,
         starts=args.starts,
+        progress=say,
     )
+    if say is not None:
+        say(f"writing the report into {out}")
     rep = write_loop_report(res, out)
     print(f"error before: {rep['error_before']:.4g}  (baseline fit, MODEL-SPEC section 9)")
     print(

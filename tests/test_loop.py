@@ -178,7 +178,18 @@ def test_cli_closeloop_writes_the_report_contract(tmp_path, capsys):
         ]
     )
     assert rc == 0
+    # Progress on stderr, one line a stage with the elapsed time, in the loop's order.
+    err = capsys.readouterr().err.splitlines()
+    stages = [line.split("] ", 1)[1] for line in err if line.startswith("[") and " s] " in line]
+    assert stages[0].startswith("baseline fit"), err
+    assert stages[1:3] == ["round 1: diagnostics", "round 1: score tests"], err
+    assert stages[-2].startswith("vacuum from air"), err
+    assert stages[-1] == f"writing the report into {out}", err
     rep = json.loads((out / "report.json").read_text())
+    # The baseline's standard errors are fitting.fit's (issue 14 item 7: C_v was
+    # reported +- 1e5 times its value, in identity coordinates).
+    assert 0 < rep["stderr_before"]["C_v"] < 0.2 * rep["params_before"]["C_v"], rep["stderr_before"]
+    assert not any("C_v is not established" in w for w in rep["warnings"]), rep["warnings"]
     for key in (
         "error_before",
         "error_after",
