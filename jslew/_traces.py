@@ -374,6 +374,19 @@ def _parse_number(text: str, refuse: Any, what: str) -> float:
     return value
 
 
+def read_text(name: str, error: type[Exception], what: str) -> str:
+    """The UTF-8 text of file `name` (a BOM dropped), or `error("<name>: <what>: <why>")`
+    in one line: no such file, not UTF-8 text, or the system's reason."""
+    try:
+        return Path(name).read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise error(f"{name}: {what}: no such file") from None
+    except UnicodeDecodeError as e:
+        raise error(f"{name}: {what}: not UTF-8 text ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise error(f"{name}: {what}: {e.strerror or e}") from None
+
+
 def read_trace(
     path: str | os.PathLike[str],
     *,
@@ -430,16 +443,7 @@ def read_trace(
             path, mapping, atmosphere=atmosphere, controller=controller, slew_deg=slew_deg
         ).trace
     name = os.fspath(path)
-    try:
-        text = Path(name).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise TraceError(f"{name}: cannot read trace file: no such file") from None
-    except UnicodeDecodeError as e:
-        raise TraceError(
-            f"{name}: cannot read trace file: not UTF-8 text ({e.reason} at byte {e.start})"
-        ) from None
-    except OSError as e:
-        raise TraceError(f"{name}: cannot read trace file: {e.strerror or e}") from None
+    text = read_text(name, TraceError, "cannot read trace file")
 
     lines = text.split("\n")
     if lines and lines[-1] == "":

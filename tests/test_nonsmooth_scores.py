@@ -31,7 +31,7 @@ import pytest
 import jslew
 from fitting import _loop as L
 from fitting._problem import Problem
-from tests.test_loop import CASES, EXPERIMENTS, N_MODES, TRUTH_C_V
+from tests.test_loop import CASES, N_MODES, TRUTH_C_V, lab
 
 #: The ways the data move: five noise seeds, each with one of the four combinations of
 #: small products and the lab's simulation rtol (every combination at least once).
@@ -46,22 +46,8 @@ ALPHA = 0.01
 
 
 def traces(effect, small_products, rtol, seed):
-    truth = jslew.LabTruth(
-        effects=(jslew.make_effect(effect, **CASES[effect]),),
-        parameters={"C_v": TRUTH_C_V},
-        n_modes=N_MODES,
-        drag="full",
-    )
-    run = jslew.lab_traces(
-        EXPERIMENTS,
-        truth,
-        noise=jslew.LabNoise(relative=0.005),
-        seed=seed,
-        rtol=rtol,
-        atol=rtol * 1e-2,
-        small_products=small_products,
-    )
-    return list(run.traces.values())
+    effects = [jslew.make_effect(effect, **CASES[effect])]
+    return lab(effects, seed=seed, small_products=small_products, rtol=rtol)[0]
 
 
 def setting(data):

@@ -7,10 +7,10 @@ import csv
 import math
 import os
 import re
-from pathlib import Path
 
 import numpy as np
 
+from .._traces import read_text
 from ._raw import RawColumn, RawRecord, TraceImportError, unique_aliases
 from ._units import split_header_unit
 
@@ -32,16 +32,7 @@ def read_csv_columns(path: str | os.PathLike[str]) -> RawRecord:
     wrong number of fields, a field that is not a number, NaN or inf.
     """
     name = os.fspath(path)
-    try:
-        text = Path(name).read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise TraceImportError(f"{name}: cannot read: no such file") from None
-    except UnicodeDecodeError as e:
-        raise TraceImportError(
-            f"{name}: cannot read: not UTF-8 text ({e.reason} at byte {e.start})"
-        ) from None
-    except OSError as e:
-        raise TraceImportError(f"{name}: cannot read: {e.strerror or e}") from None
+    text = read_text(name, TraceImportError, "cannot read")
     lines = text.splitlines()
     header_at = next(
         (i for i, line in enumerate(lines) if line.strip() and not line.lstrip().startswith("#")),
