@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jslew  # noqa: E402
 from fitting import close_loop  # noqa: E402
-from jslew._cli_closeloop import example_paths  # noqa: E402
+from fitting._cli_closeloop import example_paths  # noqa: E402
 
 
 def main():

@@ -46,7 +46,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import jslew
-from jslew._table3 import slew_window
 
 from . import _diagnostics as diag
 from ._composite import Composite
@@ -310,7 +309,7 @@ def _era_shift(ef, dt: float) -> list[str]:
     t = ef.measured.t
     y = np.stack([ef.measured.channels[c] for c in chans], axis=1)
     m = np.stack([ef.model.channels[c] for c in chans], axis=1)
-    t0, t1, _ = slew_window(t, y)
+    t0, t1, _ = jslew.slew_window(t, y)
     sel = (t >= t0) & (t <= t1)
     step = max(1, int(round(0.04 / dt)))
     if np.count_nonzero(sel) // step < 60:

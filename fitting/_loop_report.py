@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-from jslew._atomic import atomic_paths, check_folder_target, save_figure, write_text
+from jslew.internal import atomic_paths, check_folder_target, save_figure, write_text
 
 from ._loop import LoopResult
 from ._report import plot_fit, write_report

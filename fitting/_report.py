@@ -10,7 +10,7 @@ import textwrap
 
 import numpy as np
 
-from jslew._atomic import atomic_path, save_figure as _save_figure
+from jslew.internal import atomic_path, save_figure as _save_figure
 
 from ._result import FitResult, _clean
 

@@ -1,30 +1,65 @@
 """The `jslew` command line: one sub-command per module, registered below.
 
 Each command module defines `register(subparsers)`, which adds its parser and sets
-`func` (a callable taking the parsed args and returning an exit code). Errors that
-users can cause (bad files, bad options, failed solves) are `ValueError`s or
-`OSError`s: they end the command with one clear line on stderr and exit code 2, as
-do malformed options (`OneLineParser`). Every command checks all its output paths
-(`check_outputs`) before it starts any work.
+`func` (a callable taking the parsed args and returning an exit code). Packages built
+on jslew add their sub-commands (fitting's `fit` and `closeloop`) through an entry
+point of the group `jslew.commands` whose object is a `register(subparsers)` function
+adding them; jslew never imports them by name. Errors that users can cause (bad
+files, bad options, failed solves) are `ValueError`s or `OSError`s: they end the
+command with one clear line on stderr and exit code 2, as do malformed options
+(`OneLineParser`). Every command checks all its output paths (`check_outputs`)
+before it starts any work.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
+import pathlib
 import sys
+from collections.abc import Callable
 
 from ._cli_common import OneLineParser
 from ._compile import set_process_flags
 
-# Sub-command modules, in the order `jslew --help` lists them.
+# jslew's sub-command modules, in the order `jslew --help` lists them; the entry
+# points of `COMMAND_GROUP` follow, by name (one a package).
 COMMAND_MODULES = [
     "jslew._cli_simulate",
     "jslew._cli_import",
     "jslew._cli_sweep",
     "jslew._cli_era",
-    "jslew._cli_fit",
-    "jslew._cli_closeloop",
 ]
+COMMAND_GROUP = "jslew.commands"
+
+
+def command_registrars() -> list[Callable]:
+    """The `register(subparsers)` functions through which other packages add their
+    sub-commands: the installed entry points of `COMMAND_GROUP`, by name. For a source
+    tree without them (never `pip install`ed, or installed before the group existed),
+    the same `[project.entry-points."jslew.commands"]` table read from the tree's
+    pyproject.toml, an entry point whose package is not importable left out."""
+    points = sorted(importlib.metadata.entry_points(group=COMMAND_GROUP), key=lambda p: p.name)
+    if points:
+        return [p.load() for p in points]
+    pyproject = pathlib.Path(__file__).resolve().parent.parent / "pyproject.toml"
+    if not pyproject.is_file():
+        return []
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - the `tomli` dependency is declared for 3.10 only
+        import tomli as tomllib
+    table = tomllib.loads(pyproject.read_text(encoding="utf-8"))
+    declared = table.get("project", {}).get("entry-points", {}).get(COMMAND_GROUP, {})
+    registrars = []
+    for name, value in sorted(declared.items()):
+        point = importlib.metadata.EntryPoint(name, value, COMMAND_GROUP)
+        try:
+            registrars.append(point.load())
+        except ModuleNotFoundError as e:
+            if e.name != point.module.partition(".")[0]:
+                raise
+    return registrars
 
 
 def build_parser() -> OneLineParser:
@@ -39,6 +74,8 @@ def build_parser() -> OneLineParser:
     sub.required = True
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    for register in command_registrars():
+        register(sub)
     return parser
 
 

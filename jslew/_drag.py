@@ -20,7 +20,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._model import Assembled, drag_rule
+from ._model import Assembled
+from ._quadrature import drag_rule
 from ._small import matvec, vecmat
 
 

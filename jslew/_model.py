@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from typing import Literal
 
 import equinox as eqx
@@ -125,8 +124,9 @@ class Assembled(eqx.Module):
     - `linear_drag`: $d_a$ of eq. 14 ($C_2$ terms).
     - `quad_drag`: $f$ of eq. 14 ($C_1$ terms of the reduced drag).
     - `length`: $l$, m (the `full` drag rule's nodes are $x = l\\xi$; its tables of
-      $\\xi$, weights and $\\phi_i(\\xi)$ are constants, see `drag_rule`, so that they
-      are shared, not copied, across a vmapped batch).
+      $\\xi$, weights and $\\phi_i(\\xi)$ are constants, see
+      `jslew._quadrature.drag_rule`, so that they are shared, not copied, across a
+      vmapped batch).
     - `strain`: $c_\\epsilon$ of eq. 16 without $c_s$: $\\phi_i''(x_j)$, `(g, n)`.
     """
 
@@ -138,17 +138,6 @@ class Assembled(eqx.Module):
     quad_drag: Float[Array, " n+1"]
     length: Float[Array, ""]
     strain: Float[Array, "g n"]
-
-
-@functools.cache
-def drag_rule(n: int, panels: int, points: int) -> tuple[np.ndarray, np.ndarray]:
-    """The composite rule for the `full` drag integrals as numpy constants: the basis
-    $[\\xi; \\phi_1(\\xi l); ..; \\phi_n(\\xi l)]$ at the nodes, `(n+1, Q)`, and the
-    weights on [0, 1] (sum 1), `(Q,)`."""
-    xi, w = composite_gauss_legendre(panels, points)
-    basis = np.concatenate([xi[None, :], np.asarray(mode_shapes(n, xi))], axis=0)
-    basis.setflags(write=False)
-    return basis, w
 
 
 def structure_rule(model: SlewModel) -> tuple[int, int]:

@@ -4,7 +4,9 @@ The drag integrand $v|v|$ has a kink where $v$ changes sign along the span, so o
 high-order rule converges slowly; a composite rule of `panels` equal panels of
 `points` Gauss points each converges like $h^3$ across the kink and spectrally
 elsewhere (MODEL-SPEC section 2). The mass and stiffness integrals are smooth and
-use the same nodes.
+use the same nodes. `drag_rule` is the rule with the modal basis at its nodes, which
+the drag integrals (`jslew._drag`, the bending-drag effect, Table 3's linearisation)
+share.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+
+from ._modes import mode_shapes
 
 
 @functools.cache
@@ -33,3 +37,14 @@ def composite_gauss_legendre(panels: int, points: int) -> tuple[np.ndarray, np.n
     if int(points) != points or points < 1:
         raise ValueError(f"points = {points!r}: must be an integer >= 1")
     return _rule(int(panels), int(points))
+
+
+@functools.cache
+def drag_rule(n: int, panels: int, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The composite rule for the `full` drag integrals as numpy constants: the basis
+    $[\\xi; \\phi_1(\\xi l); ..; \\phi_n(\\xi l)]$ at the nodes, `(n+1, Q)`, and the
+    weights on [0, 1] (sum 1), `(Q,)`."""
+    xi, w = composite_gauss_legendre(panels, points)
+    basis = np.concatenate([xi[None, :], np.asarray(mode_shapes(n, xi))], axis=0)
+    basis.setflags(write=False)
+    return basis, w

@@ -60,10 +60,11 @@ from jax.flatten_util import ravel_pytree
 from ._compile import filter_jit
 from ._era import EraResult, era, free_decay_window
 from ._linear import modal_table, state_matrix
-from ._model import SlewModel, assemble, drag_rule
+from ._model import SlewModel, assemble
 from ._modes import mode_shapes
 from ._parameters import set_parameters
 from ._presets import CONTROLLER_NAMES, paper
+from ._quadrature import drag_rule
 from ._solve import STATUS, simulate
 
 __all__ = [

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation as v
-from .._model import drag_rule
+from .._quadrature import drag_rule
 from .._small import matvec, vecmat
 from .._validation import as_float
 from ._base import AbstractEffect, Signals

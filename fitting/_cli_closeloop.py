@@ -1,4 +1,7 @@
-"""`jslew closeloop`: fit, diagnose the residual, add the missing effect, report."""
+"""`jslew closeloop`: fit, diagnose the residual, add the missing effect, report.
+
+Added to the `jslew` command by `fitting._commands`.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +11,7 @@ import sys
 import time
 from collections.abc import Callable
 
-from ._cli_common import add_mapping_options, check_outputs, finite_float, read_input
+from jslew.internal import add_mapping_options, check_outputs, finite_float, read_input
 
 
 def register(sub) -> None:
@@ -69,8 +72,8 @@ def progress_printer() -> Callable[[str], None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fitting._loop import close_loop
-    from fitting._loop_report import LOOP_FILES, write_loop_report
+    from ._loop import close_loop
+    from ._loop_report import LOOP_FILES, write_loop_report
 
     out = args.out or "closeloop-report"
     check_outputs(folders={"--out": (out, LOOP_FILES)})

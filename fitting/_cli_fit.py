@@ -2,7 +2,8 @@
 air and/or a vacuum trace, and predict the vacuum trace from the air one.
 
 The work is the `fitting` package's; this module only reads the options, prints a
-summary and writes the JSON report and the plots (together, atomically).
+summary and writes the JSON report and the plots (together, atomically). It is
+added to the `jslew` command by `fitting._commands`.
 """
 
 from __future__ import annotations
@@ -12,8 +13,13 @@ import math
 import os
 import sys
 
-from ._atomic import atomic_paths
-from ._cli_common import add_mapping_options, check_outputs, finite_float, read_input
+from jslew.internal import (
+    add_mapping_options,
+    atomic_paths,
+    check_outputs,
+    finite_float,
+    read_input,
+)
 
 DEFAULT_FREE = ("C1", "C2", "C_v")
 
@@ -94,8 +100,9 @@ def _names(text: str | None, option: str) -> list[str] | None:
 def run(args: argparse.Namespace) -> int:
     import fitting
     import jslew
-    from fitting._problem import AIR_PARAMETERS
-    from fitting._report import plot_fit, plot_profile, write_report
+
+    from ._problem import AIR_PARAMETERS
+    from ._report import plot_fit, plot_profile, write_report
 
     if not args.air and not args.vacuum:
         raise ValueError("give --air A.csv, --vacuum V.csv, or both")
@@ -215,7 +222,8 @@ def _free_parameter(name: str, initial: float | None, drag: str):
     import dataclasses
 
     import fitting
-    from fitting._loop import baseline_parameters
+
+    from ._loop import baseline_parameters
 
     baseline = {p.name: p for p in baseline_parameters(drag)}
     if name in baseline:

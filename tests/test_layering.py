@@ -1,0 +1,167 @@
+"""The house's layering, read from the source with `ast` (nothing is imported):
+jslew never imports fitting; fitting imports from jslew only `jslew` and
+`jslew.internal`; jslew's modules import one another without a cycle at module level.
+"""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+# Imports of jslew's private modules in fitting modules that another change is
+# rewriting (the one lockstep engine); each moves to `jslew.internal` with it.
+PENDING = {
+    ("fitting/_lockstep.py", "jslew._parameters"),
+    ("fitting/_lockstep.py", "jslew._solve"),
+    ("fitting/_solve.py", "jslew._compile"),
+}
+
+
+def _modules(package: str) -> dict[str, pathlib.Path]:
+    out = {}
+    for path in sorted((ROOT / package).rglob("*.py")):
+        parts = list(path.relative_to(ROOT).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+def _imports(name: str, path: pathlib.Path, *, module_level: bool):
+    """The absolute module names `path` (module `name`) imports, each with `from`'s
+    imported names; `module_level`: only the statements run on import (not in a
+    function, not under `if TYPE_CHECKING`)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    if module_level:
+        nodes = []
+        for node in tree.body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                continue
+            nodes.extend(ast.walk(node))
+    else:
+        nodes = list(ast.walk(tree))
+    for node in nodes:
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, ()
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                base = ".".join(parts + ([node.module] if node.module else []))
+            yield base, tuple(a.name for a in node.names)
+
+
+def _rel(path: pathlib.Path) -> str:
+    return path.relative_to(ROOT).as_posix()
+
+
+def test_the_module_lists_are_the_packages():
+    jslew, fitting = _modules("jslew"), _modules("fitting")
+    assert "jslew.internal" in jslew and "jslew._model" in jslew
+    assert "fitting._commands" in fitting and "fitting._cli_fit" in fitting
+
+
+def test_jslew_never_imports_fitting():
+    bad = [
+        f"{_rel(path)} imports {module}"
+        for name, path in _modules("jslew").items()
+        for module, _ in _imports(name, path, module_level=False)
+        if module == "fitting" or module.startswith("fitting.")
+    ]
+    assert not bad, "; ".join(bad)
+
+
+def test_fitting_uses_only_jslew_and_jslew_internal():
+    bad = []
+    for name, path in _modules("fitting").items():
+        for module, names in _imports(name, path, module_level=False):
+            if module == "jslew":
+                private = [n for n in names if n.startswith("_")]
+                if private:
+                    bad.append(f"{_rel(path)} imports {', '.join(private)} from jslew")
+            elif module.startswith("jslew.") and module != "jslew.internal":
+                if (_rel(path), module) not in PENDING:
+                    bad.append(f"{_rel(path)} imports {module}")
+    assert not bad, "; ".join(bad)
+
+
+def test_fitting_names_no_private_jslew_attribute():
+    """`jslew._x` reached as an attribute of the imported package counts too."""
+    bad = []
+    for _, path in _modules("fitting").items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id == "jslew"
+                and node.attr.startswith("_")
+            ):
+                bad.append(f"{_rel(path)}:{node.lineno} uses jslew.{node.attr}")
+    assert not bad, "; ".join(bad)
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def _graph(package: str) -> dict[str, set[str]]:
+    modules = _modules(package)
+    graph = {}
+    for name, path in modules.items():
+        deps = set()
+        for module, names in _imports(name, path, module_level=True):
+            for n in names or ("",):
+                sub = f"{module}.{n}"
+                deps.add(sub if sub in modules else module)
+        graph[name] = {d for d in deps if d in modules and d != name}
+    return graph
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+@pytest.mark.parametrize("package", ["jslew", "fitting"])
+def test_no_import_cycle_at_module_level(package):
+    graph = _graph(package)
+    assert graph[f"{package}"], f"{package}/__init__.py imports none of its modules"
+    assert not _cycles(graph)
