@@ -21,6 +21,7 @@ variance.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 
@@ -37,17 +38,18 @@ from ._result import METHOD, FitResult, StartSummary, _clean, analyse
 from ._solve import FitError, make_solver, run_starts, solver_name, spread_starts
 from ._transform import Transform
 
-#: The paper's Table 3: `(rows, controller, atmosphere) -> [(frequency Hz, damping %)]`
-#: by mode; the experiment could not identify mode 3.
+#: The paper's Table 3 (`jslew.PAPER_TABLE3`) by row:
+#: `(rows, controller, atmosphere) -> [(frequency Hz, damping %)]` by mode, up to the
+#: first mode the row lacks (the experiment could not identify mode 3).
 TABLE3: dict[tuple[str, str, str], list[tuple[float, float]]] = {
-    ("analysis", "output_feedback", "air"): [(0.28, 8.4), (2.03, 6.6), (5.99, 2.0)],
-    ("analysis", "output_feedback", "vacuum"): [(0.28, 3.7), (2.04, 6.6), (5.99, 2.0)],
-    ("experiment", "output_feedback", "air"): [(0.25, 13.9), (2.21, 0.5)],
-    ("experiment", "output_feedback", "vacuum"): [(0.27, 8.6), (2.45, 0.4)],
-    ("analysis", "torque_shaping", "air"): [(0.22, 36.6), (2.13, 6.9), (6.00, 1.4)],
-    ("analysis", "torque_shaping", "vacuum"): [(0.22, 33.6), (2.14, 6.4), (6.00, 1.6)],
-    ("experiment", "torque_shaping", "air"): [(0.24, 28.9), (2.14, 1.5)],
-    ("experiment", "torque_shaping", "vacuum"): [(0.23, 32.4), (2.49, 1.6)],
+    (rows, controller, atmosphere): list(
+        itertools.takewhile(
+            lambda mode: mode is not None, jslew.PAPER_TABLE3[(atmosphere, controller)][rows]
+        )
+    )
+    for controller in jslew.CONTROLLERS
+    for rows in ("analysis", "experiment")
+    for atmosphere in jslew.ATMOSPHERES
 }
 
 FAILED_RESIDUAL = 1e3

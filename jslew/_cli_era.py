@@ -22,6 +22,7 @@ from ._era import (
     largest_hankel,
     plot_stabilisation,
     stabilisation,
+    uniform_dt,
 )
 from ._mac import mac_matrix
 from ._memory import check_memory
@@ -148,17 +149,6 @@ def _channels(arg: str | None, present: tuple[str, ...]) -> list[str]:
     return chosen
 
 
-def _uniform_dt(t: np.ndarray, path: str) -> float:
-    steps = np.diff(t)
-    dt = float(np.median(steps))
-    if not np.all(np.abs(steps - dt) <= 1e-6 * max(dt, 1e-300)):
-        raise ValueError(
-            f"{path}: ERA needs uniformly sampled data; the time steps in the window range "
-            f"from {steps.min():.6g} to {steps.max():.6g} s"
-        )
-    return dt
-
-
 #: `jslew era`'s default cap on the entries of the Hankel matrix $H_0$: 4e6 (32 MB),
 #: so that its SVD and the stabilisation take seconds whatever the record's length;
 #: a longer window uses its first `rows + cols` samples (a free decay's signal is at
@@ -242,7 +232,7 @@ def run_era(args: argparse.Namespace) -> int:
     win = tr.window(t0, t1)
     if win.t.size < 4:
         raise ValueError(f"{path}: window [{t0:g}, {t1:g}] s holds {win.t.size} samples")
-    dt = _uniform_dt(win.t, path)
+    dt = uniform_dt(win.t, path, steps="the time steps in the window")
     y = win.as_array(chans)
     rows, cols, hankel_rule = _hankel(args, *y.shape)
     available, used = win.t.size, min(win.t.size, rows + cols)

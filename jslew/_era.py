@@ -289,6 +289,20 @@ def _check_dt(dt) -> float:
     return dt
 
 
+def uniform_dt(t: np.ndarray, what: str, *, steps: str = "the time steps") -> float:
+    """The sampling interval of the times `t` (their median step), or a `ValueError`
+    naming `what` (a file, a function) and `steps` when the steps are not all equal
+    to it within 1e-6 relative: ERA needs uniformly sampled data."""
+    diffs = np.diff(t)
+    dt = float(np.median(diffs))
+    if not np.all(np.abs(diffs - dt) <= 1e-6 * max(dt, 1e-300)):
+        raise ValueError(
+            f"{what}: ERA needs uniformly sampled data; {steps} range from "
+            f"{diffs.min():.6g} to {diffs.max():.6g} s"
+        )
+    return dt
+
+
 def _check_outputs(y) -> np.ndarray:
     arr = np.asarray(y)
     if np.iscomplexobj(arr):

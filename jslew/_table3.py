@@ -58,7 +58,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 from ._compile import filter_jit
-from ._era import EraResult, era, free_decay_window
+from ._era import EraResult, era, free_decay_window, uniform_dt
 from ._linear import modal_table, state_matrix
 from ._model import SlewModel, assemble
 from ._modes import mode_shapes
@@ -195,17 +195,6 @@ class SlewIdentification:
     channels: tuple[str, ...]
 
 
-def _uniform_dt(t: np.ndarray, what: str) -> float:
-    steps = np.diff(t)
-    dt = float(np.median(steps))
-    if not np.all(np.abs(steps - dt) <= 1e-6 * dt):
-        raise ValueError(
-            f"{what}: ERA needs uniformly sampled data; the time steps range from "
-            f"{steps.min():.6g} to {steps.max():.6g} s"
-        )
-    return dt
-
-
 def identify_slew(
     t,
     outputs: Mapping[str, np.ndarray],
@@ -242,7 +231,7 @@ def identify_slew(
     sig = np.stack([np.asarray(outputs[c], dtype=float) for c in strain], axis=1)
     window = slew_window(t, sig, outputs.get("e_a"), t_start=t_start, t_end=t_end)
     keep = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
-    dt = _uniform_dt(t[keep], "identify_slew")
+    dt = uniform_dt(t[keep], "identify_slew")
     res = era(y[keep], dt, order=order)
     modes, notes = [], []
     for k, f_ref in enumerate(reference_hz):

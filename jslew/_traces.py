@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ._atomic import write_bytes
+from ._channels import CHANNELS
 
 __all__ = [
     "ATMOSPHERES",
@@ -45,11 +46,6 @@ __all__ = [
     "read_trace",
     "write_trace",
 ]
-
-CHANNELS: tuple[str, ...] = ("e_p", "e_o1", "e_o2", "e_o3", "e_a")
-"""The recordable channels, in their canonical order (V): `e_p` the
-potentiometer (hub angle), `e_o1`, `e_o2`, `e_o3` the strain gauges, `e_a` the
-amplifier command."""
 
 ATMOSPHERES: tuple[str, ...] = ("air", "vacuum")
 """Known values of the `atmosphere` metadata."""

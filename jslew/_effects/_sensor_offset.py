@@ -21,10 +21,9 @@ import equinox as eqx
 from jaxtyping import Array, Float
 
 from .. import _validation as v
+from .._channels import CHANNELS
 from .._validation import as_float
 from ._base import AbstractEffect
-
-OFFSET_CHANNELS = ("e_p", "e_o1", "e_o2", "e_o3", "e_a")
 
 
 class SensorOffset(AbstractEffect):
@@ -43,9 +42,9 @@ class SensorOffset(AbstractEffect):
     e_a: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
 
     name: ClassVar[str] = "sensor_offset"
-    parameters: ClassVar[dict[str, str]] = {f"offset_{c}": c for c in OFFSET_CHANNELS}
+    parameters: ClassVar[dict[str, str]] = {f"offset_{c}": c for c in CHANNELS}
 
-    rules: ClassVar[tuple[v.Rule, ...]] = v.finite(*OFFSET_CHANNELS)
+    rules: ClassVar[tuple[v.Rule, ...]] = v.finite(*CHANNELS)
 
     def recorded(self, outputs: dict[str, Array], model):
-        return {k: y + getattr(self, k) if k in OFFSET_CHANNELS else y for k, y in outputs.items()}
+        return {k: y + getattr(self, k) if k in CHANNELS else y for k, y in outputs.items()}

@@ -49,7 +49,6 @@ sharded program deadlocks (see `docs/sweeps.md`).
 from __future__ import annotations
 
 import dataclasses
-import importlib
 
 import diffrax
 import jax
@@ -57,7 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._drag import drag_force
-from .._effects._base import AbstractEffect
+from .._effects._registry import make_effect
 from .._linear import state_matrix
 from .._model import SlewModel, assemble
 from .._parameters import parameter_checks, parameter_names, set_parameters
@@ -87,47 +86,9 @@ def _fail(config: SweepConfig, key: str, msg: str):
     raise ValueError(f"{config.source}: key '{key}': {msg}")
 
 
-def _effect_classes() -> dict[str, type]:
-    found: dict[str, type] = {}
-    todo = list(AbstractEffect.__subclasses__())
-    while todo:
-        cls = todo.pop()
-        todo.extend(cls.__subclasses__())
-        name = cls.__dict__.get("name")
-        if isinstance(name, str):
-            found[name] = cls
-    return found
-
-
-def _registry():
+def _wrap(config, key, fn, *args, **kwargs):
     try:
-        return importlib.import_module("jslew._effects._registry").make_effect
-    except ImportError:
-        return None
-
-
-def make_effect(name: str, params: dict[str, float]) -> AbstractEffect:
-    """The effect `name` with `params` (section-7 parameter names, or settings such
-    as a smoothing `width`), the rest at the null: by the effect registry
-    (`jslew.make_effect`) where it exists, else from the loaded effect classes."""
-    registry = _registry()
-    if registry is not None:
-        return registry(name, **params)
-    classes = _effect_classes()
-    if name not in classes:
-        raise ValueError(f"unknown effect; known: {', '.join(sorted(classes))}")
-    effect = classes[name]()
-    for p in params:
-        if p not in effect.parameters:
-            raise ValueError(
-                f"effect {name!r} has no parameter {p!r}; known: {', '.join(effect.parameters)}"
-            )
-    return effect
-
-
-def _wrap(config, key, fn, *args):
-    try:
-        return fn(*args)
+        return fn(*args, **kwargs)
     except ValueError as e:
         _fail(config, key, str(e))
 
@@ -139,7 +100,7 @@ def build_model(config: SweepConfig) -> SlewModel:
     effects = []
     for name, params in config.effects.items():
         key = f"model.effects.{name}"
-        effects.append(_wrap(config, key, make_effect, name, params))
+        effects.append(_wrap(config, key, make_effect, name, **params))
     model = _wrap(
         config,
         "model",
@@ -153,11 +114,6 @@ def build_model(config: SweepConfig) -> SlewModel:
     )
     # A sweep's chunks are large batches: batched dots (`jslew._small`).
     model = dataclasses.replace(model, small_products="dot")
-    if _registry() is None:  # the classes' defaults: set the values by name
-        for name, params in config.effects.items():
-            for p, value in params.items():
-                key = f"model.effects.{name}.{p}"
-                model = _wrap(config, key, set_parameters, model, {p: value})
     known = [*parameter_names(model), SLEW]
     for name, value in config.fixed.items():
         key = f"fixed.{name}"
