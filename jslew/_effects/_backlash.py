@@ -36,16 +36,15 @@ from __future__ import annotations
 from typing import ClassVar
 
 import equinox as eqx
-import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation as v
 from .._validation import as_float
-from ._base import AbstractEffect, Signals
+from ._mesh import AbstractCompliantMesh
 from ._smooth import dead_zone, dead_zone_slope
 
 
-class Backlash(AbstractEffect):
+class Backlash(AbstractCompliantMesh):
     """Free play of total width $2b$ in a compliant gear mesh.
 
     **Fields:**
@@ -70,8 +69,6 @@ class Backlash(AbstractEffect):
         "c_g": "c_g",
     }
     settings: ClassVar[tuple[str, ...]] = ("width",)
-    role: ClassVar[str | None] = "transmission"
-    n_states: ClassVar[int] = 2
 
     rules: ClassVar[tuple[v.Rule, ...]] = (
         v.non_negative("b", "compliance", "c_g")
@@ -85,32 +82,8 @@ class Backlash(AbstractEffect):
         )
     )
 
-    def initial_state(self, w0, model) -> Array:
-        # Centred in the gap, mesh relaxed: theta_m = theta.
-        return jnp.stack([w0[0], jnp.zeros_like(w0[0])])
+    def mesh_spring(self, delta):
+        return dead_zone(delta, self.b, self.width)
 
-    def rigid(self):
-        return self.compliance <= 0
-
-    def motor_speed(self, state, w_dot, model):
-        return state[1]
-
-    def mesh_torque(self, state, w, w_dot):
-        """$\\tau_g$ from the mesh deflection $\\delta = \\theta_m - \\theta$ and its
-        rate (compliant mesh)."""
-        safe = jnp.where(self.rigid(), 1.0, self.compliance)
-        delta = state[0] - w[0]
-        spring = dead_zone(delta, self.b, self.width)
-        contact = dead_zone_slope(delta, self.b, self.width)
-        return spring / safe + self.c_g * contact * (state[1] - w_dot[0])
-
-    def hub_torque(self, state, s: Signals, model):
-        return jnp.where(self.rigid(), s.tau_motor, self.mesh_torque(state, s.w, s.w_dot))
-
-    def state_derivative(self, state, s: Signals, model):
-        j_m = model.motor.output_inertia
-        free = (s.tau_motor - self.mesh_torque(state, s.w, s.w_dot)) / j_m
-        # Rigid: the motor shaft is the root, theta_m follows theta exactly.
-        accel = jnp.where(self.rigid(), s.w_ddot[0], free)
-        rate = jnp.where(self.rigid(), s.w_dot[0], state[1])
-        return jnp.stack([rate, accel])
+    def mesh_damping(self, delta, rate):
+        return self.c_g * dead_zone_slope(delta, self.b, self.width) * rate
