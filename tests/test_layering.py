@@ -165,3 +165,16 @@ def test_no_import_cycle_at_module_level(package):
     graph = _graph(package)
     assert graph[f"{package}"], f"{package}/__init__.py imports none of its modules"
     assert not _cycles(graph)
+
+
+def test_the_architecture_page_names_every_module():
+    """docs/architecture.md lists each module of both packages (by file name)."""
+    text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    words = set(text.split())
+    missing = [
+        _rel(path)
+        for package in ("jslew", "fitting")
+        for path in _modules(package).values()
+        if path.name != "__init__.py" and path.name not in words
+    ]
+    assert not missing, f"docs/architecture.md does not name {', '.join(missing)}"
