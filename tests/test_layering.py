@@ -178,3 +178,25 @@ def test_the_architecture_page_names_every_module():
         if path.name != "__init__.py" and path.name not in words
     ]
     assert not missing, f"docs/architecture.md does not name {', '.join(missing)}"
+
+
+def _command_names() -> list[str]:
+    import argparse
+
+    from jslew import _cli
+
+    parser = _cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return list(sub.choices)
+
+
+def test_fittings_commands_join_the_jslew_command_with_or_without_entry_points(monkeypatch):
+    """Through the installed entry point, and through pyproject.toml's table where no
+    entry point is installed (a source tree): the same commands in the same order."""
+    import importlib.metadata
+
+    installed = _command_names()
+    assert installed[:4] == ["simulate", "modes", "paper", "import"]
+    assert installed[-2:] == ["fit", "closeloop"]
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda **kw: ())
+    assert _command_names() == installed
