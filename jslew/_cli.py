@@ -16,6 +16,7 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import pathlib
+import re
 import sys
 from collections.abc import Callable
 
@@ -92,8 +93,10 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # equinox runtime errors from failed solves
         text = str(e)
         for line in text.splitlines():
-            if line.startswith("jslew."):
-                print(f"jslew {args.command}: error: {line.strip()}", file=sys.stderr)
+            # equinox prefixes the message: "equinox.EquinoxRuntimeError: jslew.simulate: ..."
+            found = re.search(r"\bjslew\.\w+: .*", line)
+            if found:
+                print(f"jslew {args.command}: error: {found.group(0).strip()}", file=sys.stderr)
                 return 2
         raise
 

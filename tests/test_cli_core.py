@@ -175,3 +175,25 @@ def test_requests_beyond_the_memory_limit_are_refused_before_any_work(tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{config}: the sweep of 100000000000 samples needs about" in err[0]
     assert "above the limit of 4 GB" in err[0] and not sweep.exists()
+
+
+def test_a_failed_solve_inside_a_command_is_one_line(tmp_path, capsys, monkeypatch):
+    """A runtime error from a compiled solve reaches the CLI as equinox's text, whose
+    line reads `equinox.EquinoxRuntimeError: jslew.simulate: ...`: the command prints
+    that message in one line and exits 2 instead of a traceback."""
+    import jslew._cli_simulate as cli_simulate
+
+    def failing(args):
+        raise RuntimeError(
+            "Above is the stack outside of JIT.\n"
+            "equinox.EquinoxRuntimeError: jslew.simulate: invalid parameter: Panel.EI: "
+            "must be finite and > 0\n"
+            "-------\nAn error occurred during the runtime of your JAX program."
+        )
+
+    monkeypatch.setattr(cli_simulate, "run_simulate", failing)
+    assert main(["simulate", "--t-end", "1", "--out", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "jslew simulate: error: jslew.simulate: invalid parameter: Panel.EI: must be finite and > 0"
+    ]
