@@ -279,9 +279,15 @@ def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: in
             "status0": aux0["status"],
         }
 
-    if u0s.shape[0] == 1:  # unbatched: a vmapped while loop masks its whole carry
-        return jax.tree_util.tree_map(lambda x: x[None], lane(u0s[0], targets[0]))
-    return jax.vmap(lane)(u0s, targets)
+    # The residuals are traced twice over unless JAX's tracing context names the mesh:
+    # optimistix traces them into a jaxpr (context: no mesh), and the Jacobian's rule
+    # traces them again within that jaxpr's equations (context: the empty mesh), which
+    # misses JAX's tracing cache. Naming the mesh they both see saves a trace of the
+    # ODE solve (a third of a fit's tracing, which the compilation cache cannot save).
+    with jax.sharding.use_abstract_mesh(jax.sharding.get_abstract_mesh()):
+        if u0s.shape[0] == 1:  # unbatched: a vmapped while loop masks its whole carry
+            return jax.tree_util.tree_map(lambda x: x[None], lane(u0s[0], targets[0]))
+        return jax.vmap(lane)(u0s, targets)
 
 
 @filter_jit

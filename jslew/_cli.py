@@ -6,15 +6,19 @@ users can cause (bad files, bad options, failed solves) are `ValueError`s or
 `OSError`s: they end the command with one clear line on stderr and exit code 2, as
 do malformed options (`OneLineParser`). Every command checks all its output paths
 (`check_outputs`) before it starts any work.
+
+Compiled programs are kept between runs in a per-user folder (`jslew._compile.
+cache_dir`); `--no-cache`, or `JSLEW_NO_CACHE=1` in the environment, turns that off.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 from ._cli_common import OneLineParser
-from ._compile import set_process_flags
+from ._compile import cache_dir, host_checks, set_process_flags, use_persistent_cache
 
 # Sub-command modules, in the order `jslew --help` lists them.
 COMMAND_MODULES = [
@@ -35,6 +39,12 @@ def build_parser() -> OneLineParser:
             "(hub + cantilevered panel + geared motor + air drag)."
         ),
     )
+    parser.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="compile every program afresh: do not read or write the compilation cache "
+        f"(default folder {cache_dir()}, or $JSLEW_CACHE_DIR; JSLEW_NO_CACHE=1 does the same)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMAND_MODULES:
@@ -47,7 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        if not args.no_cache and os.environ.get("JSLEW_NO_CACHE", "") in ("", "0"):
+            _start_cache()
+        with host_checks():
+            return int(args.func(args) or 0)
     except (ValueError, OSError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"jslew {args.command}: error: {msg}", file=sys.stderr)
@@ -59,6 +72,19 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"jslew {args.command}: error: {line.strip()}", file=sys.stderr)
                 return 2
         raise
+
+
+def _start_cache() -> None:
+    """Use the compilation cache; a folder that cannot be made costs only the time."""
+    folder = cache_dir()
+    try:
+        use_persistent_cache(folder)
+    except OSError as e:
+        print(
+            f"jslew: warning: compilation cache off: cannot make {folder} ({e.strerror or e}); "
+            "set JSLEW_CACHE_DIR to another folder, or pass --no-cache",
+            file=sys.stderr,
+        )
 
 
 if __name__ == "__main__":

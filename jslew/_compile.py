@@ -10,11 +10,23 @@ and that the CLI sets for its whole process (`XLA_FLAGS`, before JAX starts):
   classic emitters, and run them no faster: measured on `jslew.simulate` (compile
   1.24 -> 0.68 s, run unchanged) and the joint fit (compile 3.0 -> 1.9 s, run 170 ->
   150 ms; `benchmarks/README.md`). Other backends ignore the option.
+
+The CLI keeps its compiled programs on disk, in JAX's persistent compilation cache
+(`use_persistent_cache`, folder `cache_dir()`), so a command compiles once per machine
+rather than once per run. JAX does not cache a program that calls back to the host,
+and `equinox.error_if` is such a callback (diffrax's check on `SaveAt(ts)`, optimistix's
+and lineax's with `throw=True`). The CLI's programs carry none: every check they make
+is also made on the host before the call or returned as a status and raised on the host
+(`jslew.simulate`'s `throw`, the fits' `FitError`), and the CLI traces them under
+`host_checks()`, which compiles the remaining `error_if`s as `EQX_ON_ERROR=nan` does: a
+failed check gives NaN (and so a failed status), not a callback.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+from pathlib import Path
 
 import equinox as eqx
 
@@ -40,3 +52,64 @@ def set_process_flags() -> None:
             text = str(value).lower() if isinstance(value, bool) else str(value)
             flags = f"{flags} --{name}={text}".strip()
     os.environ["XLA_FLAGS"] = flags
+
+
+#: The smallest compile time, s, of a program the CLI writes to the persistent cache:
+#: its solves and fits (0.3-3 s each) are kept, the many small programs of eager JAX
+#: operations (milliseconds; reading them back costs about as much) are not.
+CACHE_MIN_COMPILE_SECS = 0.2
+
+
+def cache_dir() -> Path:
+    """The CLI's compilation cache folder: `$JSLEW_CACHE_DIR`, else
+    `$XDG_CACHE_HOME/jslew/xla`, else `~/.cache/jslew/xla`."""
+    if os.environ.get("JSLEW_CACHE_DIR"):
+        return Path(os.environ["JSLEW_CACHE_DIR"]).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "jslew" / "xla"
+
+
+def use_persistent_cache(folder: str | os.PathLike) -> None:
+    """Keep this process's compiled programs in JAX's persistent compilation cache in
+    `folder` (made, readable by its owner only: a cache entry is code this process runs)
+    and load them from there. Call it before JAX compiles anything: JAX decides once per
+    process whether it uses the cache. The cache key is JAX's: the program, the JAX
+    version, the backend and its compile options, `XLA_FLAGS` included (`jax._src.
+    cache_key`). A folder that cannot be made is an `OSError`."""
+    import jax
+
+    folder = Path(folder)
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_SECS)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+@contextlib.contextmanager
+def host_checks():
+    """Within this block, `equinox.error_if` traces as under `EQX_ON_ERROR=nan` (a failed
+    check returns NaN instead of calling back to the host to raise), so that the
+    programs traced here can be held by the persistent compilation cache. For callers
+    whose programs' every check is also made on the host or returned as a status (the
+    CLI's): their errors are raised there, with the same messages.
+
+    equinox reads `EQX_ON_ERROR` once, when it is imported (before any jslew code runs),
+    and `error_if` then reads its module's copy at trace time; this sets that copy for
+    the block (equinox is pinned: `pyproject.toml`) and restores it after. Programs
+    already traced before the block keep their callbacks (they are not cached)."""
+    errors = _equinox_errors()
+    if errors is None:  # another equinox: nothing to switch, the programs stay uncached
+        yield
+        return
+    before = errors.EQX_ON_ERROR
+    errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        errors.EQX_ON_ERROR = before
+
+
+def _equinox_errors():
+    from equinox import _errors
+
+    return _errors if isinstance(getattr(_errors, "EQX_ON_ERROR", None), str) else None

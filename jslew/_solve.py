@@ -164,7 +164,7 @@ def simulate(
     """
     ts = _check_times(ts, rtol, atol)
     f = jnp.asarray
-    return _simulate(
+    sim, broken, rules = _simulate(
         model,
         ts,
         f(slew_deg, float),
@@ -172,12 +172,31 @@ def simulate(
         f(atol, float),
         solver,
         int(max_steps),
-        bool(throw),
         adjoint,
         f(divergence_bound, float),
         y0,
         None if dt0 is None else f(dt0, float),
     )
+    return _raise_failed(sim, broken, rules) if throw else sim
+
+
+def _raise_failed(sim, broken, rules):
+    """`sim`, raising `equinox.EquinoxRuntimeError` with its status's message (an invalid
+    model's names its first broken rule) when it failed: on the host where the status is
+    a value, so that the compiled solve carries no host callback (and the persistent
+    compilation cache can hold it, `jslew._compile`); by `eqx.branched_error_if` where
+    `simulate` is traced inside the caller's `jit`."""
+    messages = STATUS_MESSAGES + tuple(f"jslew.simulate: invalid parameter: {r}" for r in rules)
+    if isinstance(sim.status, jax.core.Tracer):
+        invalid = sim.status == INVALID
+        which = jnp.where(invalid, len(STATUS_MESSAGES) + jnp.argmax(broken), sim.status)
+        outputs = eqx.branched_error_if(sim.outputs, sim.status != 0, which, messages)
+        return eqx.tree_at(lambda s: s.outputs, sim, outputs)
+    status = int(sim.status)
+    if status == 0:
+        return sim
+    which = len(STATUS_MESSAGES) + int(np.argmax(broken)) if status == INVALID else status
+    raise eqx.EquinoxRuntimeError(messages[which])
 
 
 class _Diverged(eqx.Module):
@@ -208,8 +227,9 @@ def _frozen(invalid, dy):
 
 @eqx.filter_jit
 def _simulate(
-    model, ts, slew_deg, rtol, atol, solver, max_steps, throw, adjoint, divergence_bound, y0, dt0
+    model, ts, slew_deg, rtol, atol, solver, max_steps, adjoint, divergence_bound, y0, dt0
 ):
+    """`(simulation, broken, rules)`: the solve, and its model's rules (`_invalid`)."""
     sys = assemble(model)
     broken, rules = _invalid(model, slew_deg, y0)
     invalid = jnp.any(broken)
@@ -240,18 +260,14 @@ def _simulate(
     ok = status == 0
     states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), sol.ys)
     outputs = jax.vmap(lambda y: recorded_outputs(sys, y))(states)
-    if throw:
-        # The message of an invalid model names its first broken rule.
-        which = jnp.where(invalid, len(STATUS_MESSAGES) + jnp.argmax(broken), status)
-        messages = STATUS_MESSAGES + tuple(f"jslew.simulate: invalid parameter: {r}" for r in rules)
-        outputs = eqx.branched_error_if(outputs, ~ok, which, messages)
-    return Simulation(
+    sim = Simulation(
         ts=ts,
         outputs=outputs,
         states=states,
         status=status,
         num_steps=sol.stats["num_accepted_steps"],
     )
+    return sim, broken, rules
 
 
 def simulation_bytes(model: SlewModel, n_samples: int) -> int:

@@ -9,6 +9,9 @@ jax.config.update("jax_enable_x64", True)
 # The compiler options of the CLI and the fits for every program of the suite (about
 # half the XLA compile time; `jslew._compile`).
 set_process_flags()
+# The CLI's compilation cache stays off for the suite (`jslew._compile`): no test may
+# depend on what an earlier run left there. tests/test_compile_cache.py asks for its own.
+os.environ["JSLEW_NO_CACHE"] = "1"
 
 # Let tests import the benchmarks' independent numpy model.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -189,6 +189,9 @@ def test_failed_solve_raises_eagerly_and_is_a_status_under_vmap():
     m = model("air", "output_feedback")
     with pytest.raises(Exception, match="max_steps"):
         jslew.simulate(m, TS_SHORT, max_steps=10)
+    # Inside the caller's jit the status is not known on the host: the solve raises.
+    with pytest.raises(Exception, match="jslew.simulate: the solver reached max_steps"):
+        eqx.filter_jit(lambda mm: jslew.simulate(mm, TS_SHORT, max_steps=10).outputs)(m)
     # An unstable loop (positive angle feedback) diverges: a status, never silent NaN.
     base = model("vacuum", "output_feedback")
     kp = jnp.array([-43.48, 4000.0])
