@@ -11,16 +11,27 @@ The data: the 30 deg `output_feedback` slew in air and in vacuum, `full` drag, n
 at C1 = 2.78, C2 = 0.5, C_v = 2e-5, simulated by jslew at rtol 1e-11 with 0.5 % noise
 per channel (seeded), channels e_p, e_o1, e_o2, e_a.
 
+Then the fit in fresh processes, as a command meets it (issue 15): `fitting.fit` as the
+first call of a new process (imports excluded) with no compilation cache, with an empty
+one (the CLI's set-up, `jslew._compile`: it writes the programs) and with that one
+again (it loads them); and the whole `jslew fit` command on the same traces
+(`--starts 1`, from the same start: the joint fit, the air-only fit and the vacuum
+predicted from it), wall time of the process, with `--no-cache`, an empty cache and
+that cache again.
+
     python benchmarks/fit.py [--t-end 10] [--rate 50] [--repeats 5] [--scipy-repeats 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -118,7 +129,91 @@ def scipy_fit(traces, t_end: float, rate: float, repeats: int):
     return sol, min(times), times, calls["simulations"]
 
 
+def child_fit(air: str, vacuum: str, cache: str, launched: str) -> None:
+    """In a fresh process started at `time.time() == launched`: `fitting.fit` of the
+    traces in the files `air`, `vacuum` with the CLI's set-up (`jslew._cli.main`: the
+    compilation cache in the folder `cache`, `host_checks`, `gc.freeze`), or with `cache
+    = "-"` as a library user's script runs it (no cache); prints one JSON line."""
+    import gc
+
+    from jax._src import monitoring
+
+    from jslew._compile import host_checks, set_process_flags, use_persistent_cache
+
+    set_process_flags()
+    hits = []
+    monitoring.register_event_listener(
+        lambda event, **kw: hits.append(event) if event.endswith("/cache_hits") else None
+    )
+    if cache != "-":
+        use_persistent_cache(cache)
+        gc.freeze()
+    traces = [jslew.read_trace(path) for path in (air, vacuum)]
+    free = [fitting.FreeParameter(n, initial=v) for n, v in START.items()]
+    imported = time.time() - float(launched)
+    with host_checks() if cache != "-" else contextlib.nullcontext():
+        problem = fitting.Problem(traces, free, rtol=RTOL, atol=ATOL, channels=CHANNELS)
+        t1 = time.perf_counter()
+        result = fitting.fit(problem, starts=1)
+        first = time.perf_counter() - t1
+    print(
+        json.dumps(
+            {
+                "import_s": imported,
+                "process_s": time.time() - float(launched),
+                "first_s": first,
+                "cost": result.cost,
+                "iterations": result.iterations,
+                "cache_hits": len(hits),
+            }
+        )
+    )
+
+
+def _folder_size(folder: str) -> tuple[int, int]:
+    if not os.path.isdir(folder):
+        return 0, 0
+    files = [os.path.join(folder, f) for f in os.listdir(folder)]
+    return len(files), sum(os.path.getsize(f) for f in files)
+
+
+def fresh_processes(traces, workdir: str) -> dict:
+    """The fresh-process measurements (module docstring), in `workdir`."""
+    paths = {}
+    for atm, trace in traces.items():
+        paths[atm] = os.path.join(workdir, f"{atm}.csv")
+        jslew.write_trace(paths[atm], trace)
+    env = {k: v for k, v in os.environ.items() if k != "JSLEW_NO_CACHE"}
+    out: dict = {}
+
+    def child(cache):
+        argv = [sys.executable, os.path.abspath(__file__), "--child-fit"]
+        argv += [paths["air"], paths["vacuum"], cache, repr(time.time())]
+        p = subprocess.run(argv, env=env, capture_output=True, text=True, check=True)
+        return json.loads(p.stdout.strip().splitlines()[-1])
+
+    fit_cache = os.path.join(workdir, "fit-cache")
+    out["fit no cache"] = child("-")
+    out["fit cold"] = child(fit_cache)
+    out["fit cold"]["cache_files"], out["fit cold"]["cache_bytes"] = _folder_size(fit_cache)
+    out["fit warm"] = child(fit_cache)
+
+    cli_env = dict(env, JSLEW_CACHE_DIR=os.path.join(workdir, "cli-cache"))
+    initial = ",".join(f"{k}={v:g}" for k, v in START.items())
+    for name, flags in (("cli no cache", ["--no-cache"]), ("cli cold", []), ("cli warm", [])):
+        argv = [sys.executable, "-m", "jslew._cli", *flags, "fit"]
+        argv += ["--air", paths["air"], "--vacuum", paths["vacuum"]]
+        argv += ["--starts", "1", "--initial", initial]
+        t0 = time.perf_counter()
+        subprocess.run(argv, env=cli_env, capture_output=True, text=True, check=True)
+        out[name] = {"wall_s": time.perf_counter() - t0}
+    return out
+
+
 def main() -> None:
+    if sys.argv[1:2] == ["--child-fit"]:
+        child_fit(*sys.argv[2:6])
+        return
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--t-end", type=float, default=10.0)
     p.add_argument("--rate", type=float, default=50.0)
@@ -155,13 +250,37 @@ def main() -> None:
     print(f"  wall {wall:.2f} s (min of {len(stimes)}: {', '.join(f'{t:.2f}' for t in stimes)})")
     print("  values", {n: f"{v:.6g}" for n, v in zip(FREE, np.exp(sol.x), strict=True)})
 
-    print(f"load average {os.getloadavg()[0]:.2f} (end)")
     rel = abs(cost - result.cost) / cost
     print(f"final costs agree to {rel:.1e} (relative)")
     print(
         f"ratio scipy / jslew: {wall / steady:.1f}x after compile, "
         f"{wall / first:.1f}x including compile"
     )
+
+    with tempfile.TemporaryDirectory(prefix="jslew-fit-bench-") as workdir:
+        fresh = fresh_processes(traces, workdir)
+    print("fresh processes, fitting.fit as the first call (imports excluded):")
+    for name in ("fit no cache", "fit cold", "fit warm"):
+        r = fresh[name]
+        extra = f", {r['cache_hits']} cache hits" if r["cache_hits"] else ""
+        if "cache_files" in r:
+            extra += f", wrote {r['cache_files']} files ({r['cache_bytes'] / 1e6:.2f} MB)"
+        print(
+            f"  {name[4:]:9s} {r['first_s']:.2f} s (process {r['process_s']:.2f} s, of which "
+            f"start-up and imports {r['import_s']:.2f} s; "
+            f"{r['iterations']} iterations, cost {r['cost']:.10e}{extra})"
+        )
+    warm, cold, none = (fresh[f"fit {k}"]["first_s"] for k in ("warm", "cold", "no cache"))
+    print(
+        f"  ratio scipy / warm first call {wall / warm:.1f}x; cold / no cache "
+        f"{cold / none:.2f}; no cache / warm {none / warm:.1f}x"
+    )
+    print("jslew fit --starts 1 (joint, air-only, vacuum predicted), whole process:")
+    print(
+        "  "
+        + ", ".join(f"{k[4:]} {fresh[k]['wall_s']:.2f} s" for k in fresh if k.startswith("cli"))
+    )
+    print(f"load average {os.getloadavg()[0]:.2f} (end)")
 
 
 if __name__ == "__main__":

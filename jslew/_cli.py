@@ -13,6 +13,7 @@ cache_dir`); `--no-cache`, or `JSLEW_NO_CACHE=1` in the environment, turns that 
 
 from __future__ import annotations
 
+import gc
 import importlib
 import os
 import sys
@@ -56,6 +57,18 @@ def main(argv: list[str] | None = None) -> int:
     set_process_flags()
     parser = build_parser()
     args = parser.parse_args(argv)
+    # The objects of the imports (JAX's, equinox's, ...) outlive the command: kept out of
+    # the garbage collector's passes, which tracing a program's many objects triggers
+    # (a tenth of a fit's first call, compiled or loaded from the cache), and given back
+    # to it after the command for a caller that goes on.
+    gc.freeze()
+    try:
+        return _run(args)
+    finally:
+        gc.unfreeze()
+
+
+def _run(args) -> int:
     try:
         if not args.no_cache and os.environ.get("JSLEW_NO_CACHE", "") in ("", "0"):
             _start_cache()
