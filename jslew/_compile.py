@@ -12,14 +12,19 @@ and that the CLI sets for its whole process (`XLA_FLAGS`, before JAX starts):
   150 ms; `benchmarks/README.md`). Other backends ignore the option.
 
 The CLI keeps its compiled programs on disk, in JAX's persistent compilation cache
-(`use_persistent_cache`, folder `cache_dir()`), so a command compiles once per machine
-rather than once per run. JAX does not cache a program that calls back to the host,
-and `equinox.error_if` is such a callback (diffrax's check on `SaveAt(ts)`, optimistix's
-and lineax's with `throw=True`). The CLI's programs carry none: every check they make
-is also made on the host before the call or returned as a status and raised on the host
-(`jslew.simulate`'s `throw`, the fits' `FitError`), and the CLI traces them under
-`host_checks()`, which compiles the remaining `error_if`s as `EQX_ON_ERROR=nan` does: a
-failed check gives NaN (and so a failed status), not a callback.
+(`use_persistent_cache`, folder `cache_dir()`), so that a command compiles once per
+machine rather than once per run. JAX does not cache a program that calls back to the
+host, and a traced `equinox.error_if` is such a callback. The CLI's programs carry none:
+
+- `jslew.simulate` raises a failed solve's message on the host, from its status;
+- the solves and fits run with `throw=False` (diffrax, optimistix): their outcome is
+  a status (`jslew.STATUS`, the fits' `converged` and `FitError`);
+- what is left is diffrax's check on `SaveAt(ts)`, which the host has already made
+  (`jslew.simulate` checks `ts`; a `Trace`'s times are strictly increasing and a fit's
+  window starts at t >= 0; the sweeps', lab's and Table 3's grids are made from
+  checked settings). The CLI traces its programs under `host_checks()`, where such a
+  check compiles as under `EQX_ON_ERROR=nan` (a failed check gives NaN, and so a
+  failed status), without a callback.
 """
 
 from __future__ import annotations
@@ -74,8 +79,8 @@ def use_persistent_cache(folder: str | os.PathLike) -> None:
     `folder` (made, readable by its owner only: a cache entry is code this process runs)
     and load them from there. Call it before JAX compiles anything: JAX decides once per
     process whether it uses the cache. The cache key is JAX's: the program, the JAX
-    version, the backend and its compile options, `XLA_FLAGS` included (`jax._src.
-    cache_key`). A folder that cannot be made is an `OSError`."""
+    version, the backend and its compile options, `XLA_FLAGS` included
+    (`jax._src.cache_key`). A folder that cannot be made is an `OSError`."""
     import jax
 
     folder = Path(folder)
@@ -95,8 +100,11 @@ def host_checks():
 
     equinox reads `EQX_ON_ERROR` once, when it is imported (before any jslew code runs),
     and `error_if` then reads its module's copy at trace time; this sets that copy for
-    the block (equinox is pinned: `pyproject.toml`) and restores it after. Programs
-    already traced before the block keep their callbacks (they are not cached)."""
+    the block (equinox is pinned: `pyproject.toml`) and restores it after. JAX's
+    in-memory tracing cache does not know the mode: a program (or a check) traced
+    before the block with the same shapes comes back from it with its callback (and is
+    not cached on disk), and one traced in the block comes back without, after it, in
+    the same process (the CLI's process ends with its command)."""
     errors = _equinox_errors()
     if errors is None:  # another equinox: nothing to switch, the programs stay uncached
         yield
