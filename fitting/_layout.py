@@ -211,9 +211,7 @@ def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensiti
         solver=layout.solver,
         max_steps=layout.max_ode_steps,
         sensitivities=sensitivities,
-        signed=[
-            n for n, t in zip(layout.names, layout.transforms, strict=True) if t.kind == "identity"
-        ],
+        signed=signed_names(layout),
     )
     out = jnp.stack([outputs[c] for c in layout.channels], axis=1)
     if tangents is None:

@@ -385,14 +385,16 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     (the mesh torque's sign at the gap's null, the hub's rate at friction's, the
     command's at the deadband's) the tangent's forcing switches with it, the steps do
     not resolve it, and the column need not converge to the solution's derivative. At
-    the gap's null with a compliant mesh it does not: it is 150x too large and nearly
-    orthogonal to the secant, which a move of the data by rounding turns into a score
-    of either sign. The secant is a difference of two solutions, each converging with
-    the solver's tolerance, so it converges to the exact solution's one-sided
-    difference quotient; with $h$ large against the law's smoothing width it is that of
-    the exact law (`SECANT` says which $h$). Where the tangent is right (friction and
-    the deadband at the baseline) the two agree to 1e-4, so the secant changes no
-    answer there; it costs one more evaluation per parameter and point."""
+    the gap's null with a compliant mesh it does not: it is far from the secant in size
+    and direction (`benchmarks/README.md`, closeloop), and a move of the data by
+    rounding turned it into a score of either sign. The secant is a difference of two
+    solutions, each converging with the solver's tolerance, so it converges to the
+    exact solution's one-sided difference quotient; with $h$ large against the law's
+    smoothing width it is that of the exact law (`SECANT` says which $h$). Where the
+    tangent is right (friction and the deadband at the baseline) the two agree, so the
+    secant changes no answer there. Each secant costs one more evaluation of the score
+    program already compiled (it computes the Jacobian too: no second program to
+    compile)."""
     effects, extra, by_name = _composite(base, specs, selected_values)
     free = list(base.free) + [
         FreeParameter(n, transform="identity", initial=v) for n, v in extra.items()
