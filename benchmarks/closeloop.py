@@ -4,7 +4,7 @@
     python benchmarks/closeloop.py [--starts 2] [--refit-top N]
 
 Target (issue 5): under 3 minutes on 2 cores. Every fit of the loop (baseline,
-refits, air-only fits) runs inside one composite model (`fitting._composite`), so
+refits, air-only fits) runs inside one composite model (`fitting.optimisation._composite`), so
 the compiled programs are one per slot count (4, 8, ...) plus the score test's
 Jacobian; the rest is solver steps. Prints the time per stage and per refit.
 """
@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jslew  # noqa: E402
 from fitting import close_loop  # noqa: E402
-from fitting._cli_closeloop import example_paths  # noqa: E402
+from fitting.cli._closeloop import example_paths  # noqa: E402
 
 
 def main():

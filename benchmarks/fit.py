@@ -13,7 +13,7 @@ per channel (seeded), channels e_p, e_o1, e_o2, e_a.
 
 Then the fit in fresh processes, as a command meets it (issue 15): `fitting.fit` as the
 first call of a new process (imports excluded) with no compilation cache, with an empty
-one (the CLI's set-up, `jslew._compile`: it writes the programs) and with that one
+one (the CLI's set-up, `jslew.solve._compile`: it writes the programs) and with that one
 again (it loads them); and the whole `jslew fit` command on the same traces
 (`--starts 1`, from the same start: the joint fit, the air-only fit and the vacuum
 predicted from it), wall time of the process, with `--no-cache`, an empty cache and
@@ -131,14 +131,14 @@ def scipy_fit(traces, t_end: float, rate: float, repeats: int):
 
 def child_fit(air: str, vacuum: str, cache: str, launched: str) -> None:
     """In a fresh process started at `time.time() == launched`: `fitting.fit` of the
-    traces in the files `air`, `vacuum` with the CLI's set-up (`jslew._cli.main`: the
+    traces in the files `air`, `vacuum` with the CLI's set-up (`jslew.cli._main.main`: the
     compilation cache in the folder `cache`, `host_checks`, `gc.freeze`), or with `cache
     = "-"` as a library user's script runs it (no cache); prints one JSON line."""
     import gc
 
     from jax._src import monitoring
 
-    from jslew._compile import host_checks, set_process_flags, use_persistent_cache
+    from jslew.solve._compile import host_checks, set_process_flags, use_persistent_cache
 
     set_process_flags()
     hits = []
@@ -201,7 +201,7 @@ def fresh_processes(traces, workdir: str) -> dict:
     cli_env = dict(env, JSLEW_CACHE_DIR=os.path.join(workdir, "cli-cache"))
     initial = ",".join(f"{k}={v:g}" for k, v in START.items())
     for name, flags in (("cli no cache", ["--no-cache"]), ("cli cold", []), ("cli warm", [])):
-        argv = [sys.executable, "-m", "jslew._cli", *flags, "fit"]
+        argv = [sys.executable, "-m", "jslew.cli._main", *flags, "fit"]
         argv += ["--air", paths["air"], "--vacuum", paths["vacuum"]]
         argv += ["--starts", "1", "--initial", initial]
         t0 = time.perf_counter()

@@ -42,9 +42,9 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jslew  # noqa: E402
-from jslew._sweeps._config import SweepConfig  # noqa: E402
-from jslew._sweeps._run import chunk_runner, run_sweep  # noqa: E402
-from jslew._vector_field import sensor_signals  # noqa: E402
+from jslew.model._vector_field import sensor_signals  # noqa: E402
+from jslew.sweeps._config import SweepConfig  # noqa: E402
+from jslew.sweeps._run import chunk_runner, run_sweep  # noqa: E402
 
 T_END, RATE, RTOL, ATOL = 10.0, 20.0, 1e-8, 1e-10
 SECTIONS = ("batch", "baselines", "memory", "devices", "dask")
@@ -234,7 +234,7 @@ MEMORY_CHILD = """
 import json, resource, sys, time
 sys.path.insert(0, {root!r})
 from benchmarks.sweep import config
-from jslew._sweeps._run import run_sweep
+from jslew.sweeps._run import run_sweep
 cfg = config(n_samples={n}, t_end={t_end})
 t0 = time.perf_counter()
 df = run_sweep(cfg, {out!r}, progress=False)
@@ -274,7 +274,7 @@ import json, sys, time
 sys.path.insert(0, {root!r})
 import jax
 from benchmarks.sweep import config, samples, best_of
-from jslew._sweeps._run import chunk_runner, run_sweep
+from jslew.sweeps._run import chunk_runner, run_sweep
 assert jax.local_device_count() == 2
 cfg = config(n_modes=3)
 p = samples(cfg, {batch})

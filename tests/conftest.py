@@ -3,13 +3,13 @@ import sys
 
 import jax
 
-from jslew._compile import set_process_flags
+from jslew.solve._compile import set_process_flags
 
 jax.config.update("jax_enable_x64", True)
 # The compiler options of the CLI and the fits for every program of the suite (about
-# half the XLA compile time; `jslew._compile`).
+# half the XLA compile time; `jslew.solve._compile`).
 set_process_flags()
-# The CLI's compilation cache stays off for the suite (`jslew._compile`): no test may
+# The CLI's compilation cache stays off for the suite (`jslew.solve._compile`): no test may
 # depend on what an earlier run left there. tests/test_compile_cache.py asks for its own.
 os.environ["JSLEW_NO_CACHE"] = "1"
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import jslew
-from jslew._cli import main
+from jslew.cli._main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,7 +81,7 @@ def test_bad_options_exit_nonzero_with_one_line(tmp_path, capsys):
 @pytest.mark.parametrize("cmd", [[], ["simulate"], ["modes"], ["paper"]])
 def test_every_command_has_help(cmd):
     r = subprocess.run(
-        [sys.executable, "-m", "jslew._cli", *cmd, "--help"],
+        [sys.executable, "-m", "jslew.cli._main", *cmd, "--help"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -125,7 +125,7 @@ def test_fit_refuses_an_absurd_cell_naming_it(tmp_path, capsys):
 def test_simulate_keeps_out_when_the_plot_fails(tmp_path, capsys, monkeypatch):
     """Issue 12 item 8: `--out` was replaced although `--plot` then failed. Both are
     written to temporaries and land together, or neither does."""
-    import jslew._cli_simulate as cli_simulate
+    import jslew.cli._simulate as cli_simulate
 
     out = tmp_path / "trace.csv"
     out.write_text("the user's old trace\n")
@@ -181,7 +181,7 @@ def test_a_failed_solve_inside_a_command_is_one_line(tmp_path, capsys, monkeypat
     """A runtime error from a compiled solve reaches the CLI as equinox's text, whose
     line reads `equinox.EquinoxRuntimeError: jslew.simulate: ...`: the command prints
     that message in one line and exits 2 instead of a traceback."""
-    import jslew._cli_simulate as cli_simulate
+    import jslew.cli._simulate as cli_simulate
 
     def failing(args):
         raise RuntimeError(

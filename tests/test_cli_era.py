@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import jslew
-from jslew._cli import main
-from jslew._table3 import simulate_slew
+from jslew.analysis._table3 import simulate_slew
+from jslew.cli._main import main
 
 TS = np.arange(1501) / 50.0  # as tests/test_table3.py: one compile for both
 

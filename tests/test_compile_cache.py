@@ -1,5 +1,5 @@
 """The CLI's compiled programs are held by JAX's persistent compilation cache
-(`jslew._compile`): they carry no host callback, and a second process loads them."""
+(`jslew.solve._compile`): they carry no host callback, and a second process loads them."""
 
 import os
 import re
@@ -13,10 +13,10 @@ import numpy as np
 
 import fitting
 import jslew
-from fitting._layout import row_scale, score_residuals
-from fitting._solve import make_solver, multistart, no_pin
-from jslew._compile import host_checks
-from jslew._solve import _simulate
+from fitting.optimisation._optimise import make_solver, multistart, no_pin
+from fitting.problem._layout import row_scale, score_residuals
+from jslew.solve._compile import host_checks
+from jslew.solve._solve import _simulate
 
 CALLBACK = re.compile(r"custom_call @\w*callback")
 
@@ -67,8 +67,8 @@ hits = []
 monitoring.register_event_listener(
     lambda event, **kw: hits.append(event) if event.endswith("/cache_hits") else None
 )
-import jslew._cli
-code = jslew._cli.main(sys.argv[1:])
+import jslew.cli._main
+code = jslew.cli._main.main(sys.argv[1:])
 print(f"cache hits: {len(hits)}", file=sys.stderr)
 sys.exit(code)
 """

@@ -40,12 +40,12 @@ def test_fit_in_composite_equals_fit_of_the_smaller_model():
 
 
 def test_loop_baseline_stderr_is_the_plain_fits_in_any_coordinates():
-    """The loop's baseline (`fitting._loop.BASELINE`: C2 and C_v as identity
+    """The loop's baseline (`fitting.loop._loop.BASELINE`: C2 and C_v as identity
     coordinates, inside the loop's composite model, at the loop's fit tolerances) has
     the standard errors, in physical units, of `fitting.fit` with log coordinates on
     the same data: the same estimate, so the same linearisation (se(v) = v se(log v)).
     So does what `close_loop`'s report writes as `stderr_before`."""
-    from fitting._loop import (
+    from fitting.loop._loop import (
         BASELINE,
         LoopResult,
         Round,
@@ -53,7 +53,7 @@ def test_loop_baseline_stderr_is_the_plain_fits_in_any_coordinates():
         candidate_specs,
         noise_floor,
     )
-    from fitting._loop_report import loop_report, report_markdown
+    from fitting.reports._loop_report import loop_report, report_markdown
 
     # `LabTruth.parameters` apply in every atmosphere: C2 goes to the air's truth only
     # (in vacuum it is the preset's 0, as `Problem` holds it there).

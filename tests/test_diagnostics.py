@@ -1,4 +1,4 @@
-"""Residual diagnostics (`fitting._diagnostics`) on synthetic residuals whose structure
+"""Residual diagnostics (`fitting.statistics._diagnostics`) on synthetic residuals whose structure
 is known."""
 
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from fitting._diagnostics import (
+from fitting.statistics._diagnostics import (
     ModalComparison,
     _normal_quantile,
     autocorrelation,

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 import jslew
-from jslew._effects._added_mass import theory_mu_a
-from jslew._effects._smooth import dead_zone, dead_zone_slope, smooth_clip
+from jslew.model.effects._added_mass import theory_mu_a
+from jslew.model.effects._smooth import dead_zone, dead_zone_slope, smooth_clip
 from tests.helpers import TS_SHORT, model, sim
 
 CONTROLLERS = ("output_feedback", "torque_shaping")

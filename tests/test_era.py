@@ -1,4 +1,4 @@
-"""Tests of the Eigensystem Realization Algorithm (`jslew._era`)."""
+"""Tests of the Eigensystem Realization Algorithm (`jslew.analysis._era`)."""
 
 import math
 import os
@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from jslew._era import (
+from jslew.analysis._era import (
     DEFAULT_CMI_THRESHOLD,
     EraResult,
     choose_order,

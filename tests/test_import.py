@@ -17,8 +17,8 @@ import scipy.io
 
 import fitting
 import jslew
-from jslew._cli import main
-from jslew._import import TraceImportError, TraceMapping, import_trace, split_pairs
+from jslew.cli._main import main
+from jslew.io.importers import TraceImportError, TraceMapping, import_trace, split_pairs
 
 PRE = 0.5  # s of pre-trigger stretch in every lab file
 OFFSET = 12.0  # the DAQ's clock at the file's first sample, s
@@ -253,7 +253,7 @@ def test_fit_on_an_imported_record_matches_the_own_format(lab, tmp_path):
     diff = abs(own_fit.values["C1"] - imp.values["C1"])
     assert diff < 2 * np.hypot(se, imp.stderr["C1"]), (own_fit.values, imp.values, se)
     png = tmp_path / "fit.png"
-    fitting._report.plot_fit(imp, png)
+    fitting.reports._report.plot_fit(imp, png)
     assert png.stat().st_size > 5000
 
 

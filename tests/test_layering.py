@@ -15,9 +15,9 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 # Imports of jslew's private modules in fitting modules that another change is
 # rewriting (the one lockstep engine); each moves to `jslew.internal` with it.
 PENDING = {
-    ("fitting/_lockstep.py", "jslew._parameters"),
-    ("fitting/_lockstep.py", "jslew._solve"),
-    ("fitting/_solve.py", "jslew._compile"),
+    ("fitting/optimisation/_lockstep.py", "jslew.model._parameters"),
+    ("fitting/optimisation/_lockstep.py", "jslew.solve._solve"),
+    ("fitting/optimisation/_optimise.py", "jslew.solve._compile"),
 }
 
 
@@ -65,8 +65,8 @@ def _rel(path: pathlib.Path) -> str:
 
 def test_the_module_lists_are_the_packages():
     jslew, fitting = _modules("jslew"), _modules("fitting")
-    assert "jslew.internal" in jslew and "jslew._model" in jslew
-    assert "fitting._commands" in fitting and "fitting._cli_fit" in fitting
+    assert "jslew.internal" in jslew and "jslew.model._model" in jslew
+    assert "fitting.cli._commands" in fitting and "fitting.cli._fit" in fitting
 
 
 def test_jslew_never_imports_fitting():
@@ -183,7 +183,7 @@ def test_the_architecture_page_names_every_module():
 def _command_names() -> list[str]:
     import argparse
 
-    from jslew import _cli
+    from jslew.cli import _main as _cli
 
     parser = _cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -148,7 +148,7 @@ def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
 def test_cli_closeloop_writes_the_report_contract(tmp_path, capsys):
     import json
 
-    from jslew._cli import main
+    from jslew.cli._main import main
 
     run = jslew.lab_traces(
         EXPERIMENTS,
@@ -213,10 +213,10 @@ def test_cli_closeloop_writes_the_report_contract(tmp_path, capsys):
 def test_noise_floor_is_the_white_level_of_the_residual_despite_lines_and_drift():
     """The median of the residual's periodogram ignores a misfit's spectral lines and
     low-frequency drift: the estimate is the white noise's error figure (property of
-    `fitting._loop.noise_floor`, on synthetic residuals of known level)."""
+    `fitting.loop._loop.noise_floor`, on synthetic residuals of known level)."""
     from types import SimpleNamespace
 
-    from fitting._loop import noise_floor
+    from fitting.loop._loop import noise_floor
 
     rng = np.random.default_rng(0)
     t = np.arange(2000) / 40.0

@@ -7,11 +7,11 @@ from __future__ import annotations
 import re
 from types import SimpleNamespace
 
-import fitting._loop
-import fitting._loop_report as loop_report
+import fitting.loop._loop
+import fitting.reports._loop_report as loop_report
 import jslew
 from fitting import close_loop
-from jslew._cli import main
+from jslew.cli._main import main
 
 STAGE = re.compile(r"^\[ *\d+\.\d s\] (.+)$")
 
@@ -65,7 +65,7 @@ def _canned(monkeypatch):
         "vacuum_from_air": None,
         "verdict": "canned",
     }
-    monkeypatch.setattr(fitting._loop, "close_loop", fake)
+    monkeypatch.setattr(fitting.loop._loop, "close_loop", fake)
     monkeypatch.setattr(loop_report, "write_loop_report", lambda res, out: dict(report))
     return seen
 

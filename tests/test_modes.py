@@ -7,8 +7,8 @@ import pytest
 
 import jslew
 from benchmarks import numpy_model
-from jslew._modes import mode_curvatures, mode_shapes, mode_slopes
-from jslew._quadrature import composite_gauss_legendre
+from jslew.model._modes import mode_curvatures, mode_shapes, mode_slopes
+from jslew.model._quadrature import composite_gauss_legendre
 
 
 def test_beta_roots_solve_characteristic_equation():

@@ -2,7 +2,7 @@
 
 The gap `b`, the dead zone `e_0` and the Coulomb torque `T_c` are tested at 0, where
 their laws switch. The loop's score column there is a one-sided secant of the
-residuals (`fitting._loop._score_all`), which converges with the solver's tolerance;
+residuals (`fitting.loop._loop._score_all`), which converges with the solver's tolerance;
 the forward sensitivity (the derivative of the discrete solution) did not, and at the
 gap's null a move of the data by rounding gave the gap's score either sign.
 
@@ -29,8 +29,8 @@ import numpy as np
 import pytest
 
 import jslew
-from fitting import _loop as L
-from fitting._problem import Problem
+from fitting.loop import _loop as L
+from fitting.problem._problem import Problem
 from tests.test_loop import CASES, N_MODES, TRUTH_C_V, lab
 
 #: The ways the data move: five noise seeds, each with one of the four combinations of

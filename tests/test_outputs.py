@@ -22,12 +22,12 @@ from types import SimpleNamespace
 import pytest
 from matplotlib.figure import Figure
 
-import fitting._loop
-import fitting._loop_report as loop_report
-import jslew._sweeps._run
-from jslew._atomic import save_figure, write_json
-from jslew._cli import main
-from jslew._sweeps._store import SWEEP_FILES
+import fitting.loop._loop
+import fitting.reports._loop_report as loop_report
+import jslew.sweeps._run
+from jslew.cli._main import main
+from jslew.io._atomic import save_figure, write_json
+from jslew.sweeps._store import SWEEP_FILES
 
 ROOT = Path(__file__).resolve().parents[1]
 VACUUM = str(ROOT / "jslew" / "examples" / "vacuum.csv")
@@ -60,7 +60,7 @@ def canned_closeloop(monkeypatch):
     """`jslew closeloop` with its 1-2 minutes of fitting replaced by a canned
     result; everything from the path check to the files written is the real one."""
     res = SimpleNamespace(selected=("gear_compliance",), rounds=[], baseline=None, final=None)
-    monkeypatch.setattr(fitting._loop, "close_loop", lambda traces, **kw: res)
+    monkeypatch.setattr(fitting.loop._loop, "close_loop", lambda traces, **kw: res)
     monkeypatch.setattr(loop_report, "loop_report", lambda r: dict(REPORT))
     monkeypatch.setattr(loop_report, "plot_fit", _tiny_figure)
     return res
@@ -73,7 +73,7 @@ def no_sweep(monkeypatch):
     def started(*args, **kwargs):
         raise AssertionError("the sweep started although its output path is bad")
 
-    monkeypatch.setattr(jslew._sweeps._run, "run_sweep", started)
+    monkeypatch.setattr(jslew.sweeps._run, "run_sweep", started)
 
 
 # command: (kind, argv for an output path, the files it owns in a folder)
@@ -210,7 +210,7 @@ def test_closeloop_refuses_before_any_work(tmp_path, monkeypatch, capsys):
     def started(*args, **kwargs):
         raise AssertionError("the fit started although the output folder is bad")
 
-    monkeypatch.setattr(fitting._loop, "close_loop", started)
+    monkeypatch.setattr(fitting.loop._loop, "close_loop", started)
     (tmp_path / "d" / "report.json").mkdir(parents=True)
     assert main(["closeloop", "--example", "--out", str(tmp_path / "d")]) == 2
     err = capsys.readouterr().err.strip().splitlines()

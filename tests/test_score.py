@@ -1,4 +1,4 @@
-"""The statistics of "close the loop" (`fitting._score`) on linear-Gaussian problems,
+"""The statistics of "close the loop" (`fitting.statistics._score`) on linear-Gaussian problems,
 where the score, likelihood-ratio and Wald statistics are known exactly."""
 
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from fitting._score import (
+from fitting.statistics._score import (
     bic,
     chi2_sf,
     chi_bar_square_sf,

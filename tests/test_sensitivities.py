@@ -1,5 +1,5 @@
 """The fits' Jacobian: forward sensitivities integrated with the states
-(`fitting._lockstep`) against `jax.jacfwd` through diffrax (`diffrax.ForwardMode`) of
+(`fitting.optimisation._lockstep`) against `jax.jacfwd` through diffrax (`diffrax.ForwardMode`) of
 the same residuals, and the solver's stopping rule.
 
 Short traces (3 s at 20 Hz) and two modes keep the four compilations cheap.
@@ -13,8 +13,8 @@ import pytest
 
 import fitting
 import jslew
-from fitting._layout import score_jacobian, score_residuals
-from fitting._solve import StepStopped, make_solver, run_starts
+from fitting.optimisation._optimise import StepStopped, make_solver, run_starts
+from fitting.problem._layout import score_jacobian, score_residuals
 
 KW = dict(n_modes=2, rtol=1e-8, atol=1e-10, max_ode_steps=4096)
 
@@ -53,7 +53,7 @@ def test_sensitivities_agree_with_jacfwd_through_diffrax():
     assert np.all(scale > 0)  # every column is felt
     assert np.max(np.abs(jac - ref) / scale) < 1e-10
     # C1 does not act in vacuum: its column is exactly 0 on the vacuum rows.
-    rows = fitting._fit.experiment_rows(problem.layout(), 1)
+    rows = fitting.optimisation._fit.experiment_rows(problem.layout(), 1)
     assert np.all(jac[rows, 0] == 0.0)
 
 
@@ -88,7 +88,7 @@ def test_stopping_rule_ends_the_rejected_step_tail():
 
     plain = run_starts(
         score_residuals,
-        fitting._layout.row_scale,
+        fitting.problem._layout.row_scale,
         optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10),
         u0,
         layout,
@@ -96,7 +96,7 @@ def test_stopping_rule_ends_the_rejected_step_tail():
     )
     ours = run_starts(
         score_residuals,
-        fitting._layout.row_scale,
+        fitting.problem._layout.row_scale,
         StepStopped(optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10)),
         u0,
         layout,
@@ -112,7 +112,7 @@ def test_stopping_rule_ends_the_rejected_step_tail():
 def test_other_solvers_by_name_reach_the_same_estimate(name):
     """Every solver `fitting.fit` takes by name finds Levenberg-Marquardt's estimate;
     the Gauss-Newton-type ones carry the step stopping rule, the minimiser evaluates
-    its start on its own (`fitting._solve.multistart`)."""
+    its start on its own (`fitting.optimisation._optimise.multistart`)."""
     problem = fitting.Problem(_traces("output_feedback"), ("C1", "C_v"), **KW)
     lm = fitting.fit(problem, starts=1)
     other = fitting.fit(problem, starts=1, solver=name, max_steps=200)
@@ -128,7 +128,7 @@ def test_lockstep_invalid_member_fails_but_a_signed_coordinate_may_cross_its_bou
     """Issue 12 item 3: the fits' lockstep gives a member whose parameters break a
     physical rule the status `invalid_parameter` (a failed trial point); a fit's signed
     coordinate (`C_v` in the loop's baseline) keeps only its finiteness."""
-    from fitting._lockstep import simulate_lockstep
+    from fitting.optimisation._lockstep import simulate_lockstep
 
     base = jslew.paper("air", n_modes=2)
     ts = jnp.linspace(0.0, 2.0, 21)

@@ -19,9 +19,9 @@ import pandas as pd
 import pytest
 
 import jslew
-from jslew._cli import main
-from jslew._sweeps._config import SweepConfig, tomllib
-from jslew._sweeps._distributions import (
+from jslew.cli._main import main
+from jslew.sweeps._config import SweepConfig, tomllib
+from jslew.sweeps._distributions import (
     LogUniform,
     Normal,
     TruncatedNormal,
@@ -29,9 +29,9 @@ from jslew._sweeps._distributions import (
     draw_samples,
     unit_design,
 )
-from jslew._sweeps._run import chunk_runner, failures, run_sweep
-from jslew._sweeps._store import SweepStore, sensitivity_column
-from jslew._sweeps._summaries import (
+from jslew.sweeps._run import chunk_runner, failures, run_sweep
+from jslew.sweeps._store import SweepStore, sensitivity_column
+from jslew.sweeps._summaries import (
     SUMMARIES,
     build_model,
     first_mode,
@@ -358,8 +358,8 @@ def test_sharded_equals_unsharded(local, tmp_path):
     script = textwrap.dedent(
         f"""
         import jax, numpy as np
-        from jslew._sweeps._run import run_sweep, chunk_runner
-        from jslew._sweeps._config import SweepConfig
+        from jslew.sweeps._run import run_sweep, chunk_runner
+        from jslew.sweeps._config import SweepConfig
         assert jax.local_device_count() == 2, jax.devices()
         cfg = SweepConfig.from_toml({str(cfg_path)!r})
         run_sweep(cfg, {str(tmp_path / "sharded")!r}, progress=False,

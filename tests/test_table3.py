@@ -1,4 +1,4 @@
-"""The paper's Table 3 on the model (`jslew table3`, `jslew._table3`).
+"""The paper's Table 3 on the model (`jslew table3`, `jslew.analysis._table3`).
 
 One `jslew table3` run (four 30 s slews: air and vacuum, both controllers) serves
 every test here, through its JSON rows.
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import jslew
-from jslew._cli import main
-from jslew._table3 import _g_harmonic, _h_slope, simulate_slew
+from jslew.analysis._table3 import _g_harmonic, _h_slope, simulate_slew
+from jslew.cli._main import main
 
 TS = np.arange(1501) / 50.0  # table3's default record: 30 s at 50 Hz (shares its compile)
 KEYS = {

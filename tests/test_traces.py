@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jslew._traces import (
+from jslew.io._traces import (
     ATMOSPHERES,
     CHANNELS,
     CONTROLLERS,

@@ -20,21 +20,21 @@ package imports from jslew only `jslew` (the public API) and `jslew.internal`
   `jslew.commands`, each entry point a `register(subparsers)` function).
 """
 
-from .._atomic import (
+from ..cli._common import (
+    add_mapping_options as add_mapping_options,
+    check_outputs as check_outputs,
+    finite_float as finite_float,
+    read_input as read_input,
+)
+from ..io._atomic import (
     atomic_path as atomic_path,
     atomic_paths as atomic_paths,
     check_folder_target as check_folder_target,
     save_figure as save_figure,
     write_text as write_text,
 )
-from .._cli_common import (
-    add_mapping_options as add_mapping_options,
-    check_outputs as check_outputs,
-    finite_float as finite_float,
-    read_input as read_input,
-)
-from .._compile import filter_jit as filter_jit
-from .._parameters import parameter_checks as parameter_checks
+from ..model._parameters import parameter_checks as parameter_checks
+from ..solve._compile import filter_jit as filter_jit
 
 __all__ = [
     "add_mapping_options",

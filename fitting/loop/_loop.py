@@ -1,0 +1,853 @@
+r"""Close the loop (issue 5): fit, look at the residual, trace it to an effect the model
+lacks, add that effect, refit, and report the error before and after.
+
+One round:
+
+1. **Baseline**: fit `C1`, `C2`, `C_v` (signed coordinates for `C2` and `C_v`, so
+   that an estimate on or across zero converges and says so) to every trace.
+2. **Diagnostics** of the residual (`fitting.statistics._diagnostics`): whiteness (Ljung-Box,
+   99 % band), cross-correlation with the command `e_a`, spectrum peaks, correlation
+   with $\dot\theta$, $\mathrm{sgn}\,\dot\theta$, `e_a` and a constant, and the
+   frequency / damping shifts of ERA on data against ERA on the model, in air and
+   vacuum.
+3. **Score test** of every candidate at its null (`fitting.statistics._score`): one Jacobian of
+   the residuals with respect to every candidate's parameters, by forward mode through
+   the model (all candidates in one model at their nulls, one compilation), with the
+   baseline parameters projected out. Effects whose null is singular (a rigid mesh,
+   $L_a = 0$: the exact null is a `where` with no derivative) are differentiated at a
+   small probe value instead, stated in the report.
+4. **Refit** every significant candidate (one-sided $p$ below $\alpha$ / candidates)
+   with its parameters free, from the score's one-step estimate, most promising first
+   (by the score's predicted error); once a kept refit is within 1.1x its residual's
+   noise floor the rest are passed over. Every fit runs inside one composite model
+   (`fitting.optimisation._composite`: all candidates present, the others pinned at their nulls),
+   so the refits share one compiled program. A nested candidate (backlash holds gear
+   compliance) is refitted once the smaller one is selected, its extra parameter
+   score-tested at that estimate; kept, it replaces the smaller one.
+5. **Keep** a refit only if significant: likelihood ratio below the
+   Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls. Of the
+   kept refits the one with the lowest BIC (on one effective sample size) is added.
+
+Rounds repeat until nothing significant remains. Finally the residual is compared
+with the noise floor estimated from the final residual's periodogram (its median: the
+white-noise level, which a misfit's few spectral lines leave alone): a
+residual well above it is reported as structure the library does not explain, and a
+selected effect that leaves it is labelled a partial candidate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+
+import jax.numpy as jnp
+import numpy as np
+
+import jslew
+
+from ..optimisation._composite import Composite
+from ..optimisation._optimise import evaluate
+from ..problem._layout import score_residuals
+from ..problem._problem import Experiment, FreeParameter, Problem
+from ..statistics import _diagnostics as diag
+from ..statistics._result import FitResult
+from ..statistics._score import ScoreResult, bic, keep_effect, score_test
+from ._extrapolate import extrapolation
+
+#: Baseline free parameters (signed coordinates for those whose truth may be 0).
+BASELINE = (
+    FreeParameter("C1"),
+    FreeParameter("C2", transform="identity", initial=0.0),
+    FreeParameter("C_v", transform="identity", initial=1e-5),
+)
+
+
+def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
+    """`BASELINE`, with `C1` signed too for the `reduced` drag model: on an
+    output-feedback slew its best fit puts all the drag in `C2` (measured: C1 runs off
+    to 1e-3 in a log coordinate and Levenberg-Marquardt never converges; MODEL-SPEC
+    section 2 says why that model fails there)."""
+    if drag != "reduced":
+        return BASELINE
+    return (FreeParameter("C1", transform="identity", initial=2.78), *BASELINE[1:])
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateSpec:
+    """How the loop tests and refits one section 7 effect.
+
+    - `name`: the section 7 name.
+    - `tested`: the parameters the score test differentiates.
+    - `probe`: values at which the Jacobian is taken (0 where the null is regular).
+    - `refit`: the parameters freed when the effect is refitted, with default starts.
+    - `signed`: parameters that may take either sign (two-sided test).
+    - `air_only`: acts in air only (needs an air trace).
+    - `upper`: upper bounds (a bounded coordinate) of some refit parameters.
+    - `restart`: starts for parameters already free (the baseline's) when this effect
+      is refitted, where the current estimate is a poor start for it.
+    - `secant`: tested parameters whose null is not smooth (a gap, a dead zone, a
+      Coulomb torque at 0), each with the step $h$ of its one-sided secant: the score
+      test's column for it is $(r(e + h) - r(e))/h$, two simulations, instead of the
+      forward sensitivity (`_score_all` says why).
+    """
+
+    name: str
+    tested: tuple[str, ...]
+    probe: dict[str, float]
+    refit: dict[str, float]
+    signed: tuple[str, ...] = ()
+    air_only: bool = False
+    upper: dict[str, float] = dataclasses.field(default_factory=dict)
+    restart: dict[str, float] = dataclasses.field(default_factory=dict)
+    secant: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+#: The secant steps of the non-smooth nulls: large against each law's smoothing width
+#: (the effects' default `width`: 1e-3 rad/s for friction, 1e-3 V for the deadband,
+#: 1e-5 rad for the gap), so that the secant is the one-sided derivative of the exact
+#: law rather than of its smoothing, and small against any effect worth naming
+#: (0.03 N m is 0.03 % of the motor's stall torque; 0.01 V against commands of volts;
+#: 1e-4 rad against gaps of 1e-3).
+SECANT = {"T_c": 0.03, "e_0": 0.01, "b": 1e-4}
+
+
+def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
+    """The candidate library (MODEL-SPEC section 7) for fits of `channels`."""
+    offsets = tuple(f"offset_{c}" for c in channels)
+    specs = [
+        # Rigid mesh: differentiate at 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz,
+        # first-mode shift 1.7 %, linear in 1/k_g).
+        CandidateSpec("gear_compliance", ("1/k_g",), {"1/k_g": 1e-4}, {"1/k_g": 3e-4, "c_g": 1.0}),
+        CandidateSpec(
+            "coulomb_friction", ("T_c",), {"T_c": 0.0}, {"T_c": 0.1}, secant={"T_c": SECANT["T_c"]}
+        ),
+        CandidateSpec(
+            "motor_deadband", ("e_0",), {"e_0": 0.0}, {"e_0": 0.02}, secant={"e_0": SECANT["e_0"]}
+        ),
+        CandidateSpec("added_mass", ("mu_a",), {"mu_a": 0.0}, {"mu_a": 0.37}, air_only=True),
+        CandidateSpec(
+            "sensor_offset",
+            offsets,
+            dict.fromkeys(offsets, 0.0),
+            dict.fromkeys(offsets, 0.0),
+            signed=offsets,
+        ),
+        # L_a = 0 has no derivative: differentiate at Table 1's 10 mH.
+        # Bounded at 0.1 H (ten times Table 1's): a larger one is no armature.
+        CandidateSpec(
+            "motor_inductance", ("L_a",), {"L_a": 0.010}, {"L_a": 0.010}, upper={"L_a": 0.1}
+        ),
+    ]
+    if drag == "reduced":
+        # kappa = 1 is `full` drag. Two-sided: the reduced baseline on an
+        # output-feedback slew takes C1 negative, which flips kappa's score; the
+        # refit starts at kappa = 1 with C1 at the preset (full drag's).
+        specs.append(
+            CandidateSpec(
+                "bending_drag",
+                ("kappa",),
+                {"kappa": 0.0},
+                {"kappa": 1.0},
+                signed=("kappa",),
+                restart={"C1": 2.78},
+            )
+        )
+    return specs
+
+
+# Backlash is tested inside the same model: its gap `b` at 0 with the probe compliance
+# is gear_compliance exactly, so one transmission effect carries both.
+BACKLASH = CandidateSpec(
+    "backlash",
+    ("b",),
+    {"b": 0.0},
+    {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0},
+    secant={"b": SECANT["b"]},
+)
+
+#: Nested candidates: the key holds the value's law at a null of its own (backlash at
+#: b = 0 is gear compliance). The larger one is refitted only once the smaller is
+#: selected, its extra parameter score-tested at the smaller one's estimate; kept, it
+#: replaces the smaller one.
+SUBSUMES = {"backlash": "gear_compliance"}
+
+#: A significant candidate is not refitted when a kept refit of the same round already
+#: reached an error within this factor of its residual's noise floor (`noise_floor`):
+#: another effect could not explain more. (Passing over on the score's one-step
+#: prediction instead was tried and fails: a dead zone's prediction from its null
+#: understates its refit fourfold, and friction's refit won unopposed.)
+PASS_OVER = 1.1
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateReport:
+    effect: str
+    score: float
+    p_value: float
+    dof: int
+    direction: dict[str, float]
+    identifiable: bool
+    error_if_added: float | None
+    error_if_added_method: str
+    refit: FitResult | None = None
+    decision: str = ""
+    seconds: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Round:
+    index: int
+    base: FitResult
+    effects: tuple[str, ...]
+    diagnostics: list[str]
+    candidates: list[CandidateReport]
+    chosen: str | None
+    reasons: list[str]
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopResult:
+    """What `close_loop` found. `rounds[0].base` is the baseline fit, `final` the fit
+    with `selected` effects; `noise_floor` the error figure pure noise would give
+    (the white-noise level of the final residual, `noise_floor`); `explained` whether the final
+    error is within 1.5x of it; `verdict` says it in words."""
+
+    rounds: list[Round]
+    selected: tuple[str, ...]
+    final: FitResult
+    baseline: FitResult
+    noise_floor: float
+    explained: bool
+    verdict: str
+    vacuum_from_air: dict | None
+    timings: dict[str, float]
+    problem_config: dict
+
+
+def noise_floor(result: FitResult) -> float:
+    r"""The section 9 error a perfect model would have against these noisy data,
+    estimated from a fit's residual: $\sqrt{\mathrm{mean}_c\,\hat\sigma_c^2 / s_c^2}$,
+    $s_c = \mathrm{rms}(y_c - \bar y_c)$, with the white-noise level
+    $\hat\sigma_c^2 = \mathrm{median}_k P_k / \ln 2$ of the residual's periodogram
+    $P_k = |\mathrm{DFT}(r_c)_k|^2 / N$, $0 < k < N/2$. White noise gives
+    $P_k \sim \sigma^2\,\mathrm{Exp}(1)$, whose median is $\sigma^2 \ln 2$; a misfit
+    sits in the few bins of the modes' lines and the slew's low frequencies and leaves
+    the median alone. (Differences of the data, the usual estimator, fail here: a
+    mode at a quarter of the sample rate is not smooth at that rate.)"""
+    ratios = []
+    for ef in result.experiments:
+        if ef.held_out:
+            continue
+        if ef.model is None:
+            return math.nan
+        for c, y in ef.measured.channels.items():
+            y = np.asarray(y, float)
+            r = np.asarray(ef.model.channels[c], float) - y
+            n = r.size
+            p = np.abs(np.fft.rfft(r - r.mean())[1 : (n + 1) // 2]) ** 2 / n
+            ratios.append(float(np.median(p)) / math.log(2) / float(np.var(y)))
+    return float(math.sqrt(np.mean(ratios)))
+
+
+def _effect_values(result: FitResult, names) -> dict[str, float]:
+    return {n: float(result.values[n]) for n in names if n in result.values}
+
+
+def _residual_columns(result: FitResult):
+    ctx = result.context
+    return np.asarray(ctx.score_residuals) * ctx.row_scale, np.asarray(ctx.row_scale)
+
+
+def _diagnostics(result: FitResult, problem: Problem) -> list[str]:
+    """Plain-words diagnostics of a fit's residuals."""
+    out = []
+    for k, ef in enumerate(result.experiments):
+        if ef.model is None or ef.held_out:
+            continue
+        label = ef.experiment.atmosphere
+        t = ef.measured.t
+        dt = float(np.median(np.diff(t)))
+        values = {
+            n: result.values[n]
+            for n, a in zip(problem.names, problem.applies(k), strict=False)
+            if a
+        }
+        # Unchecked: a signed coordinate (C2) may sit just across its physical bound.
+        model = jslew.set_parameters(problem.models[k], values, check=False)
+        if "e_p" in ef.model.channels and "e_a" in ef.measured.channels:
+            # The fitted model's own potentiometer, e_p = c_p theta: its central
+            # difference follows theta_dot (correlation 0.998 at 40 Hz; it misses the
+            # first samples' jerk), enough for correlations, and needs no simulation.
+            c_p = float(jslew.get_parameter(model, "c_p"))
+            theta_dot = np.gradient(np.asarray(ef.model.channels["e_p"], float), t) / c_p
+            e_a = np.asarray(ef.measured.channels["e_a"])
+        else:
+            sim = jslew.simulate(model, t, slew_deg=ef.experiment.slew_deg, throw=False)
+            theta_dot = np.asarray(sim.states["w_dot"][:, 0])
+            e_a = np.asarray(ef.measured.channels.get("e_a", sim.outputs["e_a"]))
+        for c in problem.channels[:2]:
+            r = np.asarray(ef.model.channels[c]) - np.asarray(ef.measured.channels[c])
+            white = diag.whiteness_test(r, 20)
+            cross = diag.cross_correlation(r, e_a, 20)
+            peaks = diag.spectrum_peaks(r, dt, 2)
+            corr = diag.regressor_correlations(r, diag.candidate_regressors(theta_dot, e_a))
+            sentences = diag.describe(
+                whiteness=white, cross=cross, peaks=peaks, correlations=corr, dt=dt
+            )
+            out.extend(f"{label} {c}: {s}" for s in sentences)
+        try:
+            out.extend(f"{label}: {x}" for x in _era_shift(ef, dt))
+        except ValueError as e:
+            out.append(f"{label}: ERA of data against model not possible ({e})")
+    return out
+
+
+def _era_shift(ef, dt: float) -> list[str]:
+    chans = [c for c in ("e_o1", "e_o2") if c in ef.measured.channels]
+    t = ef.measured.t
+    y = np.stack([ef.measured.channels[c] for c in chans], axis=1)
+    m = np.stack([ef.model.channels[c] for c in chans], axis=1)
+    t0, t1, _ = jslew.slew_window(t, y)
+    sel = (t >= t0) & (t <= t1)
+    step = max(1, int(round(0.04 / dt)))
+    if np.count_nonzero(sel) // step < 60:
+        raise ValueError("free decay too short")
+    d = jslew.era(y[sel][::step], dt * step, order=6)
+    mm = jslew.era(m[sel][::step], dt * step, order=6)
+    comp = diag.modal_shift(
+        [(x.frequency_hz, x.damping_pct) for x in mm.modes],
+        [(x.frequency_hz, x.damping_pct) for x in d.modes],
+    )
+    return diag.describe_modal_shifts(comp)
+
+
+#: The probe of a singular null (a rigid mesh: the exact null is a `where` with no
+#: derivative): 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz, first-mode shift 1.7 %,
+#: linear in 1/k_g), damped (c_g = 100 N m s/rad, ~27 % of critical) so that the
+#: Jacobian is not dominated by an undamped mesh ringing; b = 0 with a compliance is
+#: gear_compliance exactly, so backlash's gap is tested there too.
+TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 100.0}
+
+
+def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
+    """The candidates the fitted experiments can show (air-only ones need an air trace)
+    and the composite's effects: each once, at its null, with the spec whose `refit`
+    names its parameters. Backlash carries gear compliance (b = 0 with a compliance is
+    gear_compliance exactly: one transmission effect holds both)."""
+    has_air = any(e.atmosphere == "air" for e in base.experiments if not e.held_out)
+    specs = [s for s in specs if has_air or not s.air_only]
+    effects = [
+        (BACKLASH, jslew.make_effect("backlash"))
+        if s.name == "gear_compliance"
+        else (s, jslew.make_effect(s.name))
+        for s in specs
+    ]
+    return specs, effects
+
+
+def _composite(base: Problem, specs, selected_values):
+    """The composite model for the score tests: every candidate parameter free as an
+    identity coordinate, at its null or its selected value. Its structure is the same in
+    every round, so its Jacobian compiles once. Returns the effects, every candidate
+    parameter with its value here (a fixed order), and the specs by name."""
+    specs, effects = _candidates(base, specs)
+    extra = {n: 0.0 for spec, _ in effects for n in spec.refit}
+    for values in selected_values.values():
+        extra.update(values)
+    specs_by_name = {s.name: s for s in specs}
+    if "gear_compliance" in specs_by_name:
+        specs_by_name["backlash"] = BACKLASH
+    return [e for _, e in effects], extra, specs_by_name
+
+
+def _probe(spec: CandidateSpec, selected) -> dict[str, float]:
+    """Where `spec`'s score is taken instead of its exact null, if that is singular."""
+    if spec.name in ("gear_compliance", "backlash"):
+        transmission = any(n in ("gear_compliance", "backlash") for n in selected)
+        return {} if transmission else dict(TRANSMISSION_PROBE)
+    return {n: v for n, v in spec.probe.items() if v != 0}
+
+
+def _score_all(current: FitResult, base: Problem, selected, selected_values, specs):
+    """Score tests of every candidate not yet selected. Candidates with a regular
+    null are differentiated at the current model itself (one Jacobian); each singular
+    one at its own probe, the rest at their nulls (one Jacobian each, the same
+    compiled program). Returns `(scores, failed)`: name -> `(spec, ScoreResult)`, and
+    name -> why its test could not be made (a simulation at the probe failed).
+
+    **Non-smooth nulls** (`CandidateSpec.secant`: the gap `b`, the dead zone `e_0`, the
+    Coulomb torque `T_c`, each at 0). There the column of a tested parameter is the
+    one-sided secant $(r(e + h) - r(e))/h$ of the residuals, not the forward
+    sensitivity. The sensitivity is the derivative of the *discrete* solution, taken
+    in the steps the error control chose for the states alone; where the law switches
+    (the mesh torque's sign at the gap's null, the hub's rate at friction's, the
+    command's at the deadband's) the tangent's forcing switches with it, the steps do
+    not resolve it, and the column need not converge to the solution's derivative. At
+    the gap's null with a compliant mesh it does not: it is far from the secant in size
+    and direction (`benchmarks/README.md`, closeloop), and a move of the data by
+    rounding turned it into a score of either sign. The secant is a difference of two
+    solutions, each converging with the solver's tolerance, so it converges to the
+    exact solution's one-sided difference quotient; with $h$ large against the law's
+    smoothing width it is that of the exact law (`SECANT` says which $h$). Where the
+    tangent is right (friction and the deadband at the baseline) the two agree, so the
+    secant changes no answer there. Each secant costs one more evaluation of the score
+    program already compiled (it computes the Jacobian too: no second program to
+    compile)."""
+    effects, extra, by_name = _composite(base, specs, selected_values)
+    free = list(base.free) + [
+        FreeParameter(n, transform="identity", initial=v) for n, v in extra.items()
+    ]
+    prob = base.replace(free=tuple(free), effects=tuple(effects))
+    layout = prob.layout()
+    here = {f.name: f.initial for f in free}
+    here.update({n: v for n, v in current.values.items() if n in here})
+    column = {f.name: j for j, f in enumerate(free)}
+    r, scale = _residual_columns(current)
+    held = set(selected) | {SUBSUMES[n] for n in selected if n in SUBSUMES}
+    tests = {name: s for name, s in by_name.items() if name not in held}
+    points: dict[tuple, list[str]] = {}
+    for name, s in tests.items():
+        points.setdefault(tuple(sorted(_probe(s, selected).items())), []).append(name)
+    points.setdefault((), [])  # the nuisance columns come from the model itself
+    jacobians, failed = {}, {}
+
+    def residuals(at, with_jacobian=False):
+        """The scaled residuals (and Jacobian) at `at`, or the reason they failed."""
+        out, jac, aux = evaluate(score_residuals, jnp.asarray(prob.coordinates(at)), layout)
+        status = np.asarray(aux["status"])
+        if np.any(status != 0):
+            why = ", ".join(jslew.STATUS[int(c)] for c in status if c != 0)
+            return None, why
+        res = np.asarray(out) * scale
+        return (res, np.asarray(jac) * scale[:, None]) if with_jacobian else res, None
+
+    for key, names in points.items():
+        at = {**here, **dict(key)}
+        where = ", ".join(f"{n} = {v:g}" for n, v in key) or "the current model"
+        got, why = residuals(at, with_jacobian=True)
+        if got is None:
+            failed.update({n: f"the simulation at {where} failed ({why})" for n in names})
+            continue
+        r_at, jac = got
+        for name in names:
+            for n, h in tests[name].secant.items():
+                r_h, why = residuals({**at, n: at[n] + h})
+                if r_h is None:
+                    failed[name] = f"the simulation at {where}, {n} = {at[n] + h:g} failed ({why})"
+                    break
+                jac[:, column[n]] = (r_h - r_at) / h
+        jacobians[key] = jac
+    if () not in jacobians:
+        raise ValueError(f"score tests: the current model's simulation failed ({failed})")
+    nuisance = [column[n] for n in current.names if n in column]
+    jb = jacobians[()][:, nuisance]
+    sigma2 = float(r @ r) / max(1, r.size - len(nuisance))
+    out = {}
+    for key, names in points.items():
+        if key not in jacobians:
+            continue
+        for name in names:
+            if name in failed:
+                continue
+            s = tests[name]
+            je = jacobians[key][:, [column[n] for n in s.tested]]
+            one_sided = [n not in s.signed for n in s.tested]
+            out[name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
+    return out, failed
+
+
+def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter:
+    """How the loop frees parameter `n` of `spec` (the transform kind is fixed per name:
+    it is part of the composite's compiled program)."""
+    if n in spec.signed:
+        return FreeParameter(n, transform="identity", initial=float(start))
+    upper = spec.upper.get(n)
+    if upper is not None:
+        return FreeParameter(n, initial=min(float(start), 0.5 * upper), lower=0.0, upper=upper)
+    return FreeParameter(n, initial=float(start))
+
+
+def _composite_model(
+    base: Problem, specs: Sequence[CandidateSpec], baseline: Sequence[FreeParameter]
+) -> Composite:
+    """Every candidate in one model at its null, for the baseline, every refit and the
+    air-only fits: one compilation per slot count."""
+    _, effects = _candidates(base, specs)
+    parameters = list(baseline) + [
+        _refit_parameter(spec, n, v) for spec, _ in effects for n, v in spec.refit.items()
+    ]
+    return Composite(base, [e for _, e in effects], parameters)
+
+
+def _refit(
+    comp: Composite,
+    current: FitResult,
+    spec: CandidateSpec,
+    score: ScoreResult,
+    selected_values: dict[str, dict[str, float]],
+    starts: int,
+    **fit_options,
+) -> FitResult:
+    """Refit `current`'s parameters (from its estimate) plus `spec`'s (from the score's
+    one-step estimate, else their defaults), inside the composite model."""
+    free = [
+        dataclasses.replace(p, initial=float(spec.restart.get(p.name, current.values[p.name])))
+        for p in current.context.problem.free
+    ]
+    step = dict(zip(spec.tested, np.asarray(score.constrained_direction), strict=False))
+    for n, default in spec.refit.items():
+        if n in current.values:  # a subsumed effect's parameter: free already
+            continue
+        guess = float(step.get(n, default))
+        if n not in spec.signed and not (guess > 0 and math.isfinite(guess)):
+            guess = default
+        if n in spec.signed and default != 0 and not guess * default > 0:
+            guess = default  # a signed parameter with a known sign of interest
+        free.append(_refit_parameter(spec, n, guess))
+    effects = {n: v for n, v in selected_values.items() if n != SUBSUMES.get(spec.name)}
+    effects[spec.name] = {n: v for n, v in selected_values.get(SUBSUMES.get(spec.name), {}).items()}
+    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
+
+
+def close_loop(
+    traces: Sequence[jslew.Trace | Experiment],
+    *,
+    n_modes: int = 3,
+    drag: str = "full",
+    channels: Sequence[str] | None = None,
+    alpha: float = 0.01,
+    max_rounds: int = 3,
+    refit_top: int | None = None,
+    starts: int = 2,
+    refit_starts: int = 1,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    fit_rtol: float = 1e-6,
+    fit_atol: float = 1e-8,
+    max_steps: int = 60,
+    vacuum_from_air: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> LoopResult:
+    """Run the loop on measured traces (air and/or vacuum, any controller).
+
+    **Arguments:**
+
+    - `traces`: `jslew.Trace`s (or `fitting.Experiment`s) whose metadata say their
+      atmosphere, controller and slew.
+    - `n_modes`, `drag`, `channels`, `rtol`, `atol`: the fit model (default `full`
+      drag, as MODEL-SPEC section 2 says fits must).
+    - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
+    - `max_rounds`: at most this many effects are added.
+    - `refit_top`: how many significant candidates (by score p-value) are refitted per
+      round; default all of them (refits share one compiled program, so each costs its
+      solver steps only).
+    - `starts`: multistart count of the baseline fit; `refit_starts` of the refits
+      (which start from the current estimate and the score's one-step estimate) and
+      the air-only fits (which start from the joint estimate).
+    - `fit_rtol`, `fit_atol`, `max_steps`: optimistix's tolerances and step limit for
+      every fit of the loop. Levenberg-Marquardt's last steps at `fitting.fit`'s
+      1e-8 / 1e-10 are rejected trust-region steps that leave the estimate unchanged
+      to the last digit (measured on the bundled example), so the loop stops at
+      1e-6 / 1e-8. A fit that needs more than `max_steps` (a parameter running off to
+      its null, e.g. $L_a \to 0$) is not a result.
+    - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
+      before and after.
+    - `progress`: called with one line of text as each stage starts, in this order:
+      `"baseline fit ..."`; per round `"round k: diagnostics"`, `"round k: score
+      tests"`, then `"round k: refit <candidate>"` for each candidate refitted; then
+      `"vacuum from air ..."`. `None` (default): silent. (`jslew closeloop` prints
+      them to stderr with the elapsed time.)
+    """
+    say = progress if progress is not None else _silent
+    timings = {}
+    t_all = time.perf_counter()
+    base = Problem(
+        list(traces),
+        baseline_parameters(drag),
+        n_modes=n_modes,
+        drag=drag,
+        channels=channels,
+        rtol=rtol,
+        atol=atol,
+    )
+    specs = candidate_specs(base.channels, drag)
+    comp = _composite_model(base, specs, base.free)
+    options = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
+    t0 = time.perf_counter()
+    say(f"baseline fit ({', '.join(base.names)} free; {starts} start(s))")
+    current = comp.fit(base.free, starts=starts, throw=False, **options)
+    timings["baseline fit"] = time.perf_counter() - t0
+    if not current.converged:
+        raise ValueError(f"the baseline fit did not converge ({current.status}): no loop")
+    baseline = current
+    selected: list[str] = []
+    selected_values: dict[str, dict[str, float]] = {}
+    rounds = []
+    for index in range(max_rounds):
+        t0 = time.perf_counter()
+        say(f"round {index + 1}: diagnostics")
+        diagnostics = _diagnostics(current, current.context.problem)
+        timings[f"round {index + 1} diagnostics"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        say(f"round {index + 1}: score tests")
+        scores, untestable = _score_all(current, base, selected, selected_values, specs)
+        timings[f"round {index + 1} score tests"] = time.perf_counter() - t0
+        n_cand = len(scores) + len(untestable)
+        alpha_c = alpha / max(1, n_cand)
+        ranked = sorted(scores.items(), key=lambda kv: (kv[1][1].p_value, -kv[1][1].statistic))
+        e0 = current.error
+        reports, reasons = [], []
+        kept = []
+        t0 = time.perf_counter()
+        will_refit = {
+            name
+            for rank, (name, (_, sc)) in enumerate(ranked)
+            if (refit_top is None or rank < refit_top) and sc.p_value < alpha_c and sc.identifiable
+        }
+        predicted = {
+            name: math.sqrt(max(e0**2 - sc.expected_drop, 0.0)) for name, (_, sc) in ranked
+        }
+        # Refit the most promising first (by the score's predicted error), so that once
+        # a kept refit leaves only noise the rest can be passed over: the refits of
+        # wrong candidates are the costly ones (their parameters wander or run off to
+        # the null).
+        # A refinement of a selected effect (backlash once gear compliance is in) goes
+        # first: it changes least of a model already shown to need that mechanism.
+        order = sorted(
+            range(len(ranked)),
+            key=lambda i: (
+                ranked[i][0] not in will_refit,
+                SUBSUMES.get(ranked[i][0]) not in selected,
+                predicted[ranked[i][0]],
+                i,
+            ),
+        )
+        best_error, best_floor = math.inf, 0.0
+        for rank in order:
+            name, (spec, sc) = ranked[rank]
+            refit = None
+            error, method, decision = (
+                predicted[name],
+                "predicted from the score test's one-step estimate (no refit)",
+                "",
+            )
+            t_c = time.perf_counter()
+            smaller = SUBSUMES.get(name)
+            if name in will_refit and smaller in will_refit:
+                decision = (
+                    f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
+                    f"refitted first, and {name}'s extra parameters are score-tested at "
+                    f"{smaller}'s estimate in the next round if it is kept"
+                )
+            elif name in will_refit and best_error <= PASS_OVER * best_floor:
+                decision = (
+                    f"not refitted: a kept refit already reached error {best_error:.4g}, "
+                    f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}: "
+                    "nothing is left for another effect to explain"
+                )
+            elif name in will_refit:
+                say(f"round {index + 1}: refit {name}")
+                refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
+                if refit.converged:
+                    error, method = refit.error, "refitted with its parameters free"
+                    rho = _lag1(refit)
+                    n_eff = _n_eff(refit.n_obs, rho)
+                    k_extra = len(refit.names) - len(current.names)
+                    dec = keep_effect(
+                        current.cost,
+                        refit.cost,
+                        n_eff,
+                        k_extra,
+                        len(current.names),
+                        n_candidates=n_cand,
+                        alpha=alpha,
+                        n_one_sided=_one_sided_count(spec, refit.names, current.names),
+                        name=name,
+                    )
+                    decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
+                    if dec.keep:
+                        kept.append((name, refit, spec, n_eff, k_extra))
+                        if refit.error < best_error:
+                            best_error, best_floor = refit.error, noise_floor(refit)
+                else:
+                    decision = f"refit did not converge ({refit.status}): not a result"
+                    error, method = None, "refit did not converge"
+            elif sc.p_value >= alpha_c:
+                decision = f"not refitted: p = {sc.p_value:.2g} >= {alpha_c:.2g}"
+            elif not sc.identifiable:
+                decision = "not refitted: not identifiable beside the baseline parameters"
+            else:
+                decision = f"not refitted: ranked {rank + 1} (only the top {refit_top} are)"
+            reports.append(
+                CandidateReport(
+                    effect=name,
+                    score=float(sc.statistic),
+                    p_value=float(sc.p_value),
+                    dof=int(sc.dof),
+                    direction={
+                        n: float(d)
+                        for n, d in zip(spec.tested, np.asarray(sc.direction), strict=False)
+                    },
+                    identifiable=bool(sc.identifiable),
+                    error_if_added=error,
+                    error_if_added_method=method,
+                    refit=refit,
+                    decision=decision,
+                    seconds=time.perf_counter() - t_c,
+                )
+            )
+        reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
+        for name, why in untestable.items():
+            reports.append(
+                CandidateReport(
+                    effect=name,
+                    score=math.nan,
+                    p_value=math.nan,
+                    dof=0,
+                    direction={},
+                    identifiable=False,
+                    error_if_added=None,
+                    error_if_added_method="no score test",
+                    decision=f"not tested: {why}",
+                )
+            )
+        timings[f"round {index + 1} refits"] = time.perf_counter() - t0
+        top = ranked[0][0] if ranked else None
+        best = _best(kept, len(current.names))
+        if best is None:
+            reasons.append(
+                "no candidate is significant: the loop stops"
+                + (f" (top score: {top}, p = {ranked[0][1][1].p_value:.2g})" if top else "")
+            )
+            rounds.append(
+                Round(index, current, tuple(selected), diagnostics, reports, None, reasons)
+            )
+            break
+        name, refit, spec, why = best
+        reasons.append(
+            f"score test ranks {top} first; {name} refitted: error {current.error:.4g} -> "
+            f"{refit.error:.4g}; kept ({why})"
+        )
+        rounds.append(Round(index, current, tuple(selected), diagnostics, reports, name, reasons))
+        smaller = SUBSUMES.get(name)
+        if smaller in selected:  # the larger effect replaces the one it holds
+            selected.remove(smaller)
+            selected_values.pop(smaller)
+            reasons.append(f"{name} holds {smaller}: it replaces it")
+        selected.append(name)
+        selected_values[name] = _effect_values(refit, spec.refit)
+        current = refit
+    timings["loop"] = time.perf_counter() - t_all
+    floor = noise_floor(current)
+    explained = current.error <= 1.5 * floor
+    if explained:
+        verdict = (
+            f"the final error {current.error:.4g} is within 1.5x the noise floor {floor:.4g} "
+            "(the white-noise level of the final residual's periodogram): the residual is "
+            "explained"
+        )
+    elif selected:
+        verdict = (
+            f"partial: {', '.join(selected)} reduce the error {baseline.error:.4g} -> "
+            f"{current.error:.4g}, but it stays {current.error / floor:.1f}x the noise floor "
+            f"{floor:.4g}: residual structure remains that the library does not explain"
+        )
+    else:
+        verdict = (
+            f"no library effect is significant, yet the error {current.error:.4g} is "
+            f"{current.error / floor:.1f}x the noise floor {floor:.4g}: residual structure "
+            "the library does not explain"
+        )
+    vfa = None
+    if vacuum_from_air and {"air", "vacuum"} <= {e.atmosphere for e in base.experiments}:
+        t0 = time.perf_counter()
+        say("vacuum from air (the air traces fitted alone, before and after)")
+
+        def air_only(result, effects):
+            free = [
+                dataclasses.replace(p, initial=float(result.values[p.name]))
+                for p in result.context.problem.free
+            ]
+            return extrapolation(
+                comp.fit(
+                    free, effects, hold_out="vacuum", starts=refit_starts, throw=False, **options
+                ),
+                preset=False,
+            )
+
+        before = air_only(baseline, {})
+        after = before if not selected else air_only(current, selected_values)
+        vfa = {
+            "error_before": before.error,
+            "error_after": after.error,
+            "converged_before": before.fit.converged,
+            "converged_after": after.fit.converged,
+        }
+        timings["vacuum from air"] = time.perf_counter() - t0
+    return LoopResult(
+        rounds=rounds,
+        selected=tuple(selected),
+        final=current,
+        baseline=baseline,
+        noise_floor=floor,
+        explained=explained,
+        verdict=verdict,
+        vacuum_from_air=vfa,
+        timings=timings,
+        problem_config=current.context.problem.describe(),
+    )
+
+
+def _silent(_: str) -> None:
+    """No progress report."""
+
+
+def _best(kept, n_params: int):
+    """The kept refit with the lowest BIC, all on one effective sample size (the
+    smallest of theirs), so that nested candidates (backlash holds gear compliance)
+    are compared fairly: the larger one wins only if its extra fit pays for its extra
+    parameters. Returns `(name, refit, spec, why)` or `None`."""
+    if not kept:
+        return None
+    n_ref = min(k[3] for k in kept)
+    scored = [
+        (bic(max(refit.cost, 1e-300) * n_ref, max(1, round(n_ref)), n_params + k_extra), name)
+        for name, refit, _, _, k_extra in kept
+    ]
+    order = sorted(range(len(kept)), key=lambda i: scored[i][0])
+    name, refit, spec, _, _ = kept[order[0]]
+    if len(kept) == 1:
+        return name, refit, spec, "the only significant refit"
+    others = ", ".join(
+        f"{scored[i][1]} {scored[i][0] - scored[order[0]][0]:+.1f}" for i in order[1:]
+    )
+    return name, refit, spec, f"lowest BIC of the {len(kept)} significant refits; others: {others}"
+
+
+def _lag1(result: FitResult) -> float:
+    rhos = []
+    for ef in result.experiments:
+        if ef.model is None or ef.held_out:
+            continue
+        for c in ef.measured.channels:
+            r = np.asarray(ef.model.channels[c]) - np.asarray(ef.measured.channels[c])
+            r = r - r.mean()
+            den = float(r @ r)
+            if den > 0:
+                rhos.append(float(r[1:] @ r[:-1]) / den)
+    return float(np.mean(rhos)) if rhos else 0.0
+
+
+def _n_eff(n: int, rho: float) -> float:
+    """Bartlett's effective sample size of an AR(1)-like residual."""
+    rho = min(max(rho, 0.0), 0.99)
+    return max(n * (1 - rho) / (1 + rho), n / 100)
+
+
+def _one_sided_count(spec: CandidateSpec, names, before) -> int:
+    """One-sided parameters for the likelihood ratio's chi-bar-square: exact for one
+    new parameter; with more, the plain chi-square on their count (conservative)."""
+    new = [n for n in names if n not in before]
+    return 1 if len(new) == 1 and new[0] not in spec.signed else 0

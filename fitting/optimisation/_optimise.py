@@ -1,0 +1,418 @@
+r"""The compiled least-squares solver: optimistix from many starts at once.
+
+- **Solvers.** `levenberg_marquardt` (default), `gauss_newton`, `dogleg`, or `bfgs`
+  (a minimiser of the sum of squares), or any optimistix least-squares solver or
+  minimiser.
+- **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
+  forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
+  diffrax with the states (`fitting.optimisation._lockstep`; equal to `jax.jacfwd` through
+  `diffrax.ForwardMode` to rounding, at a third of its cost), for others `jax.jacfwd`.
+  A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
+  uses with `jac="fwd"`) keeps it instead of re-running the ODE for each column. The
+  rule covers the fit coordinates only: the residuals are not differentiable with
+  respect to the data.
+- **Multi-start.** The starts are `jax.vmap`-ed through one compiled solve; the best
+  *converged* start is kept (lowest cost). A start converged only if optimistix says
+  so, every simulation at its end succeeded, and its cost is finite: a failed fit is
+  reported as failed, never as a result.
+- **One compilation** per problem shape serves the fit, every start and the profile
+  likelihood: a profile point is the same solve with one coordinate pinned by an
+  extra residual whose weight is 0 in a plain fit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jax.custom_derivatives import SymbolicZero
+from jaxtyping import Array, Float, PyTree, Scalar
+
+from jslew.solve._compile import filter_jit
+
+
+class StepStopped(optx.AbstractGaussNewton):
+    """An optimistix Gauss-Newton-type solver (Levenberg-Marquardt, Gauss-Newton,
+    dogleg: its descent and its search), with one more way to stop: when the point it
+    would try next is within the tolerance on the coordinates of the iterate before the
+    last step, $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`, over
+    the last step and the next one together: optimistix's `terminate` sees the iterate
+    from before the step it just took).
+
+    optimistix stops on an accepted step only, once the change is small in $u$ and in
+    every residual. The residuals of an adaptive ODE solve move in their last digits with
+    the step sequence, so at the minimum that residual test can keep failing while a
+    trust region rejects step after step with the estimate unchanged: measured on the
+    joint air + vacuum fit with Levenberg-Marquardt, 17 Jacobians where 8 do
+    (`benchmarks/README.md`).
+
+    **Fields:** those of the solver it is made from (`StepStopped(base)`), and `kind`,
+    that solver's class name (static)."""
+
+    rtol: float
+    atol: float
+    norm: Callable[[PyTree], Scalar]
+    descent: optx.AbstractDescent
+    search: optx.AbstractSearch
+    verbose: Callable[..., None]
+    kind: str = eqx.field(static=True)
+
+    def __init__(self, base: optx.AbstractGaussNewton):
+        self.rtol, self.atol, self.norm = base.rtol, base.atol, base.norm
+        self.descent, self.search, self.verbose = base.descent, base.search, base.verbose
+        self.kind = type(base).__name__
+
+    def terminate(self, fn, y, args, options, state, tags):
+        done, result = super().terminate(fn, y, args, options, state, tags)
+        scale = self.atol + self.rtol * jnp.abs(y)
+        small = self.norm((state.y_eval - y) / scale) < 1
+        return done | (small & ~state.first_step), result
+
+
+SOLVERS: dict[str, type] = {
+    "levenberg_marquardt": optx.LevenbergMarquardt,
+    "gauss_newton": optx.GaussNewton,
+    "dogleg": optx.Dogleg,
+    "bfgs": optx.BFGS,
+}
+
+_RESULT_NAMES = {int(item._value): name for name, item in optx.RESULTS._name_to_item.items()}
+
+
+class FitError(ValueError):
+    """A fit that did not converge (raised by `fit(..., throw=True)`)."""
+
+
+def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
+    """An optimistix solver from its name in `SOLVERS`, the Gauss-Newton-type ones
+    `StepStopped`; an optimistix instance is returned as it is."""
+    if isinstance(solver, str):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
+        made = SOLVERS[solver](rtol=rtol, atol=atol)
+        return StepStopped(made) if isinstance(made, optx.AbstractGaussNewton) else made
+    if isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
+        return solver
+    raise ValueError(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
+
+
+def solver_name(solver) -> str:
+    kind = solver.kind if isinstance(solver, StepStopped) else type(solver).__name__
+    for name, cls in SOLVERS.items():
+        if kind == cls.__name__:
+            return name
+    return kind
+
+
+def result_name(code: int) -> str:
+    return _RESULT_NAMES.get(int(code), f"result {int(code)}")
+
+
+class Pin(eqx.Module):
+    """An extra residual $w\\,(u \\cdot e - \\text{target})$ that pins one coordinate
+    (weight 0: no pin)."""
+
+    onehot: Float[Array, " p"]
+    weight: Float[Array, ""]
+
+
+def no_pin(p: int) -> Pin:
+    return Pin(onehot=np.zeros(p), weight=np.zeros(()))
+
+
+def _zero_tangent(x):
+    x = jnp.asarray(x)
+    if jnp.issubdtype(x.dtype, jnp.inexact):
+        return jnp.zeros_like(x)
+    return np.zeros(x.shape, dtype=jax.dtypes.float0)
+
+
+def value_and_jacobian(fn, u, args):
+    """`(r, jac, aux)` of `fn(u, args) -> (r, aux)` at `u`: by `fn.jacobian(u, args)`
+    where `fn` has one (the trace residuals' forward sensitivities,
+    `fitting.problem._layout.score_jacobian`), else by `jax.jacfwd`."""
+    own = getattr(fn, "jacobian", None)
+    if own is not None:
+        return own(u, args)
+    jac, (r, aux) = jax.jacfwd(lambda v: (lambda o: (o[0], o))(fn(v, args)), has_aux=True)(u)
+    return r, jac, aux
+
+
+@functools.cache
+def linearised(fn, scale_fn):
+    """`u, args -> (r_fit, aux)` with a forward-mode JVP rule built on one Jacobian of
+    the score residuals `fn(u, args) -> (r, aux)` (`value_and_jacobian`): the Jacobian
+    is computed once per point, kept by `jax.linearize`, and returned in `aux`
+    (`"score"`: $r$, `"jac"`: $\\partial r/\\partial u$) with $r_{fit} = r \\cdot$
+    `scale_fn(args)`."""
+
+    @jax.jit  # traced once for optimistix's shape evaluations and its steps
+    def full(u, args):
+        r, jac, aux = value_and_jacobian(fn, u, args)
+        scale = scale_fn(args)
+        return r * scale, jac * scale[:, None], {**aux, "score": r, "jac": jac}
+
+    @jax.custom_jvp
+    def residual(u, args):
+        r, _, aux = full(u, args)
+        return r, aux
+
+    def jvp(primals, tangents):
+        u, args = primals
+        du, dargs = tangents
+        if not all(
+            isinstance(t, SymbolicZero)
+            for t in jax.tree_util.tree_leaves(dargs, is_leaf=lambda x: isinstance(x, SymbolicZero))
+        ):
+            raise NotImplementedError(
+                "fitting residuals are differentiable with respect to the fit coordinates "
+                "only, not the data"
+            )
+        r, jac, aux = full(u, args)
+        dr = jnp.zeros_like(r) if isinstance(du, SymbolicZero) else jac @ du
+        return (r, aux), (dr, jax.tree_util.tree_map(_zero_tangent, aux))
+
+    residual.defjvp(jvp, symbolic_zeros=True)
+    return residual
+
+
+class _KeepStart(optx.AbstractLeastSquaresSolver):
+    """`solver`, keeping in its state the aux of its first step. A Gauss-Newton-type
+    first step evaluates the residuals at the start and accepts it, so that aux is the
+    start's (the starting cost and statuses), and the start costs no solve of its own
+    (nor its compilation: about a fifth of a fit's)."""
+
+    solver: optx.AbstractLeastSquaresSolver
+
+    @property
+    def rtol(self):
+        return self.solver.rtol
+
+    @property
+    def atol(self):
+        return self.solver.atol
+
+    @property
+    def norm(self):
+        return self.solver.norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        inner = self.solver.init(fn, y, args, options, f_struct, aux_struct, tags)
+        start = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), aux_struct)
+        return inner, start, jnp.array(True)
+
+    def step(self, fn, y, args, options, state, tags):
+        inner, start, first = state
+        y, inner, aux = self.solver.step(fn, y, args, options, inner, tags)
+        start = jax.tree_util.tree_map(lambda a, b: jnp.where(first, a, b), aux, start)
+        return y, (inner, start, jnp.array(False)), aux
+
+    def terminate(self, fn, y, args, options, state, tags):
+        return self.solver.terminate(fn, y, args, options, state[0], tags)
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return self.solver.postprocess(fn, y, aux, args, options, state[0], tags, result)
+
+
+def _lsq_scale(r_size: int) -> float:
+    # optimistix's damped Newton starts at damping 1: with the residuals in units where
+    # sum r^2 = E^2 that would be steepest descent for many steps. Scaling them by
+    # sqrt(n) (a constant: the estimate does not change) puts J^T J at O(n).
+    return float(np.sqrt(max(r_size, 1)))
+
+
+@filter_jit
+def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: int):
+    """Solve from every row of `u0s` at once (vmapped; one start runs unbatched).
+    `fn(u, args) -> (r, aux)` gives the score residuals, `scale_fn(args)` the factor
+    from score to fit residuals.
+
+    Returns a dict of per-start arrays: `u`, `result` (optimistix code), `steps`,
+    `cost` and `cost0` ($\\sum r_{fit}^2$ at the end and the start, pin excluded),
+    `aux` (the residual function's aux at the end, with the score residuals `score`
+    and their Jacobian `jac`) and `status0` (the statuses at the start)."""
+    lin = linearised(fn, scale_fn)
+    scale = scale_fn(args)
+    c = _lsq_scale(scale.shape[0])
+
+    def lane(u0, target):
+        def residual(u, a):
+            r, aux = lin(u, a)
+            pinned = pin.weight * (jnp.dot(u, pin.onehot) - target)
+            return c * jnp.concatenate([r, pinned[None]]), aux
+
+        if isinstance(solver, optx.AbstractLeastSquaresSolver):
+            sol = optx.least_squares(
+                residual,
+                _KeepStart(solver),
+                u0,
+                args,
+                has_aux=True,
+                max_steps=max_steps,
+                throw=False,
+            )
+            inner, aux0, _ = sol.state
+            r0 = aux0["score"]
+        else:  # a minimiser: the start is evaluated on its own
+            r0, aux0 = fn(u0, args)
+            sol = optx.least_squares(
+                residual, solver, u0, args, has_aux=True, max_steps=max_steps, throw=False
+            )
+            inner = sol.state
+        aux = getattr(inner, "aux", None)
+        if aux is None:  # a solver that keeps no aux of its accepted point
+            aux = lin(sol.value, args)[1]
+        return {
+            "u": sol.value,
+            "result": sol.result._value,
+            "steps": sol.stats["num_steps"],
+            "cost": jnp.sum((aux["score"] * scale) ** 2),
+            "cost0": jnp.sum((r0 * scale) ** 2),
+            "aux": aux,
+            "status0": aux0["status"],
+        }
+
+    # The residuals are traced twice over unless JAX's tracing context names the mesh:
+    # optimistix traces them into a jaxpr (context: no mesh), and the Jacobian's rule
+    # traces them again within that jaxpr's equations (context: the empty mesh), which
+    # misses JAX's tracing cache. Naming the mesh they both see saves a trace of the
+    # ODE solve (a third of a fit's tracing, which the compilation cache cannot save).
+    with jax.sharding.use_abstract_mesh(jax.sharding.get_abstract_mesh()):
+        if u0s.shape[0] == 1:  # unbatched: a vmapped while loop masks its whole carry
+            return jax.tree_util.tree_map(lambda x: x[None], lane(u0s[0], targets[0]))
+        return jax.vmap(lane)(u0s, targets)
+
+
+@filter_jit
+def evaluate(fn, u, args):
+    """`(r, jac, aux)` of `fn` at `u` (`value_and_jacobian`)."""
+    return value_and_jacobian(fn, u, args)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Solved:
+    """What the compiled solver found, as numpy.
+
+    - `u0s`, `u`: starts and ends, `(S, p)`; `result`, `steps`: optimistix's code and
+      step count per start; `cost`, `cost0`: $\\sum r^2$ at end and start.
+    - `status`, `status0`: the simulations' statuses per start, `(S, n_exp)`.
+    - `aux`: the residual function's aux at each end (numpy), with `score` (the score
+      residuals) and `jac` (their Jacobian).
+    - `converged`: per start; `best`: the index kept (the lowest converged cost, else
+      the lowest cost); `ok`: whether `best` converged.
+    """
+
+    u0s: np.ndarray
+    u: np.ndarray
+    result: np.ndarray
+    steps: np.ndarray
+    cost: np.ndarray
+    cost0: np.ndarray
+    status: np.ndarray
+    status0: np.ndarray
+    aux: dict
+    converged: np.ndarray
+    best: int
+    ok: bool
+
+    def reason(self, i: int) -> str:
+        """Why start `i` did (not) converge, in words."""
+        if self.converged[i]:
+            return "converged"
+        parts = []
+        if self.result[i] != 0:
+            parts.append(f"optimistix: {result_name(self.result[i])}")
+        bad = np.flatnonzero(self.status[i] != 0)
+        if bad.size:
+            import jslew
+
+            parts.append(
+                "simulation failed at the end point ("
+                + ", ".join(f"experiment {k}: {jslew.STATUS[int(self.status[i][k])]}" for k in bad)
+                + ")"
+            )
+        if not math.isfinite(self.cost[i]):
+            parts.append("non-finite cost")
+        return "; ".join(parts) or "not converged"
+
+    def at(self, i: int) -> dict:
+        """The aux of start `i`."""
+        return jax.tree_util.tree_map(lambda x: np.asarray(x)[i], self.aux)
+
+
+def run_starts(fn, scale_fn, solver, u0s, args, max_steps, *, targets=None, pin=None) -> Solved:
+    """`multistart` on the host: numpy out, the best start chosen."""
+    u0s = np.atleast_2d(np.asarray(u0s, float))
+    S, p = u0s.shape
+    targets = np.zeros(S) if targets is None else np.asarray(targets, float)
+    pin = no_pin(p) if pin is None else pin
+    out = jax.device_get(multistart(fn, scale_fn, solver, u0s, targets, pin, args, int(max_steps)))
+    result = np.asarray(out["result"])
+    status = np.asarray(out["aux"]["status"]).reshape(S, -1)
+    cost = np.asarray(out["cost"], float)
+    converged = (result == 0) & np.all(status == 0, axis=1) & np.isfinite(cost)
+    if converged.any():
+        best = int(np.flatnonzero(converged)[np.argmin(cost[converged])])
+    else:
+        finite = np.where(np.isfinite(cost), cost, np.inf)
+        best = int(np.argmin(finite))
+    return Solved(
+        u0s=np.asarray(u0s),
+        u=np.asarray(out["u"]),
+        result=result,
+        steps=np.asarray(out["steps"]),
+        cost=cost,
+        cost0=np.asarray(out["cost0"], float),
+        status=status,
+        status0=np.asarray(out["status0"]).reshape(S, -1),
+        aux=out["aux"],
+        converged=converged,
+        best=best,
+        ok=bool(converged[best]),
+    )
+
+
+def _halton(n: int, dim: int) -> np.ndarray:
+    """`n` points of the Halton sequence in `[0, 1)^dim` (the first, 0, skipped)."""
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71]
+    out = np.empty((n, dim))
+    for d in range(dim):
+        base = primes[d % len(primes)] if d < len(primes) else primes[-1] + 2 * d
+        for i in range(n):
+            k, f, x = i + 1, 1.0, 0.0
+            while k > 0:
+                f /= base
+                x += f * (k % base)
+                k //= base
+            out[i, d] = x
+    return out
+
+
+def spread_starts(u0: np.ndarray, transforms, n: int, spread: float = 1.0) -> np.ndarray:
+    """`n` starts: `u0` first, then a Halton design around it: log coordinates within
+    `spread` decades, identity ones within `spread * 50 %` of their value, bounded
+    ones anywhere in their central range (`|u| <= 3 spread`)."""
+    u0 = np.asarray(u0, float)
+    if n < 1:
+        raise ValueError(f"starts = {n}: need at least 1")
+    rows = [u0]
+    if n > 1:
+        z = 2 * _halton(n - 1, u0.size) - 1
+        for zi in z:
+            u = u0.copy()
+            for j, t in enumerate(transforms):
+                if t.kind == "log":
+                    u[j] = u0[j] + spread * math.log(10) * zi[j]
+                elif t.kind == "bounded":
+                    u[j] = 3 * spread * zi[j]
+                else:
+                    u[j] = u0[j] + spread * 0.5 * (abs(u0[j]) or 1.0) * zi[j]
+            rows.append(u)
+    return np.stack(rows)

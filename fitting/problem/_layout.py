@@ -1,0 +1,305 @@
+r"""A `Problem` packed for the compiled solver, and its residuals.
+
+Experiments whose models have the same structure and that are sampled at the same
+times are a **group**: their models are stacked along a leading axis and simulated
+as one ODE in lockstep (`fitting.optimisation._lockstep`), so a residual evaluation simulates
+each experiment once, in one unbatched solve per group. Air and vacuum models differ
+only in the static atmosphere name and the values of `C1`, `C2`, `rho_a`; without
+effects the core never reads the name (only effects such as `added_mass` do), so then
+the vacuum model is stacked with the air one under the air's name, with its own zero
+drag.
+
+Everything numeric is a traced field and the structure is static, so problems of
+the same shape (the same configuration, free parameters and time grids) share one
+compilation whatever their data.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+import jslew
+
+from ..optimisation._lockstep import simulate_lockstep
+from ._transform import Transform
+
+#: nrmse given to every channel of an experiment whose simulation failed: large
+#: against any fit (E ~ 0.01-1), finite so that the trust region can reject the step.
+FAILED_NRMSE = 10.0
+
+
+class Group(eqx.Module):
+    """Experiments simulated together.
+
+    **Fields:**
+
+    - `models`: their `SlewModel`s stacked along axis 0 (`E` members).
+    - `slew`: slews, degrees, `(E,)`.
+    - `ts`: the shared sample times, `(T,)`.
+    - `y`: measured channels, `(E, C, T)`.
+    - `score_w`: $1/(s_{kc}\\sqrt{T})$, `(E, C, T)`: the squared residuals of a channel
+      sum to its nrmse$^2$.
+    - `fit_scale`: $1/\\sqrt{N}$ for fitted experiments, 0 for held-out ones, `(E,)`.
+    - `applies`: which free parameters act in each member, `(E, p)`.
+    - `index`: the members' positions in the problem (static).
+    """
+
+    models: jslew.SlewModel
+    slew: Float[Array, " E"]
+    ts: Float[Array, " T"]
+    y: Float[Array, "E C T"]
+    score_w: Float[Array, "E C T"]
+    fit_scale: Float[Array, " E"]
+    applies: Bool[Array, "E p"]
+    index: tuple[int, ...] = eqx.field(static=True)
+
+
+class Selection(eqx.Module):
+    """Which of a layout's parameters the solver's coordinates drive (a fit inside a
+    larger model, `fitting.optimisation._composite`): parameter $j$ takes coordinate `slot[j]`
+    where `free[j]`, and the value `pinned[j]` elsewhere. All traced, so every
+    selection of the same slot count shares one compilation.
+
+    **Fields:**
+
+    - `slot`: coordinate index feeding each parameter, `(p,)` (any where not free).
+    - `free`: whether each parameter is driven by a coordinate, `(p,)`.
+    - `pinned`: each parameter's value where not free, `(p,)`.
+    """
+
+    slot: Int[Array, " p"]
+    free: Bool[Array, " p"]
+    pinned: Float[Array, " p"]
+
+
+class Layout(eqx.Module):
+    """A problem for the compiled residuals: groups plus the static structure;
+    `selection` (optional) maps fewer coordinates onto the parameters."""
+
+    groups: tuple[Group, ...]
+    transforms: tuple[Transform, ...]
+    names: tuple[str, ...] = eqx.field(static=True)
+    channels: tuple[str, ...] = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    solver: diffrax.AbstractSolver | None = eqx.field(static=True)
+    max_ode_steps: int = eqx.field(static=True)
+    n_experiments: int = eqx.field(static=True)
+    selection: Selection | None = None
+
+
+def _stackable(model: jslew.SlewModel) -> jslew.SlewModel:
+    r"""A vacuum model under the air's name, behaving exactly as in vacuum, so that it
+    stacks with the air models: its drag coefficients are its own (0), and the one
+    effect that reads the name, `added_mass`, gets $\mu_a = 0$ (its vacuum law)."""
+    if model.atmosphere.name == "air":
+        return model
+    atm = model.atmosphere
+    air = jslew.Atmosphere(name="air", rho_a=atm.rho_a, C1=atm.C1, C2=atm.C2)
+    effects = tuple(
+        eqx.tree_at(lambda e: e.mu_a, e, jnp.zeros_like(e.mu_a)) if e.name == "added_mass" else e
+        for e in model.effects
+    )
+    model = eqx.tree_at(lambda m: m.atmosphere, model, air)
+    return eqx.tree_at(lambda m: m.effects, model, effects) if effects else model
+
+
+def _device(x):
+    return jax.device_put(np.asarray(x))
+
+
+def build_layout(problem) -> Layout:
+    """Pack `problem` (a `fitting.Problem`)."""
+    fitted = [not e.held_out for e in problem.experiments]
+    n_fit_channels = sum(fitted) * len(problem.channels)
+    # A group is a few members with p tangents: its small products run fused
+    # (`jslew.model._small`; 3.5x faster fits than `jnp.dot`).
+    models = [dataclasses.replace(_stackable(m), small_products="fused") for m in problem.models]
+    times = [np.asarray(e.trace.t, float)[e.window] for e in problem.experiments]
+    keys: dict = {}
+    for k, m in enumerate(models):
+        key = (jax.tree_util.tree_structure(m), times[k].size, times[k].tobytes())
+        keys.setdefault(key, []).append(k)
+    groups = []
+    for members in keys.values():
+        ys, ws = [], []
+        for k in members:
+            e = problem.experiments[k]
+            y = np.stack(
+                [np.asarray(e.trace.channels[c], float)[e.window] for c in problem.channels]
+            )
+            scale = np.sqrt(np.mean((y - y.mean(axis=1, keepdims=True)) ** 2, axis=1))
+            ys.append(y)
+            ws.append(np.broadcast_to(1.0 / (scale[:, None] * np.sqrt(y.shape[1])), y.shape))
+        # Packed with numpy and moved by `jax.device_put`: `jnp.asarray` and the jnp
+        # operations would each compile a small program on a first fit.
+        stacked = jax.tree_util.tree_map(
+            lambda *xs: _device(np.stack([np.asarray(x) for x in xs])),
+            *[models[k] for k in members],
+        )
+        fit_scale = [1.0 / np.sqrt(n_fit_channels) if fitted[k] else 0.0 for k in members]
+        groups.append(
+            Group(
+                models=stacked,
+                slew=_device(np.array([problem.experiments[k].slew_deg for k in members], float)),
+                ts=_device(times[members[0]]),
+                y=_device(np.stack(ys)),
+                score_w=_device(np.stack(ws)),
+                fit_scale=_device(np.array(fit_scale, float)),
+                applies=_device(np.stack([problem.applies(k) for k in members])),
+                index=tuple(members),
+            )
+        )
+    return Layout(
+        groups=tuple(groups),
+        transforms=tuple(problem.transforms),
+        names=tuple(problem.names),
+        channels=tuple(problem.channels),
+        rtol=problem.rtol,
+        atol=problem.atol,
+        solver=problem.solver,
+        max_ode_steps=problem.max_ode_steps,
+        n_experiments=len(problem.experiments),
+    )
+
+
+def values(layout: Layout, u: Float[Array, " k"]) -> Float[Array, " p"]:
+    """Parameter values $v(u)$ (through the layout's `selection`, if any)."""
+    s = layout.selection
+    if s is None:
+        return jnp.stack([t.value(u[j]) for j, t in enumerate(layout.transforms)])
+    # Parameters not driven by a coordinate see u = 0 (finite under every transform),
+    # so that no tangent or overflow leaks through the pinned branch.
+    uu = jnp.where(s.free, u[s.slot], 0.0)
+    v = jnp.stack([t.value(uu[j]) for j, t in enumerate(layout.transforms)])
+    return jnp.where(s.free, v, s.pinned)
+
+
+def signed_names(layout: Layout) -> tuple[str, ...]:
+    """The parameters fitted in a signed (identity) coordinate: the caller's word that
+    they may cross their physical bound (`C2`, `C_v` whose truth may be 0), so the
+    solves check only their finiteness."""
+    pairs = zip(layout.names, layout.transforms, strict=True)
+    return tuple(n for n, t in pairs if t.kind == "identity")
+
+
+def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensitivities: bool):
+    def setup(uu):
+        v = values(layout, uu)
+
+        def own(model, applies):
+            current = [jslew.get_parameter(model, n) for n in layout.names]
+            vals = {n: jnp.where(applies[j], v[j], current[j]) for j, n in enumerate(layout.names)}
+            return jslew.set_parameters(model, vals)
+
+        return jax.vmap(own)(group.models, group.applies)
+
+    outputs, status, tangents = simulate_lockstep(
+        setup,
+        u,
+        group.ts,
+        group.slew,
+        rtol=layout.rtol,
+        atol=layout.atol,
+        solver=layout.solver,
+        max_steps=layout.max_ode_steps,
+        sensitivities=sensitivities,
+        signed=signed_names(layout),
+    )
+    out = jnp.stack([outputs[c] for c in layout.channels], axis=1)
+    if tangents is None:
+        return out, status, None
+    return out, status, jnp.stack([tangents[c] for c in layout.channels], axis=1)
+
+
+def _score(u, layout: Layout, sensitivities: bool):
+    rs, jacs, statuses, nrmse2, outputs = [], [], [], [], []
+    for g in layout.groups:
+        out, status, d_out = _simulate_group(layout, g, u, sensitivities)
+        ok = (status == 0)[:, None, None]
+        fail = FAILED_NRMSE / jnp.sqrt(g.y.shape[-1])
+        r = jnp.where(ok, (out - g.y) * g.score_w, fail)
+        if sensitivities:
+            jac = jnp.where(ok[..., None], d_out * g.score_w[..., None], 0.0)
+            jacs.append(jac.reshape(-1, u.shape[0]))
+        nrmse2.append(jnp.sum(r**2, axis=-1))
+        rs.append(r.ravel())
+        statuses.append(status)
+        outputs.append(out)
+    order = np.argsort(np.concatenate([np.asarray(g.index) for g in layout.groups]))
+    aux = {
+        "status": jnp.concatenate(statuses)[order],
+        "nrmse2": jnp.concatenate(nrmse2)[order],
+        "outputs": tuple(outputs),
+    }
+    return jnp.concatenate(rs), jnp.concatenate(jacs) if sensitivities else None, aux
+
+
+def score_residuals(u, layout: Layout):
+    """Residuals of every experiment, each channel's squares summing to its nrmse$^2$
+    (held-out experiments included). Returns `(r, aux)`, `aux` the per-experiment
+    `status` `(n_exp,)`, `nrmse2` `(n_exp, C)` and the groups' `outputs` `(E, C, T)`.
+
+    Its Jacobian is `score_residuals.jacobian` (`score_jacobian`), which
+    `fitting.optimisation._optimise` uses in place of `jax.jacfwd`."""
+    r, _, aux = _score(u, layout, False)
+    return r, aux
+
+
+def score_jacobian(u, layout: Layout):
+    """`(r, jac, aux)`: `score_residuals` and its Jacobian $\\partial r/\\partial u$ from
+    the forward sensitivities of the simulations (`fitting.optimisation._lockstep`), one solve per
+    group with `p` tangents. Equal to `jax.jacfwd(score_residuals)` to rounding (and so
+    inaccurate where that is: `fitting.optimisation._lockstep`'s known limit); failed experiments'
+    rows are 0, as there."""
+    return _score(u, layout, True)
+
+
+score_residuals.jacobian = score_jacobian
+
+
+def row_scale(layout: Layout):
+    """Factor from score rows to fit rows: $1/\\sqrt{N}$ fitted, 0 held out, so that
+    the fit residuals' $\\sum r^2 = E^2$ over the fitted channels."""
+    return jnp.concatenate(
+        [jnp.repeat(g.fit_scale, g.y.shape[1] * g.y.shape[2]) for g in layout.groups]
+    )
+
+
+def fit_residuals(u, layout: Layout):
+    """The weighted residuals of the fitted experiments (held-out ones are 0):
+    $\\sum r^2 = E^2$. Returns `(r, aux)` as `score_residuals`."""
+    r, aux = score_residuals(u, layout)
+    return r * row_scale(layout), aux
+
+
+def rows(layout: Layout) -> list[tuple[int, int, slice]]:
+    """`(experiment, channel, rows)` of the flat residual vector; padding rows are
+    included (their weight is 0)."""
+    out, offset = [], 0
+    for g in layout.groups:
+        E, C, T = g.y.shape
+        for i, k in enumerate(g.index):
+            for c in range(C):
+                start = offset + (i * C + c) * T
+                out.append((k, c, slice(start, start + T)))
+        offset += E * C * T
+    return out
+
+
+def experiment_outputs(layout: Layout, outputs) -> list[np.ndarray]:
+    """Per-experiment `(C, T)` model outputs from the groups' outputs, in problem
+    order."""
+    result: list = [None] * layout.n_experiments
+    for g, out in zip(layout.groups, outputs, strict=True):
+        out = np.asarray(out)
+        for i, k in enumerate(g.index):
+            result[k] = out[i]
+    return result

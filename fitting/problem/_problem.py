@@ -1,0 +1,490 @@
+r"""A fitting problem: a model configuration, the experiments (measured traces), and
+the free parameters with their transforms and owners.
+
+**Weighting.** Each measured channel $c$ of experiment $k$, with $T_k$ samples in
+the fitted window, counts by its own scale $s_{kc} = \mathrm{rms}(y_{kc} - \bar
+y_{kc})$ (MODEL-SPEC section 9). The residuals are
+
+$$r_{kci} = \frac{\hat y_{kc}(t_i) - y_{kc}(t_i)}{s_{kc}\sqrt{T_k N}},$$
+
+$N$ the number of fitted channels over all fitted experiments, so that
+$\sum r^2 = \operatorname{mean}_{k,c}\mathrm{nrmse}_{kc}^2 = E^2$: the weighted sum
+of squares *is* the square of the section 9 error figure, and "error before / after"
+of a fit is $\sqrt{\sum r^2}$ at the start and at the end.
+
+**Owners.** A parameter is either shared by every experiment (`C_v`, the structure,
+the motor, effects) or belongs to one atmosphere: `C1`, `C2`, `rho_a` and `mu_a`
+belong to the air, and in vacuum they stay at the preset's 0 whatever the fit does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+import jslew
+
+from ._transform import TRANSFORMS, Transform, make_transform
+
+#: Parameters that belong to the air (fixed at the vacuum preset's value in vacuum).
+AIR_PARAMETERS: tuple[str, ...] = ("C1", "C2", "rho_a", "mu_a")
+
+#: Parameters that are positive (or non-negative) by their physics: a log transform by
+#: default.
+POSITIVE_PARAMETERS: frozenset[str] = frozenset(
+    {
+        "l", "W", "EI", "rho", "h", "k_t", "k_b", "R_a", "I_m", "N_g", "C_v",
+        "c_p", "c_s", "rho_a", "C1", "C2", "a",
+        "1/k_g", "c_g", "b", "T_c", "e_0", "mu_a", "L_a",
+    }
+)  # fmt: skip
+
+#: Starting values for parameters whose preset value is 0 (a log transform cannot start
+#: there): about a tenth of the effect that would matter.
+DEFAULT_INITIAL: dict[str, float] = {
+    # N s/m^2: C2 v equals C1 v|v| at v = 0.04 m/s (the tip moves at ~1 m/s).
+    "C2": 0.1,
+    # N m s/rad motor side: C_v N_g^2 = 8.9 N m s/rad, 5 % of the back-EMF damping
+    # k_t k_b N_g^2 / R_a = 190 N m s/rad.
+    "C_v": 1e-5,
+    "1/k_g": 1e-3,  # rad/(N m)
+    "c_g": 1.0,  # N m s/rad
+    "b": 1e-3,  # rad
+    "T_c": 0.1,  # N m
+    "e_0": 0.01,  # V
+    "mu_a": 0.37,  # kg/m: the potential-flow theory value
+    "L_a": 0.010,  # H: Table 1
+}
+
+OWNERS: tuple[str, ...] = ("shared", "air", "vacuum")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Experiment:
+    """One measured slew: a trace with its atmosphere, controller and slew.
+
+    **Arguments:**
+
+    - `trace`: the measured `jslew.Trace` (MODEL-SPEC section 8).
+    - `atmosphere`, `controller`, `slew_deg`: override the trace's metadata; each must
+      be known one way or the other.
+    - `t_min`, `t_max`: the fitted window, s (default: every sample at `t >= 0`; the
+      slew starts at `t = 0`, so earlier samples are never fitted).
+    - `held_out`: simulate and score this experiment, but do not fit it (how
+      `air_to_vacuum` predicts the vacuum).
+    - `name`: a label for reports; default the trace's file or its atmosphere.
+    """
+
+    trace: jslew.Trace
+    atmosphere: str | None = None
+    controller: str | None = None
+    slew_deg: float | None = None
+    t_min: float | None = None
+    t_max: float | None = None
+    held_out: bool = False
+    name: str | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.trace, jslew.Trace):
+            raise ValueError(f"Experiment.trace must be a jslew.Trace, got {type(self.trace)}")
+        where = self.label
+        atm = self.atmosphere if self.atmosphere is not None else self.trace.atmosphere
+        ctrl = self.controller if self.controller is not None else self.trace.controller
+        slew = self.slew_deg if self.slew_deg is not None else self.trace.slew_deg
+        if atm not in jslew.ATMOSPHERES:
+            raise ValueError(
+                f"{where}: atmosphere {atm!r} unknown; the trace must say 'air' or 'vacuum' "
+                "(metadata '# atmosphere:') or it must be given"
+            )
+        if ctrl not in jslew.CONTROLLERS:
+            raise ValueError(
+                f"{where}: controller {ctrl!r} unknown; the trace must name one of "
+                f"{', '.join(jslew.CONTROLLERS)} (metadata '# controller:') or it must be given"
+            )
+        if slew is None or not math.isfinite(float(slew)):
+            raise ValueError(
+                f"{where}: slew_deg is {slew!r}; the trace must give it (metadata "
+                "'# slew_deg:') or it must be given, finite"
+            )
+        object.__setattr__(self, "atmosphere", atm)
+        object.__setattr__(self, "controller", ctrl)
+        object.__setattr__(self, "slew_deg", float(slew))
+        for key in ("t_min", "t_max"):
+            value = getattr(self, key)
+            if value is not None and not math.isfinite(float(value)):
+                raise ValueError(f"{where}: {key} = {value!r} must be finite")
+        t = np.asarray(self.trace.t, float)
+        bad = [c for c, y in self.trace.channels.items() if not np.all(np.isfinite(y))]
+        if not np.all(np.isfinite(t)) or bad:
+            raise ValueError(f"{where}: NaN or inf in {', '.join(bad) or 't'}")
+        lo = 0.0 if self.t_min is None else max(0.0, float(self.t_min))
+        hi = math.inf if self.t_max is None else float(self.t_max)
+        keep = (t >= lo) & (t <= hi)
+        if np.count_nonzero(keep) < 2:
+            span = f"{t[0]:g}..{t[-1]:g} s"
+            window = f"[{lo:g}, {hi:g}] s"
+            raise ValueError(
+                f"{where}: no overlapping time: {np.count_nonzero(keep)} sample(s) of the "
+                f"trace (which spans {span}) fall in the fitted window {window}; the "
+                "simulation starts at t = 0, so a trace must have samples at t >= 0"
+            )
+
+    @property
+    def label(self) -> str:
+        if self.name:
+            return self.name
+        if self.trace.source:
+            return f"trace {self.trace.source!r}"
+        atm = self.atmosphere or self.trace.atmosphere or "unknown atmosphere"
+        return f"{atm} trace"
+
+    @property
+    def window(self) -> np.ndarray:
+        """Boolean mask of the trace's fitted samples."""
+        t = np.asarray(self.trace.t, float)
+        lo = 0.0 if self.t_min is None else max(0.0, float(self.t_min))
+        hi = math.inf if self.t_max is None else float(self.t_max)
+        return (t >= lo) & (t <= hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class FreeParameter:
+    """A parameter to fit.
+
+    **Arguments:**
+
+    - `name`: a `jslew.parameter_names` name (`C1`, `C_v`, `EI`, `1/k_g`, ...).
+    - `initial`: the starting value; default the preset's, or `DEFAULT_INITIAL` where
+      the preset has 0.
+    - `transform`: `"log"` (default for positive quantities), `"bounded"` (default
+      when bounds are given), or `"identity"` (default for signed ones).
+    - `lower`, `upper`: bounds of the `bounded` transform.
+    - `belongs_to`: `"shared"`, `"air"` or `"vacuum"`; default `"air"` for `C1`, `C2`,
+      `rho_a`, `mu_a` and `"shared"` for the rest.
+    """
+
+    name: str
+    initial: float | None = None
+    transform: str | None = None
+    lower: float | None = None
+    upper: float | None = None
+    belongs_to: str | None = None
+
+    def resolved_transform(self) -> Transform:
+        kind = self.transform
+        if kind is None:
+            if self.lower is not None or self.upper is not None:
+                kind = "bounded"
+            elif self.name in POSITIVE_PARAMETERS:
+                kind = "log"
+            else:
+                kind = "identity"
+        if kind not in TRANSFORMS:
+            raise ValueError(
+                f"free parameter {self.name!r}: transform {kind!r} must be one of "
+                f"{', '.join(TRANSFORMS)}"
+            )
+        try:
+            return make_transform(kind, self.lower, self.upper)
+        except ValueError as e:
+            raise ValueError(f"free parameter {self.name!r}: {e}") from None
+
+    def owner(self) -> str:
+        owner = self.belongs_to
+        if owner is None:
+            owner = "air" if self.name in AIR_PARAMETERS else "shared"
+        if owner not in OWNERS:
+            raise ValueError(
+                f"free parameter {self.name!r}: belongs_to = {owner!r} must be one of "
+                f"{', '.join(OWNERS)}"
+            )
+        return owner
+
+
+class Problem:
+    """A model configuration, experiments, and the free parameters.
+
+    **Arguments:**
+
+    - `experiments`: `Experiment`s (or `jslew.Trace`s whose metadata say everything).
+    - `free`: names or `FreeParameter`s.
+    - `n_modes`, `drag`, `effects`: the preset `jslew.paper`'s configuration, the same for
+      every experiment (its atmosphere and controller come from the experiment).
+    - `fixed`: parameter values to set instead of the preset's; air parameters (`C1`,
+      ...) are set in air experiments only.
+    - `channels`: the channels fitted; default the first experiment's. Every experiment
+      must have every fitted channel.
+    - `rtol`, `atol`, `solver`, `max_ode_steps`: the simulation's tolerances, diffrax
+      solver (default `Dopri8`) and step limit. A trial point whose simulation needs
+      more than `max_ode_steps` steps (an absurd, stiff parameter set) fails fast and is
+      rejected rather than stalling every start.
+    """
+
+    def __init__(
+        self,
+        experiments: Sequence[Experiment | jslew.Trace],
+        free: Sequence[str | FreeParameter],
+        *,
+        n_modes: int = 3,
+        drag: str = "full",
+        effects: Sequence[jslew.AbstractEffect] = (),
+        fixed: Mapping[str, float] | None = None,
+        channels: Sequence[str] | None = None,
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+        solver=None,
+        max_ode_steps: int = 16_384,
+    ):
+        experiments = tuple(e if isinstance(e, Experiment) else Experiment(e) for e in experiments)
+        if not experiments:
+            raise ValueError("a Problem needs at least one experiment")
+        if not any(not e.held_out for e in experiments):
+            raise ValueError("every experiment is held out: nothing to fit")
+        self.experiments = experiments
+        self.n_modes = int(n_modes)
+        self.drag = drag
+        self.effects = tuple(effects)
+        self.fixed = dict(fixed or {})
+        for key, value in (("rtol", rtol), ("atol", atol)):
+            if not (math.isfinite(float(value)) and float(value) > 0):
+                raise ValueError(f"{key} = {value!r}: must be > 0")
+        self.rtol, self.atol = float(rtol), float(atol)
+        self.solver = solver
+        if int(max_ode_steps) < 16:
+            raise ValueError(f"max_ode_steps = {max_ode_steps!r}: must be >= 16")
+        self.max_ode_steps = int(max_ode_steps)
+
+        self.models = tuple(self._base_model(e) for e in experiments)
+        self.channels = self._channels(channels)
+        self.free = self._free(free)
+        self.names = tuple(p.name for p in self.free)
+        self.transforms = tuple(p.resolved_transform() for p in self.free)
+        self.owners = tuple(p.owner() for p in self.free)
+        self.initial = np.array(
+            [self._initial(p, t) for p, t in zip(self.free, self.transforms, strict=True)]
+        )
+        self._layout = None
+
+    # -- construction -------------------------------------------------------------------
+
+    def _base_model(self, e: Experiment) -> jslew.SlewModel:
+        model = jslew.paper(
+            e.atmosphere, e.controller, n_modes=self.n_modes, drag=self.drag, effects=self.effects
+        )
+        values = {}
+        known = jslew.parameter_names(model)
+        for name, value in self.fixed.items():
+            if name not in known:
+                raise ValueError(
+                    f"fixed parameter {name!r} does not exist in this model; known: "
+                    + ", ".join(known)
+                )
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError(f"fixed parameter {name!r} = {value!r}: must be finite")
+            if name in AIR_PARAMETERS and e.atmosphere != "air":
+                continue
+            values[name] = value
+        return jslew.set_parameters(model, values) if values else model
+
+    def _channels(self, channels) -> tuple[str, ...]:
+        if channels is None:
+            first = next(e for e in self.experiments if not e.held_out)
+            channels = tuple(first.trace.channel_names)
+            origin = f"the channels of {first.label}"
+        else:
+            channels = tuple(channels)
+            origin = "the fitted channels"
+            if not channels:
+                raise ValueError("channels: need at least one channel")
+        unknown = [c for c in channels if c not in jslew.CHANNELS]
+        if unknown:
+            raise ValueError(f"channels {unknown}: unknown; known: {', '.join(jslew.CHANNELS)}")
+        if len(set(channels)) != len(channels):
+            raise ValueError(f"channels {list(channels)}: each at most once")
+        for e in self.experiments:
+            missing = [c for c in channels if c not in e.trace.channels]
+            if missing:
+                raise ValueError(
+                    f"{e.label} lacks channel(s) {', '.join(missing)} of {origin} "
+                    f"({', '.join(channels)}); it has {', '.join(e.trace.channel_names)}. "
+                    "Fit a set every trace has (channels=...)"
+                )
+            window = e.window
+            for c in channels:
+                y = np.asarray(e.trace.channels[c])[window]
+                if np.ptp(y) == 0:
+                    raise ValueError(
+                        f"{e.label}: channel {c} is constant in the fitted window, so its "
+                        "scale rms(y - mean y) is 0 and it cannot be weighted (section 9)"
+                    )
+        return channels
+
+    def _free(self, free) -> tuple[FreeParameter, ...]:
+        out = tuple(p if isinstance(p, FreeParameter) else FreeParameter(str(p)) for p in free)
+        if not out:
+            raise ValueError("free: need at least one free parameter")
+        names = [p.name for p in out]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"free parameter(s) {', '.join(dup)} given twice")
+        for p in out:
+            for e, model in zip(self.experiments, self.models, strict=True):
+                known = jslew.parameter_names(model)
+                if p.name not in known:
+                    raise ValueError(
+                        f"free parameter {p.name!r} does not exist in the model of {e.label} "
+                        f"({e.controller}); known: " + ", ".join(known)
+                    )
+            if p.name in self.fixed:
+                raise ValueError(f"parameter {p.name!r} is both free and fixed")
+            owner = p.owner()
+            if owner != "shared" and not any(
+                e.atmosphere == owner and not e.held_out for e in self.experiments
+            ):
+                raise ValueError(
+                    f"free parameter {p.name!r} belongs to the {owner}, but no {owner} "
+                    "experiment is fitted: the data cannot determine it"
+                )
+        return out
+
+    def _initial(self, p: FreeParameter, transform: Transform) -> float:
+        if p.initial is not None:
+            value = float(p.initial)
+            origin = "initial"
+        else:
+            owner = p.owner()
+            index = next(
+                (i for i, e in enumerate(self.experiments) if owner in ("shared", e.atmosphere)),
+                0,
+            )
+            value = float(jslew.get_parameter(self.models[index], p.name))
+            origin = "preset value"
+            if not transform.admits(value) and p.name in DEFAULT_INITIAL:
+                value = DEFAULT_INITIAL[p.name]
+                origin = "default initial value"
+        if not transform.admits(value):
+            raise ValueError(
+                f"free parameter {p.name!r}: {origin} {value!r} {transform.rule()}; "
+                "give an initial value"
+            )
+        return value
+
+    # -- queries --------------------------------------------------------------------------
+
+    def applies(self, k: int) -> np.ndarray:
+        """Which free parameters act in experiment `k`, shape `(p,)`."""
+        atm = self.experiments[k].atmosphere
+        return np.array([o in ("shared", atm) for o in self.owners])
+
+    def model(self, k: int, values: Mapping[str, float] | None = None) -> jslew.SlewModel:
+        """Experiment `k`'s model with the free parameters at `values` (default: their
+        initial values), each where it applies."""
+        values = (
+            dict(zip(self.names, self.initial, strict=True)) if values is None else dict(values)
+        )
+        own = {n: float(values[n]) for n, a in zip(self.names, self.applies(k), strict=True) if a}
+        return jslew.set_parameters(self.models[k], own) if own else self.models[k]
+
+    def coordinates(self, values: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        """The fit coordinates $u$ of parameter values (a mapping or a sequence in
+        `names` order); refuses values outside a transform's range."""
+        if isinstance(values, Mapping):
+            missing = [n for n in self.names if n not in values]
+            if missing:
+                raise ValueError(f"values lack free parameter(s) {', '.join(missing)}")
+            values = [values[n] for n in self.names]
+        values = list(values)
+        if len(values) != len(self.names):
+            raise ValueError(f"{len(values)} values for {len(self.names)} free parameters")
+        out = []
+        for name, t, v in zip(self.names, self.transforms, values, strict=True):
+            if not t.admits(v):
+                raise ValueError(f"free parameter {name!r} = {v!r}: {t.rule()}")
+            out.append(t.coordinate(v))
+        return np.array(out)
+
+    def holding_out(self, atmosphere: str) -> Problem:
+        """The same problem with the experiments in `atmosphere` held out: simulated and
+        scored at every point but not fitted."""
+        if atmosphere not in jslew.ATMOSPHERES:
+            raise ValueError(f"atmosphere {atmosphere!r}: must be 'air' or 'vacuum'")
+        experiments = [
+            dataclasses.replace(e, held_out=e.held_out or e.atmosphere == atmosphere)
+            for e in self.experiments
+        ]
+        return self.replace(experiments=experiments)
+
+    def replace(self, **changes) -> Problem:
+        """A copy with some constructor arguments changed."""
+        kwargs = dict(
+            experiments=self.experiments,
+            free=self.free,
+            n_modes=self.n_modes,
+            drag=self.drag,
+            effects=self.effects,
+            fixed=self.fixed,
+            channels=self.channels,
+            rtol=self.rtol,
+            atol=self.atol,
+            solver=self.solver,
+            max_ode_steps=self.max_ode_steps,
+        )
+        kwargs.update(changes)
+        return Problem(**kwargs)
+
+    def layout(self):
+        """The problem packed for the compiled solver (see `fitting.problem._layout`)."""
+        if self._layout is None:
+            from ._layout import build_layout
+
+            self._layout = build_layout(self)
+        return self._layout
+
+    def describe(self) -> dict:
+        """The configuration, JSON-ready."""
+        return {
+            "n_modes": self.n_modes,
+            "drag": self.drag,
+            "effects": [jslew.describe_effect(e) for e in self.effects],
+            "fixed": dict(self.fixed),
+            "channels": list(self.channels),
+            "rtol": self.rtol,
+            "atol": self.atol,
+            "ode_solver": type(self.solver).__name__ if self.solver is not None else "Dopri8",
+            "max_ode_steps": self.max_ode_steps,
+            "free": [
+                {
+                    "name": n,
+                    "transform": t.kind,
+                    "coordinate": t.label(n),
+                    "belongs_to": o,
+                    "initial": float(v),
+                    **(
+                        {"lower": float(t.lower), "upper": float(t.upper)}
+                        if t.kind == "bounded"
+                        else {}
+                    ),
+                }
+                for n, t, o, v in zip(
+                    self.names, self.transforms, self.owners, self.initial, strict=True
+                )
+            ],
+            "experiments": [
+                {
+                    "name": e.label,
+                    "source": e.trace.source,
+                    "atmosphere": e.atmosphere,
+                    "controller": e.controller,
+                    "slew_deg": e.slew_deg,
+                    "samples": int(np.count_nonzero(e.window)),
+                    "t_min": float(np.asarray(e.trace.t)[e.window][0]),
+                    "t_max": float(np.asarray(e.trace.t)[e.window][-1]),
+                    "held_out": bool(e.held_out),
+                }
+                for e in self.experiments
+            ],
+        }

@@ -1,0 +1,199 @@
+"""The close-the-loop report: `report.json`, `report.md` and plots, written into the
+report folder whole or not at all (each file to a temporary name beside it; all are
+renamed into place once every one is written). The folder's other files are kept."""
+
+from __future__ import annotations
+
+import os
+
+from jslew.internal import atomic_paths, check_folder_target, save_figure, write_text
+
+from ..loop._loop import LoopResult
+from ..statistics._result import _clean
+from ._report import plot_fit, write_report
+
+LOOP_FILES = ("report.json", "report.md", "fit_before.png", "fit_after.png", "candidates.png")
+"""The files `write_loop_report` writes into its folder, and nothing else."""
+
+METHOD = {
+    "error_before": "MODEL-SPEC section 9 error of the baseline fit (C1, C2, C_v free, no "
+    "effect) over every fitted channel of every given trace",
+    "error_after": "the same error of the final fit, with the selected effects and their "
+    "parameters free",
+    "candidates.score": "score (Lagrange-multiplier) statistic at the effect's null, baseline "
+    "parameters projected out, from the model's forward-mode Jacobian (no refit)",
+    "candidates.p_value": "chi-square (chi-bar-square for one-sided parameters) tail of the "
+    "score statistic; compare with alpha / number of candidates",
+    "candidates.error_if_added": "error of the refit with the effect's parameters free where "
+    "refitted (error_if_added_method says which), else predicted from the score's one-step "
+    "Gauss-Newton estimate",
+    "noise_floor": "error a perfect model would have against these data: white-noise level "
+    "per channel from the final residual's periodogram (median / ln 2), over rms(y - mean y)",
+    "vacuum_from_air": "air traces fitted alone (vacuum held out), vacuum traces predicted "
+    "and scored with the section 9 error; before: baseline model, after: selected effects",
+}
+
+
+def loop_report(res: LoopResult) -> dict:
+    """The JSON report (the contract: `error_before`, `error_after`, `selected_effects`,
+    `params_before`, `params_after`, `candidates`, `vacuum_from_air`)."""
+    first = res.rounds[0]
+    rounds = []
+    for r in res.rounds:
+        rounds.append(
+            {
+                "round": r.index + 1,
+                "effects_in_model": list(r.effects),
+                "error": r.base.error,
+                "diagnostics": list(r.diagnostics),
+                "candidates": [_candidate(c) for c in r.candidates],
+                "chosen": r.chosen,
+                "reasons": list(r.reasons),
+            }
+        )
+    return _clean(
+        {
+            "error_before": res.baseline.error,
+            "error_after": res.final.error,
+            "selected_effects": list(res.selected),
+            "params_before": dict(res.baseline.values),
+            "params_after": dict(res.final.values),
+            "stderr_before": dict(res.baseline.stderr),
+            "stderr_after": dict(res.final.stderr),
+            "candidates": [_candidate(c) for c in first.candidates],
+            "vacuum_from_air": res.vacuum_from_air,
+            "noise_floor": res.noise_floor,
+            "explained": res.explained,
+            "verdict": res.verdict,
+            "rounds": rounds,
+            "converged": res.final.converged,
+            "warnings": list(res.final.warnings),
+            "timings_s": dict(res.timings),
+            "model": res.problem_config,
+            "method": METHOD,
+        }
+    )
+
+
+def _candidate(c) -> dict:
+    return {
+        "effect": c.effect,
+        "score": c.score,
+        "p_value": c.p_value,
+        "dof": c.dof,
+        "error_if_added": c.error_if_added,
+        "error_if_added_method": c.error_if_added_method,
+        "one_step_estimate": c.direction,
+        "identifiable": c.identifiable,
+        "decision": c.decision,
+        "params_if_added": dict(c.refit.values) if c.refit is not None else None,
+    }
+
+
+def report_markdown(rep: dict) -> str:
+    lines = [
+        "# jslew closeloop report",
+        "",
+        f"**Verdict:** {rep['verdict']}",
+        "",
+        f"- error before: {rep['error_before']:.4g} ({METHOD['error_before']})",
+        f"- error after: {rep['error_after']:.4g} ({METHOD['error_after']})",
+        f"- noise floor: {rep['noise_floor']:.4g} ({METHOD['noise_floor']})",
+        f"- selected effects: {', '.join(rep['selected_effects']) or 'none'}",
+    ]
+    vfa = rep.get("vacuum_from_air")
+    if vfa:
+        lines.append(
+            f"- vacuum predicted from air: error {_f(vfa['error_before'])} (baseline) -> "
+            f"{_f(vfa['error_after'])} (selected effects) ({METHOD['vacuum_from_air']})"
+        )
+    lines += ["", "## Parameters", "", "| parameter | before | after |", "| --- | --- | --- |"]
+    names = list(dict.fromkeys([*rep["params_before"], *rep["params_after"]]))
+    for n in names:
+        b, a = rep["params_before"].get(n), rep["params_after"].get(n)
+        sb, sa = rep["stderr_before"].get(n), rep["stderr_after"].get(n)
+        lines.append(f"| {n} | {_pm(b, sb)} | {_pm(a, sa)} |")
+    lines.append("")
+    lines.append(
+        "± one standard error from the Gauss-Newton covariance scaled by the residual variance."
+    )
+    for r in rep["rounds"]:
+        lines += [
+            "",
+            f"## Round {r['round']} (model effects: "
+            f"{', '.join(r['effects_in_model']) or 'none'}; error {r['error']:.4g})",
+            "",
+        ]
+        lines += [f"- {s}" for s in r["diagnostics"]]
+        lines += [
+            "",
+            "| candidate | score | p | error if added | how | decision |",
+            "| --- | --- | --- | --- | --- | --- |",
+        ]
+        for c in r["candidates"]:
+            lines.append(
+                f"| {c['effect']} | {_f(c['score'], '.3g')} | {_f(c['p_value'], '.2g')} | "
+                f"{_f(c['error_if_added'])} | {c['error_if_added_method']} | {c['decision']} |"
+            )
+        lines += ["", *[f"**{x}**" for x in r["reasons"]]]
+    lines += ["", "## How each number was obtained", ""]
+    lines += [f"- `{k}`: {v}" for k, v in METHOD.items()]
+    return "\n".join(lines) + "\n"
+
+
+def _f(x, spec: str = ".4g") -> str:
+    """`x` formatted, or `n/a` for a number that does not exist (an untested candidate's
+    score, a refit that did not converge)."""
+    return "n/a" if x is None else format(x, spec)
+
+
+def _pm(v, s) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.4g}" + (f" ± {s:.2g}" if s is not None else "")
+
+
+def plot_candidates(rep: dict, path: str) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    cands = rep["candidates"]
+    fig = Figure(figsize=(7, 0.5 * len(cands) + 1.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    scores = [max(c["score"], 1e-3) for c in cands]
+    ax.barh([c["effect"] for c in cands][::-1], scores[::-1], color="tab:blue")
+    ax.set_xscale("log")
+    ax.set_xlabel("score statistic at the null (round 1; higher: more evidence)")
+    ax.set_title("candidate effects, ranked by the score test")
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110, bbox_inches=None)
+
+
+def write_loop_report(res: LoopResult, out_dir: str | os.PathLike) -> dict:
+    """Write [`LOOP_FILES`][] (`report.json`, `report.md`, `fit_before.png`,
+    `fit_after.png`, `candidates.png`) into `out_dir`, whole or not at all.
+
+    `out_dir` is made if missing (with its parents); in an existing folder only
+    these five files are replaced, everything else is left as it was.
+
+    **Raises:**
+
+    `ValueError` before anything is written if `out_dir` is a file, is not
+    writable or cannot be made, or holds a folder under one of the five names;
+    `OSError` (naming the file) if a write fails, leaving the old files.
+    """
+    out_dir = os.fspath(out_dir)
+    check_folder_target(out_dir, LOOP_FILES)
+    rep = loop_report(res)
+    with atomic_paths([os.path.join(out_dir, n) for n in LOOP_FILES]) as tmp:
+        out = dict(zip(LOOP_FILES, tmp, strict=True))
+        write_report(out["report.json"], rep)
+        write_text(out["report.md"], report_markdown(rep))
+        plot_fit(res.baseline, out["fit_before.png"])
+        plot_fit(res.final, out["fit_after.png"])
+        plot_candidates(rep, out["candidates.png"])
+    return rep
+
+
+__all__ = ["LOOP_FILES", "loop_report", "report_markdown", "write_loop_report"]

@@ -1,0 +1,84 @@
+"""`jslew sweep CONFIG.toml --out DIR [--resume] [--scheduler ADDRESS]`: a Monte
+Carlo sweep (see `docs/sweeps.md`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ._common import add_memory_option, max_memory
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sweep",
+        help="Monte Carlo sweep of parameters -> summaries (chunked, resumable)",
+        description=(
+            "Sample the [parameters] of CONFIG.toml, simulate every sample (vmapped, "
+            "in chunks, sharded across local devices or as Dask tasks), and write "
+            "DIR/sweep.parquet with the samples, the summaries (peak root strain, "
+            "5 % settling time, residual angle, first-mode damping, drag energy), "
+            "statuses and the configuration."
+        ),
+    )
+    p.add_argument("config", metavar="CONFIG.toml", help="the sweep configuration")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep in DIR, skipping finished chunks (a chunk whose file "
+        "is damaged or fails its checksum is named and recomputed)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the chunks on a running Dask cluster (tcp://host:port or a "
+        "scheduler .json file); DIR must be shared with its workers",
+    )
+    p.add_argument(
+        "--max-chunks",
+        type=int,
+        metavar="N",
+        help="stop after N chunks (resume later with --resume)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_memory_option(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..sweeps._config import SweepConfig
+    from ..sweeps._run import failures, run_sweep
+    from ..sweeps._store import SWEEP_FILES
+    from ._common import check_outputs
+
+    check_outputs(folders={"--out": (args.out, SWEEP_FILES)})
+    if args.max_chunks is not None and args.max_chunks < 1:
+        raise ValueError(f"--max-chunks = {args.max_chunks}: must be >= 1")
+    config = SweepConfig.from_toml(args.config)
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr)
+
+    df = run_sweep(
+        config,
+        args.out,
+        resume=args.resume,
+        scheduler=args.scheduler,
+        progress=False if args.no_progress else None,
+        max_chunks=args.max_chunks,
+        log=log,
+        max_memory=max_memory(args),
+    )
+    if df is None:
+        print(f"stopped after {args.max_chunks} chunk(s); continue with --resume")
+        return 0
+    ok = df["status"] == 0
+    print(f"{len(df)} samples, {failures(df)} -> {args.out}/sweep.parquet")
+    cols = [c for c in df.attrs["jslew"]["summaries"]]
+    q = df.loc[ok, cols].quantile([0.05, 0.5, 0.95]).T
+    q.columns = ["p5", "median", "p95"]
+    units = df.attrs["jslew"]["units"]
+    q.insert(0, "unit", [units[c] for c in cols])
+    print(q.to_string(float_format=lambda v: f"{v:.4g}"))
+    return 0

@@ -1,0 +1,123 @@
+"""How jslew's and fitting's programs are compiled.
+
+`COMPILER_OPTIONS` are the XLA options every compiled program of the project gets
+where they are compiled from the host (`filter_jit`, and
+`jax.jit(..., compiler_options=COMPILER_OPTIONS)` where a plain `jax.jit` is needed),
+and that the CLI sets for its whole process (`XLA_FLAGS`, before JAX starts):
+
+- `xla_cpu_use_fusion_emitters = False`: XLA:CPU's default MLIR fusion emitters compile
+  these programs (loops over many small fused kernels) about 1.6x slower than its
+  classic emitters, and run them no faster: measured on `jslew.simulate` (compile
+  1.24 -> 0.68 s, run unchanged) and the joint fit (compile 3.0 -> 1.9 s, run 170 ->
+  150 ms; `benchmarks/README.md`). Other backends ignore the option.
+
+The CLI keeps its compiled programs on disk, in JAX's persistent compilation cache
+(`use_persistent_cache`, folder `cache_dir()`), so that a command compiles once per
+machine rather than once per run. JAX does not cache a program that calls back to the
+host, and a traced `equinox.error_if` is such a callback. The CLI's programs carry none:
+
+- `jslew.simulate` raises a failed solve's message on the host, from its status;
+- the solves and fits run with `throw=False` (diffrax, optimistix): their outcome is
+  a status (`jslew.STATUS`, the fits' `converged` and `FitError`);
+- what is left is diffrax's check on `SaveAt(ts)`, which the host has already made
+  (`jslew.simulate` checks `ts`; a `Trace`'s times are strictly increasing and a fit's
+  window starts at t >= 0; the sweeps', lab's and Table 3's grids are made from
+  checked settings). The CLI traces its programs under `host_checks()`, where such a
+  check compiles as under `EQX_ON_ERROR=nan` (a failed check gives NaN, and so a
+  failed status), without a callback.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+import equinox as eqx
+
+COMPILER_OPTIONS: dict[str, object] = {"xla_cpu_use_fusion_emitters": False}
+
+
+def filter_jit(fun):
+    """`equinox.filter_jit(fun)` with `COMPILER_OPTIONS`, for the functions the
+    project calls from the host only (fits, lab traces, sweep chunks): JAX refuses
+    compiler options on a jit nested in another trace, so `jslew.simulate` and the
+    other functions users may call inside their own `jax.jit` keep plain
+    `equinox.filter_jit`. The CLI sets the option process-wide (`jslew.cli._main`)."""
+    return eqx.filter_jit(fun, compiler_options=COMPILER_OPTIONS)
+
+
+def set_process_flags() -> None:
+    """Give every program of this process `COMPILER_OPTIONS`, through `XLA_FLAGS`: for
+    the CLI and the test suite, which call this before JAX starts its backends (after,
+    it changes nothing). An option the user already set in `XLA_FLAGS` is kept."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    for name, value in COMPILER_OPTIONS.items():
+        if name not in flags:
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            flags = f"{flags} --{name}={text}".strip()
+    os.environ["XLA_FLAGS"] = flags
+
+
+#: The smallest compile time, s, of a program the CLI writes to the persistent cache:
+#: its solves and fits (0.3-3 s each) are kept, the many small programs of eager JAX
+#: operations (milliseconds; reading them back costs about as much) are not.
+CACHE_MIN_COMPILE_SECS = 0.2
+
+
+def cache_dir() -> Path:
+    """The CLI's compilation cache folder: `$JSLEW_CACHE_DIR`, else
+    `$XDG_CACHE_HOME/jslew/xla`, else `~/.cache/jslew/xla`."""
+    if os.environ.get("JSLEW_CACHE_DIR"):
+        return Path(os.environ["JSLEW_CACHE_DIR"]).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "jslew" / "xla"
+
+
+def use_persistent_cache(folder: str | os.PathLike) -> None:
+    """Keep this process's compiled programs in JAX's persistent compilation cache in
+    `folder` (made, readable by its owner only: a cache entry is code this process runs)
+    and load them from there. Call it before JAX compiles anything: JAX decides once per
+    process whether it uses the cache. The cache key is JAX's: the program, the JAX
+    version, the backend and its compile options, `XLA_FLAGS` included
+    (`jax._src.cache_key`). A folder that cannot be made is an `OSError`."""
+    import jax
+
+    folder = Path(folder)
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_SECS)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+@contextlib.contextmanager
+def host_checks():
+    """Within this block, `equinox.error_if` traces as under `EQX_ON_ERROR=nan` (a failed
+    check returns NaN instead of calling back to the host to raise), so that the
+    programs traced here can be held by the persistent compilation cache. For callers
+    whose programs' every check is also made on the host or returned as a status (the
+    CLI's): their errors are raised there, with the same messages.
+
+    equinox reads `EQX_ON_ERROR` once, when it is imported (before any jslew code runs),
+    and `error_if` then reads its module's copy at trace time; this sets that copy for
+    the block (equinox is pinned: `pyproject.toml`) and restores it after. JAX's
+    in-memory tracing cache does not know the mode: a program (or a check) traced
+    before the block with the same shapes comes back from it with its callback (and is
+    not cached on disk), and one traced in the block comes back without, after it, in
+    the same process (the CLI's process ends with its command)."""
+    errors = _equinox_errors()
+    if errors is None:  # another equinox: nothing to switch, the programs stay uncached
+        yield
+        return
+    before = errors.EQX_ON_ERROR
+    errors.EQX_ON_ERROR = "nan"
+    try:
+        yield
+    finally:
+        errors.EQX_ON_ERROR = before
+
+
+def _equinox_errors():
+    from equinox import _errors
+
+    return _errors if isinstance(getattr(_errors, "EQX_ON_ERROR", None), str) else None

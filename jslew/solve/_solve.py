@@ -1,0 +1,397 @@
+"""Simulation with diffrax: jit-compiled, differentiable, vmappable, with an honest
+status (MODEL-SPEC; the second and third error tiers of STYLE.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, Float, Int, PyTree
+
+from ..io._traces import Trace
+from ..model._controllers import controller_name
+from ..model._model import SlewModel, assemble
+from ..model._parameters import parameter_checks, parameter_rules
+from ..model._validation import check
+from ..model._vector_field import initial_state, recorded_outputs, vector_field
+
+#: Status codes of a `Simulation` (`STATUS[code]` is its name).
+STATUS = (
+    "ok",
+    "max_steps_reached",
+    "diverged",
+    "step_size_collapsed",
+    "nonfinite",
+    "invalid_parameter",
+)
+#: The status of a member whose parameters break a physical rule (`jslew.model._validation`:
+#: checked on traced values too, once per solve); it is not solved.
+INVALID = STATUS.index("invalid_parameter")
+STATUS_MESSAGES = (
+    "",
+    "jslew.simulate: the solver reached max_steps before t_end; raise max_steps or "
+    "loosen rtol/atol",
+    "jslew.simulate: the solution diverged (a state exceeded divergence_bound); the "
+    "closed loop is unstable or the parameters are unphysical",
+    "jslew.simulate: the step size collapsed (the problem is too stiff or singular for the solver)",
+    "jslew.simulate: the solution became non-finite (NaN or inf)",
+    "jslew.simulate: a parameter breaks its physical rule (non-finite, or a positive "
+    "quantity <= 0, a non-negative one < 0): not simulated",
+)
+
+
+class Simulation(eqx.Module):
+    """The result of `simulate`.
+
+    **Fields:**
+
+    - `ts`: sample times, s.
+    - `outputs`: recorded channels (`e_p`, `e_o1`.., `e_a`), V, each `(T,)`.
+    - `states`: the state pytree at `ts` (see `jslew.vector_field`).
+    - `status`: int code, `STATUS[status]` its name; 0 is success. A failed sample's
+      `outputs` and `states` are NaN, never a partial answer.
+    - `num_steps`: accepted solver steps.
+    """
+
+    ts: Float[Array, " T"]
+    outputs: dict[str, Float[Array, " T"]]
+    states: PyTree
+    status: Int[Array, ""]
+    num_steps: Int[Array, ""]
+
+    @property
+    def ok(self):
+        return self.status == 0
+
+    def to_trace(
+        self,
+        model: SlewModel,
+        *,
+        slew_deg: float,
+        channels: tuple[str, ...] | None = None,
+        meta: dict[str, str] | None = None,
+    ) -> Trace:
+        """This (eager, successful) simulation as a section 8 `Trace`.
+
+        **Arguments:**
+
+        - `model`: the model simulated (its atmosphere and controller are recorded).
+        - `slew_deg`: the slew simulated, degrees.
+        - `channels`: which channels to keep; default all.
+        - `meta`: extra metadata lines.
+        """
+        if int(self.status) != 0:
+            raise ValueError(f"simulation failed ({STATUS[int(self.status)]}): no trace")
+        names = tuple(self.outputs) if channels is None else tuple(channels)
+        return Trace(
+            t=np.asarray(self.ts),
+            channels={k: np.asarray(self.outputs[k]) for k in names},
+            atmosphere=model.atmosphere.name,
+            controller=controller_name(model.controller),
+            slew_deg=float(slew_deg),
+            meta=dict(meta or {}),
+        )
+
+
+def _check_times(ts, rtol, atol):
+    ts = jnp.asarray(ts, float)
+    if ts.ndim != 1 or ts.shape[0] < 1:
+        raise ValueError(f"ts has shape {ts.shape}: must be a 1-d array of times")
+    if not isinstance(ts, jax.core.Tracer):
+        tsn = np.asarray(ts)
+        if not np.all(np.isfinite(tsn)) or tsn[0] < 0 or np.any(np.diff(tsn) < 0):
+            raise ValueError("ts: sample times must be finite, >= 0 and non-decreasing")
+        if tsn[-1] <= 0:
+            raise ValueError("ts: the last sample time must be > 0")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        check("simulate", name, tol, "tolerances must be > 0", lambda v: v > 0)
+    return ts
+
+
+def _status(result, ys):
+    """jslew status code from a diffrax result and the saved states."""
+    status = jnp.where(result == diffrax.RESULTS.successful, 0, 4)
+    status = jnp.where(result == diffrax.RESULTS.max_steps_reached, 1, status)
+    status = jnp.where(result == diffrax.RESULTS.event_occurred, 2, status)
+    status = jnp.where(result == diffrax.RESULTS.dt_min_reached, 3, status)
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(ys)]))
+    return jnp.where((status == 0) & ~finite, 4, status)
+
+
+def simulate(
+    model: SlewModel,
+    ts: Float[Array, " T"],
+    *,
+    slew_deg: float | Float[Array, ""] = 30.0,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    solver: diffrax.AbstractSolver | None = None,
+    max_steps: int = 200_000,
+    throw: bool = True,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    divergence_bound: float = 1e6,
+    y0: PyTree | None = None,
+    dt0: float | None = None,
+) -> Simulation:
+    """Simulate a slew: $\\theta(0) = -S\\pi/180$, all else zero, to `ts[-1]`.
+
+    **Arguments:**
+
+    - `model`: the `SlewModel`.
+    - `ts`: sample times, s, increasing, starting at or after 0.
+    - `slew_deg`: slew $S$, degrees (may be traced: vmap over it).
+    - `rtol`, `atol`: the step-size controller's tolerances (max-norm over states).
+    - `solver`: a diffrax solver; default `diffrax.Dopri8()`.
+    - `max_steps`: solver step limit.
+    - `throw`: raise on failure (eager or jit; the message names the broken rule of an
+      invalid parameter). Under `jax.vmap` pass `False` and read `status` per sample.
+    - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint` (reverse
+      mode). For `jax.jacfwd` / `jax.jvp` pass `diffrax.ForwardMode()`.
+    - `divergence_bound`: the solve stops as `diverged` when any state's magnitude
+      exceeds this.
+    - `y0`: initial state pytree instead of the slew's (see `initial_state`).
+    - `dt0`: initial step, s; default chosen by the controller.
+
+    **Returns:** a `Simulation`. A model whose parameters break a physical rule (the
+    construction rules of its parts, here evaluated on traced values too: under `jit`,
+    `vmap`, `grad`), or a non-finite `slew_deg` or `y0`, is not solved: its status is
+    `invalid_parameter` and its outputs NaN.
+    """
+    ts = _check_times(ts, rtol, atol)
+    f = jnp.asarray
+    sim, broken, rules = _simulate(
+        model,
+        ts,
+        f(slew_deg, float),
+        f(rtol, float),
+        f(atol, float),
+        solver,
+        int(max_steps),
+        adjoint,
+        f(divergence_bound, float),
+        y0,
+        None if dt0 is None else f(dt0, float),
+    )
+    return _raise_failed(sim, broken, rules) if throw else sim
+
+
+def _raise_failed(sim, broken, rules):
+    """`sim`, raising `equinox.EquinoxRuntimeError` with its status's message (an invalid
+    model's names its first broken rule) when it failed: on the host where the status is
+    a value, so that the compiled solve carries no host callback (and the persistent
+    compilation cache can hold it, `jslew.solve._compile`); by `eqx.branched_error_if` where
+    `simulate` is traced inside the caller's `jit`."""
+    messages = STATUS_MESSAGES + tuple(f"jslew.simulate: invalid parameter: {r}" for r in rules)
+    if isinstance(sim.status, jax.core.Tracer):
+        invalid = sim.status == INVALID
+        which = jnp.where(invalid, len(STATUS_MESSAGES) + jnp.argmax(broken), sim.status)
+        outputs = eqx.branched_error_if(sim.outputs, sim.status != 0, which, messages)
+        return eqx.tree_at(lambda s: s.outputs, sim, outputs)
+    status = int(sim.status)
+    if status == 0:
+        return sim
+    which = len(STATUS_MESSAGES) + int(np.argmax(broken)) if status == INVALID else status
+    raise eqx.EquinoxRuntimeError(messages[which])
+
+
+class _Diverged(eqx.Module):
+    """Event: some state's magnitude exceeds `bound` (a traced field, so a new bound
+    does not recompile)."""
+
+    bound: Float[Array, ""]
+
+    def __call__(self, t, y, args, **kwargs):
+        return optx.max_norm(y) > self.bound
+
+
+def _invalid(model, slew_deg, y0):
+    """`(broken, rules)`: per rule of `model` (and the finiteness of the slew and of a
+    given initial state), whether it is broken, and the rules in words."""
+    flags = [parameter_checks(model), ~jnp.isfinite(slew_deg)[None]]
+    rules = [*parameter_rules(model), "slew_deg: must be finite"]
+    if y0 is not None:
+        finite = [jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(y0)]
+        flags.append(~jnp.all(jnp.stack(finite))[None])
+        rules.append("y0: must be finite")
+    return jnp.concatenate(flags), tuple(rules)
+
+
+def _frozen(invalid, dy):
+    return jax.tree_util.tree_map(lambda d: jnp.where(invalid, 0.0, d), dy)
+
+
+@eqx.filter_jit
+def _simulate(
+    model, ts, slew_deg, rtol, atol, solver, max_steps, adjoint, divergence_bound, y0, dt0
+):
+    """`(simulation, broken, rules)`: the solve, and its model's rules (`_invalid`)."""
+    sys = assemble(model)
+    broken, rules = _invalid(model, slew_deg, y0)
+    invalid = jnp.any(broken)
+    if y0 is None:
+        y0 = initial_state(model, slew_deg)
+    solver = diffrax.Dopri8() if solver is None else solver
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+
+    def field(t, y, args):  # an invalid model is held still: it finishes in a few steps
+        return _frozen(invalid, vector_field(t, y, args))
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        solver,
+        t0=0.0,
+        t1=ts[-1],
+        dt0=dt0,
+        y0=y0,
+        args=sys,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm),
+        max_steps=max_steps,
+        adjoint=adjoint,
+        event=diffrax.Event(_Diverged(divergence_bound)),
+        throw=False,
+    )
+    status = jnp.where(invalid, INVALID, _status(sol.result, sol.ys))
+    ok = status == 0
+    states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), sol.ys)
+    outputs = jax.vmap(lambda y: recorded_outputs(sys, y))(states)
+    sim = Simulation(
+        ts=ts,
+        outputs=outputs,
+        states=states,
+        status=status,
+        num_steps=sol.stats["num_accepted_steps"],
+    )
+    return sim, broken, rules
+
+
+def simulation_bytes(model: SlewModel, n_samples: int) -> int:
+    """A generous estimate of the memory `simulate` of `model` and the trace of its
+    outputs need for `n_samples` saved samples: 8 bytes x (8 per state + 12 per
+    channel and the time), covering the solver's save buffer, the masked states and
+    the outputs on the device, their numpy copies and the text of a CSV (measured
+    with `jslew simulate`, 3 modes, output feedback: 870 bytes a sample; this gives
+    1088)."""
+    states = jax.eval_shape(initial_state, model, 0.0)
+    channels = jax.eval_shape(lambda m: recorded_outputs(assemble(m), initial_state(m, 0.0)), model)
+    n_states = sum(int(np.prod(x.shape)) for x in jax.tree_util.tree_leaves(states))
+    return int(n_samples) * 8 * (8 * n_states + 12 * (len(channels) + 1))
+
+
+def simulate_batch(
+    models: SlewModel,
+    ts: Float[Array, " T"],
+    *,
+    slew_deg: float | Float[Array, " B"] = 30.0,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    solver: diffrax.AbstractSolver | None = None,
+    max_steps: int = 200_000,
+    divergence_bound: float = 1e6,
+    dt0: float | None = None,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+) -> Simulation:
+    """Simulate a batch of parameter sets as one system stepped in lockstep.
+
+    `jax.vmap(simulate)` gives every member its own adaptive steps, but a vmapped
+    `while` loop masks its whole carry, so saving at `ts` costs O(len(ts)) per
+    saved sample. Here the batch is one ODE whose step size is controlled by the
+    max norm over all members (each meets its tolerance; the batch takes the steps
+    its hardest member needs, which is what a vmapped solve costs anyway) and the
+    save loop is unbatched. A member that diverges (a state beyond
+    `divergence_bound`) or turns non-finite is frozen, so it cannot stall the
+    others, and gets its own status; `max_steps_reached` fails the whole batch. A
+    member whose parameters break a physical rule (as `simulate`) is frozen from the
+    start with status `invalid_parameter`; one whose vector field is non-finite
+    where it stopped (frozen without its states turning non-finite) is `nonfinite`.
+
+    **Arguments:**
+
+    - `models`: a `SlewModel` whose array leaves carry a leading batch axis `B`
+      (e.g. `jax.vmap(lambda c: set_parameters(base, {"C1": c}))(c1s)`).
+    - `ts`, `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`, `dt0`,
+      `adjoint`: as `simulate` (`diffrax.ForwardMode()` for forward-mode derivatives).
+    - `slew_deg`: one slew, or one per member.
+
+    **Returns:** a `Simulation` whose every field has a leading axis `B`.
+    """
+    ts = _check_times(ts, rtol, atol)
+    leaves = jax.tree_util.tree_leaves(eqx.filter(models, eqx.is_array))
+    if not leaves or jnp.ndim(leaves[0]) < 1:
+        raise ValueError("simulate_batch: models must carry a leading batch axis")
+    batch = jnp.shape(leaves[0])[0]
+    sys = jax.vmap(
+        # A batch's small products are batched dots (`jslew.model._small`: 2x faster at 1024).
+        lambda m: assemble(dataclasses.replace(m, small_products="dot"))
+    )(models)
+    slew = jnp.broadcast_to(jnp.asarray(slew_deg, float), (batch,))
+    invalid = jax.vmap(lambda m, s: jnp.any(_invalid(m, s, None)[0]))(models, slew)
+    y0 = jax.vmap(initial_state)(models, slew)
+    solver = diffrax.Dopri8() if solver is None else solver
+    one = jax.vmap(vector_field, in_axes=(None, 0, 0))
+
+    def member_max(y):
+        return jnp.max(
+            jnp.stack(
+                [
+                    jnp.max(jnp.abs(x.reshape(batch, -1)), axis=1)
+                    for x in jax.tree_util.tree_leaves(y)
+                ]
+            ),
+            axis=0,
+        )
+
+    def field(t, y, args):
+        dy = one(t, y, args)
+        bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(member_max(dy)) | invalid
+        return jax.tree_util.tree_map(
+            lambda d: jnp.where(bad.reshape((batch,) + (1,) * (d.ndim - 1)), 0.0, d), dy
+        )
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field),
+        solver,
+        t0=0.0,
+        t1=ts[-1],
+        dt0=dt0,
+        y0=y0,
+        args=sys,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm),
+        max_steps=max_steps,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+        throw=False,
+    )
+    ys = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), sol.ys)  # (B, T, ...)
+    peak = jax.vmap(member_max)(sol.ys).max(axis=0)
+    finite = jax.vmap(
+        lambda y: jnp.all(
+            jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(y)])
+        )
+    )(ys)
+    # A member frozen where its field is non-finite keeps finite states: ask the field.
+    last = jax.tree_util.tree_map(lambda x: x[-1], sol.ys)
+    stuck = ~jnp.isfinite(member_max(one(ts[-1], last, sys)))
+    status = jnp.broadcast_to(_status(sol.result, 0.0), (batch,))
+    status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
+    status = jnp.where((status == 0) & (~finite | stuck), 4, status)
+    status = jnp.where(invalid, INVALID, status)
+    ok = status == 0
+
+    def mask(x):
+        return jnp.where(ok.reshape((batch,) + (1,) * (x.ndim - 1)), x, jnp.nan)
+
+    states = jax.tree_util.tree_map(mask, ys)
+    outputs = jax.vmap(lambda s, y: jax.vmap(lambda yy: recorded_outputs(s, yy))(y))(sys, states)
+    return Simulation(
+        ts=jnp.broadcast_to(ts, (batch,) + ts.shape),
+        outputs=outputs,
+        states=states,
+        status=status,
+        num_steps=jnp.broadcast_to(sol.stats["num_accepted_steps"], (batch,)),
+    )

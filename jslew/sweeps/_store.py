@@ -1,0 +1,342 @@
+"""A sweep's directory: nothing finished is ever lost, nothing half-written is
+ever read.
+
+```
+OUT/
+  manifest.json          the config, its fingerprint, the chunking (written first),
+                         each finished chunk's sha256 (added as chunks come in)
+  samples.npy            every sample, (n_samples, P), drawn once
+  chunks/chunk-000012.npz  one per finished chunk
+  sweep.parquet          the result table, written when every chunk is in
+  traces.parquet         decimated traces (long format), when asked for
+  plots/summaries.png    summaries against parameters
+```
+
+Every file is written to a temporary name in its own folder and renamed into
+place (`os.replace`, atomic on POSIX and Windows), so a chunk file that exists is
+complete; a sweep killed mid-write leaves only a hidden temporary file, which
+nothing reads. A chunk file is the whole record of its chunk, so workers on other
+machines that share the folder need no coordination. The process that runs the
+sweep records each chunk's sha256 in the manifest (`chunk_sha256`) as the chunk
+comes in; a chunk is finished when its file matches that checksum. On resume a
+chunk file that fails it (damaged, truncated, altered) is reported by name and
+recomputed; one with no checksum yet (the run stopped between the chunk and the
+manifest) is kept if it reads back whole as a chunk of this sweep. The folder
+may hold other files: a sweep writes only `SWEEP_FILES` there.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import re
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ..io._atomic import atomic_path, write_bytes
+from ..solve import _solve
+from ._config import SweepConfig
+from ._summaries import FLAGS, SUMMARIES, SUMMARY_UNITS, sensitivity_key, trace_times
+
+FORMAT = "jslew-sweep"
+FORMAT_VERSION = 1
+_CHUNK = re.compile(r"^chunk-(\d{6,})\.npz$")
+
+
+#: The files and folders a sweep writes into its output folder, and nothing else.
+SWEEP_FILES = (
+    "manifest.json",
+    "samples.npy",
+    "chunks/",
+    "sweep.parquet",
+    "traces.parquet",
+    "plots/",
+    "plots/summaries.png",
+)
+
+#: What `np.load` of a damaged npz file may raise.
+_UNREADABLE = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile)
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+class SweepStore:
+    """The files of one sweep in `root`."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root).resolve()
+        self._manifest: dict | None = None
+
+    # -- paths ------------------------------------------------------------------
+
+    @property
+    def manifest_path(self) -> Path:
+        return self.root / "manifest.json"
+
+    @property
+    def samples_path(self) -> Path:
+        return self.root / "samples.npy"
+
+    @property
+    def table_path(self) -> Path:
+        return self.root / "sweep.parquet"
+
+    @property
+    def traces_path(self) -> Path:
+        return self.root / "traces.parquet"
+
+    @property
+    def plots_dir(self) -> Path:
+        return self.root / "plots"
+
+    def chunk_path(self, chunk: int) -> Path:
+        return self.root / "chunks" / f"chunk-{chunk:06d}.npz"
+
+    # -- manifest and samples ---------------------------------------------------
+
+    def exists(self) -> bool:
+        return self.manifest_path.exists()
+
+    def create(self, config: SweepConfig, samples: np.ndarray, chunk_size: int):
+        """Start a sweep: samples first, the manifest last (its presence says the
+        sweep exists and its samples are complete)."""
+        n = samples.shape[0]
+        buf = io.BytesIO()
+        np.save(buf, samples)
+        write_bytes(self.samples_path, buf.getvalue())
+        manifest = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "fingerprint": config.fingerprint(),
+            "n_samples": int(n),
+            "chunk_size": int(chunk_size),
+            "n_chunks": int(-(-n // chunk_size)),
+            "parameters": list(config.parameter_names),
+            "summaries": list(SUMMARIES),
+            "config": config.to_dict(),
+            "config_toml": config.to_toml(),
+            "chunk_sha256": {},
+        }
+        self._write_manifest(manifest)
+        return manifest
+
+    def _write_manifest(self, manifest: dict) -> None:
+        write_bytes(self.manifest_path, json.dumps(manifest, indent=1).encode() + b"\n")
+        self._manifest = manifest
+
+    def manifest(self) -> dict:
+        if self._manifest is not None:
+            return self._manifest
+        try:
+            m = json.loads(self.manifest_path.read_text())
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"{self.manifest_path}: not a readable manifest ({e})") from None
+        if (
+            not isinstance(m, dict)
+            or m.get("format") != FORMAT
+            or m.get("version") != FORMAT_VERSION
+        ):
+            raise ValueError(f"{self.manifest_path}: not a {FORMAT} v{FORMAT_VERSION} manifest")
+        sums = m.setdefault("chunk_sha256", {})
+        if not isinstance(sums, dict):
+            raise ValueError(f"{self.manifest_path}: chunk_sha256 must map chunk to checksum")
+        self._manifest = m
+        return m
+
+    def record_chunks(self, sums: dict[int, str]) -> None:
+        """Record finished chunks' sha256 in the manifest (rewritten atomically)."""
+        if not sums:
+            return
+        m = dict(self.manifest())
+        m["chunk_sha256"] = {**m["chunk_sha256"], **{str(c): h for c, h in sums.items()}}
+        self._write_manifest(m)
+
+    def config(self) -> SweepConfig:
+        return SweepConfig.from_dict(self.manifest()["config"], source=str(self.manifest_path))
+
+    def samples(self) -> np.ndarray:
+        try:
+            return np.load(self.samples_path)
+        except _UNREADABLE as e:
+            raise ValueError(
+                f"{self.samples_path}: not a readable samples file ({type(e).__name__}: {e})"
+            ) from None
+
+    # -- chunks -----------------------------------------------------------------
+
+    def finished(self) -> set[int]:
+        d = self.root / "chunks"
+        if not d.is_dir():
+            return set()
+        return {int(m.group(1)) for p in d.iterdir() if (m := _CHUNK.match(p.name))}
+
+    def chunk_bytes(self, fingerprint: str, index, results: dict) -> bytes:
+        """One chunk's file contents (results already stripped of padding)."""
+        arrays = {f"r_{k}": np.asarray(v) for k, v in results.items()}
+        buf = io.BytesIO()
+        np.savez(buf, index=np.asarray(index), fingerprint=np.asarray(fingerprint), **arrays)
+        return buf.getvalue()
+
+    def write_chunk(self, chunk: int, fingerprint: str, index, results: dict) -> str:
+        """Persist one chunk's results; returns the file's sha256 (not recorded: the
+        caller records it, with `record_chunks`, once the file is in place)."""
+        data = self.chunk_bytes(fingerprint, index, results)
+        write_bytes(self.chunk_path(chunk), data)
+        return sha256(data)
+
+    def _parse_chunk(self, chunk: int, data: bytes, fingerprint: str):
+        """The chunk's `(index, results)` from its bytes; `ValueError` naming the
+        file when they are not a whole chunk of this sweep."""
+        path = self.chunk_path(chunk)
+        try:
+            with np.load(io.BytesIO(data)) as z:
+                index = z["index"]
+                results = {k[2:]: z[k] for k in z.files if k.startswith("r_")}
+                fp = str(z["fingerprint"])
+        except _UNREADABLE as e:
+            raise ValueError(f"{path}: not a readable chunk ({type(e).__name__}: {e})") from None
+        if fp != fingerprint:
+            raise ValueError(f"{path}: belongs to another sweep")
+        m = self.manifest()
+        want = np.arange(
+            chunk * m["chunk_size"], min((chunk + 1) * m["chunk_size"], m["n_samples"])
+        )
+        if not np.array_equal(index, want) or "status" not in results:
+            raise ValueError(f"{path}: does not hold chunk {chunk}'s samples")
+        return index, results
+
+    def load_chunk(self, chunk: int) -> tuple[str, np.ndarray, dict]:
+        """`(sha256, index, results)` of a chunk file that is finished and intact;
+        else `ValueError` naming the file and what is wrong (unreadable, fails its
+        recorded checksum, not a whole chunk of this sweep)."""
+        path = self.chunk_path(chunk)
+        try:
+            data = path.read_bytes()
+        except OSError as e:
+            raise ValueError(f"{path}: cannot be read ({e.strerror or e})") from None
+        digest = sha256(data)
+        m = self.manifest()
+        want = m["chunk_sha256"].get(str(chunk))
+        if want is not None and digest != want:
+            raise ValueError(
+                f"{path}: fails its sha256 checksum in the manifest (damaged or altered)"
+            )
+        return (digest, *self._parse_chunk(chunk, data, m["fingerprint"]))
+
+    def verified(self, log: Callable[[str], None] = lambda msg: None) -> set[int]:
+        """The finished chunks: files that read back whole, as chunks of this sweep,
+        matching their recorded checksum. Each that fails is reported by name
+        through `log` (and is to be recomputed); one that passes with no checksum
+        recorded yet gets it recorded."""
+        good, adopt = set(), {}
+        m = self.manifest()
+        sums = m["chunk_sha256"]
+        for chunk in sorted(c for c in self.finished() if c < m["n_chunks"]):
+            try:
+                digest = self.load_chunk(chunk)[0]
+            except ValueError as e:
+                log(f"sweep: {e}; recomputing it")
+                continue
+            good.add(chunk)
+            if str(chunk) not in sums:
+                adopt[chunk] = digest
+        self.record_chunks(adopt)
+        return good
+
+    def read_chunk(self, chunk: int) -> tuple[np.ndarray, dict]:
+        """A finished chunk's `(index, results)`, checked as `verified` does; its
+        checksum must be recorded."""
+        if str(chunk) not in self.manifest()["chunk_sha256"]:
+            raise ValueError(
+                f"{self.chunk_path(chunk)}: no checksum in the manifest; resume the sweep"
+            )
+        _, index, results = self.load_chunk(chunk)
+        return index, results
+
+    # -- the result table -------------------------------------------------------
+
+    def gather(self) -> dict[str, np.ndarray]:
+        """Every chunk's results, in sample order."""
+        m = self.manifest()
+        missing = sorted(set(range(m["n_chunks"])) - self.finished())
+        if missing:
+            raise ValueError(
+                f"{self.root}: {len(missing)} of {m['n_chunks']} chunks unfinished "
+                f"(first: {missing[0]}); resume the sweep"
+            )
+        parts = [self.read_chunk(c) for c in range(m["n_chunks"])]
+        index = np.concatenate([p[0] for p in parts])
+        if not np.array_equal(index, np.arange(m["n_samples"])):
+            raise ValueError(f"{self.root}: chunks do not cover the samples exactly once")
+        keys = parts[0][1].keys()
+        return {k: np.concatenate([p[1][k] for p in parts]) for k in keys}
+
+    def write_table(self, config: SweepConfig):
+        """`sweep.parquet` (and `traces.parquet`): one row per sample."""
+        import pandas as pd
+
+        m = self.manifest()
+        res = self.gather()
+        samples = self.samples()
+        names = m["parameters"]
+        cols: dict[str, np.ndarray] = {"sample": np.arange(m["n_samples"])}
+        for j, name in enumerate(names):
+            cols[name] = samples[:, j]
+        for k in SUMMARIES:
+            cols[k] = res[k]
+        for k in FLAGS:
+            cols[k] = res[k]
+        cols["status_name"] = np.asarray(_solve.STATUS, dtype=object)[res["status"]]
+        for k in SUMMARIES:
+            if sensitivity_key(k) in res:
+                for j, name in enumerate(names):
+                    cols[sensitivity_column(k, name)] = res[sensitivity_key(k)][:, j]
+        df = pd.DataFrame(cols)
+        df["status_name"] = pd.Categorical(df["status_name"], categories=_solve.STATUS)
+        df.attrs["jslew"] = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "fingerprint": m["fingerprint"],
+            "config": m["config"],
+            "config_toml": m["config_toml"],
+            "parameters": names,
+            "summaries": list(SUMMARIES),
+            "units": SUMMARY_UNITS,
+            "status_names": list(_solve.STATUS),
+        }
+        with atomic_path(self.table_path) as tmp:
+            df.to_parquet(tmp, index=False)
+        if "traces" in res:
+            tr = res["traces"]  # (N, channels, T')
+            t = trace_times(config)
+            n, _, nt = tr.shape
+            long = {"sample": np.repeat(np.arange(n), nt), "t": np.tile(t, n)}
+            for c, name in enumerate(config.trace_channels):
+                long[name] = tr[:, c, :].reshape(-1)
+            tdf = pd.DataFrame(long)
+            tdf.attrs["jslew"] = {"fingerprint": m["fingerprint"], "units": "s, V"}
+            with atomic_path(self.traces_path) as tmp:
+                tdf.to_parquet(tmp, index=False)
+        return df
+
+
+def sensitivity_column(summary: str, parameter: str) -> str:
+    """The table column of $\\partial\\,\\text{summary}/\\partial\\,\\text{parameter}$."""
+    return f"d({summary})/d({parameter})"
+
+
+def read_sweep(out_dir: str | Path):
+    """The result table of the sweep in `out_dir` (`pandas.read_parquet` of its
+    `sweep.parquet`; the config is in `.attrs["jslew"]["config"]`)."""
+    import pandas as pd
+
+    path = Path(out_dir) / "sweep.parquet"
+    if not path.is_file():
+        raise OSError(f"{path}: no sweep table (is the sweep finished?)")
+    return pd.read_parquet(path)
