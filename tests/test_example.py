@@ -1,0 +1,44 @@
+"""The bundled example's close-the-loop result does not move when the house is
+rebuilt: `jslew closeloop --example` against the reference in
+tests/data/example_closeloop.json (made by tests/data/make_example_golden.py from the
+commit named in it, before the issue-13 restructure).
+
+Tolerances say what "unchanged" means without sitting on rounding: the fitted error
+figures are minima, insensitive to first order to the last bits of the solver's
+arithmetic, so they must agree to 1e-9 relative; parameter estimates move with the
+optimiser's stopping point, so they must agree within 1e-3 of their standard error;
+the vacuum prediction (not a minimum) to 1e-6 relative. The selection and the order
+of the candidates must be the same.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import pytest
+
+GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "example_closeloop.json"
+
+
+@pytest.mark.slow
+def test_the_bundled_example_closes_the_loop_as_before(tmp_path):
+    from jslew.cli import main
+
+    ref = json.loads(GOLDEN.read_text())
+    out = tmp_path / "report"
+    assert main(["closeloop", "--example", "--out", str(out), "--quiet"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["selected_effects"] == ref["selected_effects"]
+    assert rep["explained"] == ref["explained"]
+    assert [c["effect"] for c in rep["candidates"]] == ref["candidates"]
+    for key in ("error_before", "error_after", "noise_floor"):
+        assert rep[key] == pytest.approx(ref[key], rel=1e-9, abs=0), key
+    for when in ("before", "after"):
+        params, stderr = rep[f"params_{when}"], ref[f"stderr_{when}"]
+        assert set(params) == set(ref[f"params_{when}"])
+        for name, value in ref[f"params_{when}"].items():
+            assert abs(params[name] - value) <= 1e-3 * stderr[name], (when, name)
+            assert rep[f"stderr_{when}"][name] == pytest.approx(stderr[name], rel=1e-6)
+    for key, value in ref["vacuum_from_air"].items():
+        assert rep["vacuum_from_air"][key] == pytest.approx(value, rel=1e-6, abs=0), key
