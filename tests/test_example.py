@@ -9,6 +9,9 @@ arithmetic, so they must agree to 1e-9 relative; parameter estimates move with t
 optimiser's stopping point, so they must agree within 1e-3 of their standard error;
 the vacuum prediction (not a minimum) to 1e-6 relative. The selection and the order
 of the candidates must be the same.
+
+The same run holds the command's contract: progress on stderr, one line a stage; the
+report's JSON keys and files; a missing input refused with exit status 2.
 """
 
 from __future__ import annotations
@@ -22,13 +25,39 @@ GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "example_closeloop.j
 
 
 @pytest.mark.slow
-def test_the_bundled_example_closes_the_loop_as_before(tmp_path):
+def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
     from jslew.cli import main
 
     ref = json.loads(GOLDEN.read_text())
     out = tmp_path / "report"
-    assert main(["closeloop", "--example", "--out", str(out), "--quiet"]) == 0
+    assert main(["closeloop", "--example", "--out", str(out)]) == 0
     rep = json.loads((out / "report.json").read_text())
+    # Progress on stderr, one line a stage with the elapsed time, in the loop's order.
+    err = capsys.readouterr().err.splitlines()
+    stages = [line.split("] ", 1)[1] for line in err if line.startswith("[") and " s] " in line]
+    assert stages[0].startswith("baseline fit"), err
+    assert stages[1:3] == ["round 1: diagnostics", "round 1: score tests"], err
+    assert stages[-2].startswith("vacuum from air"), err
+    assert stages[-1] == f"writing the report into {out}", err
+    for key in (
+        "error_before",
+        "error_after",
+        "selected_effects",
+        "params_before",
+        "params_after",
+        "candidates",
+        "vacuum_from_air",
+    ):
+        assert key in rep
+    assert {"effect", "score", "p_value", "error_if_added"} <= set(rep["candidates"][0])
+    assert {"error_before", "error_after"} <= set(rep["vacuum_from_air"])
+    for f in ("report.md", "fit_before.png", "fit_after.png", "candidates.png"):
+        assert (out / f).stat().st_size > 0
+    # The baseline's standard errors are fitting.fit's (C_v was once reported +- 1e5
+    # times its value, in identity coordinates).
+    assert 0 < rep["stderr_before"]["C_v"] < 0.2 * rep["params_before"]["C_v"]
+    assert not any("C_v is not established" in w for w in rep["warnings"]), rep["warnings"]
+    # The result is the reference's.
     assert rep["selected_effects"] == ref["selected_effects"]
     assert rep["explained"] == ref["explained"]
     assert [c["effect"] for c in rep["candidates"]] == ref["candidates"]
@@ -42,3 +71,5 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path):
             assert rep[f"stderr_{when}"][name] == pytest.approx(stderr[name], rel=1e-6)
     for key, value in ref["vacuum_from_air"].items():
         assert rep["vacuum_from_air"][key] == pytest.approx(value, rel=1e-6, abs=0), key
+    assert main(["closeloop", "--air", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
+    assert "missing.csv" in capsys.readouterr().err
