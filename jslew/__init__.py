@@ -17,7 +17,17 @@ from ._controllers import (
 from ._drag import drag_force as drag_force
 from ._effects._added_mass import AddedMass as AddedMass
 from ._effects._backlash import Backlash as Backlash
-from ._effects._base import AbstractEffect as AbstractEffect, Signals as Signals
+from ._effects._base import (
+    AbstractCommandEffect as AbstractCommandEffect,
+    AbstractEffect as AbstractEffect,
+    AbstractElectricalEffect as AbstractElectricalEffect,
+    AbstractForceEffect as AbstractForceEffect,
+    AbstractMassEffect as AbstractMassEffect,
+    AbstractRecorderEffect as AbstractRecorderEffect,
+    AbstractStatefulEffect as AbstractStatefulEffect,
+    AbstractTransmissionEffect as AbstractTransmissionEffect,
+    Signals as Signals,
+)
 from ._effects._bending_drag import BendingDrag as BendingDrag
 from ._effects._coulomb_friction import CoulombFriction as CoulombFriction
 from ._effects._gear_compliance import GearCompliance as GearCompliance

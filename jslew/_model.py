@@ -11,7 +11,7 @@ from jaxtyping import Array, Float
 
 from ._atmosphere import Atmosphere
 from ._controllers import AbstractController
-from ._effects._base import AbstractEffect
+from ._effects._base import ROLES, AbstractEffect, AbstractMassEffect
 from ._modes import beta_roots, curvature_scale, mode_curvatures, mode_shapes
 from ._motor import Motor
 from ._panel import Panel, Structure, assemble_structure
@@ -77,8 +77,8 @@ class SlewModel(eqx.Module):
         names = [e.name for e in self.effects]
         if len(set(names)) != len(names):
             raise ValueError(f"SlewModel.effects = {names}: each effect at most once")
-        for role in ("electrical", "transmission"):
-            claim = [e.name for e in self.effects if e.role == role]
+        for role, family in ROLES.items():
+            claim = [e.name for e in self.effects if isinstance(e, family)]
             if len(claim) > 1:
                 raise ValueError(
                     f"SlewModel.effects: {claim} all play the {role} role; at most one may"
@@ -92,8 +92,10 @@ class SlewModel(eqx.Module):
         return None
 
     def role(self, role: str) -> AbstractEffect | None:
+        """The effect playing `role` (`"electrical"` or `"transmission"`), or
+        `None`."""
         for e in self.effects:
-            if e.role == role:
+            if isinstance(e, ROLES[role]):
                 return e
         return None
 
@@ -107,7 +109,8 @@ class SlewModel(eqx.Module):
         included)."""
         rho = self.panel.rho
         for e in self.effects:
-            rho = e.mass_per_length(rho, self)
+            if isinstance(e, AbstractMassEffect):
+                rho = e.mass_per_length(rho, self)
         return rho
 
 

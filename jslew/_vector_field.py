@@ -15,7 +15,13 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, PyTree
 
 from ._drag import drag_force
-from ._effects._base import Signals
+from ._effects._base import (
+    AbstractCommandEffect,
+    AbstractForceEffect,
+    AbstractRecorderEffect,
+    AbstractStatefulEffect,
+    Signals,
+)
 from ._model import Assembled, SlewModel
 from ._small import matvec
 
@@ -43,7 +49,7 @@ def initial_state(model: SlewModel, slew_deg) -> PyTree:
     y = {"w": w0, "w_dot": jnp.zeros(n + 1)}
     if model.controller.n_states:
         y["controller"] = jnp.zeros(model.controller.n_states)
-    stateful = [e for e in model.effects if e.n_states]
+    stateful = [e for e in model.effects if isinstance(e, AbstractStatefulEffect)]
     if stateful:
         y["effects"] = {e.name: e.initial_state(w0, model) for e in stateful}
     return y
@@ -64,7 +70,8 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
     e_cmd = ctrl.command(y.get("controller"), u)
     e_in = e_cmd
     for e in model.effects:
-        e_in = e.command(e_in, model)
+        if isinstance(e, AbstractCommandEffect):
+            e_in = e.command(e_in, model)
 
     trans = model.role("transmission")
     elec = model.role("electrical")
@@ -93,7 +100,8 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
     force = drag_force(sys, w_dot) - matvec(sys.structure.stiffness, w, model.small_products)
     force = force.at[0].add(tau_hub)
     for e in model.effects:
-        force = force + e.hub_forces(ys[e.name], s, model)
+        if isinstance(e, AbstractForceEffect):
+            force = force + e.hub_forces(ys[e.name], s, model)
     w_ddot = matvec(mass_inv, force, model.small_products)
 
     dy = {"w": w_dot, "w_dot": w_ddot}
@@ -111,7 +119,9 @@ def vector_field(t, y: PyTree, sys: Assembled) -> PyTree:
             w_ddot=w_ddot,
         )
         dy["effects"] = {
-            e.name: e.state_derivative(ys[e.name], s, model) for e in model.effects if e.n_states
+            e.name: e.state_derivative(ys[e.name], s, model)
+            for e in model.effects
+            if isinstance(e, AbstractStatefulEffect)
         }
     return dy
 
@@ -125,7 +135,8 @@ def recorded_outputs(sys: Assembled, y: PyTree) -> dict[str, Array]:
         out[f"e_o{j + 1}"] = e_o[j]
     out["e_a"] = command(sys, y)
     for e in sys.model.effects:
-        out = e.recorded(out, sys.model)
+        if isinstance(e, AbstractRecorderEffect):
+            out = e.recorded(out, sys.model)
     return out
 
 

@@ -1,4 +1,4 @@
-"""The section 7 effect library (issue 5 item 1): every effect exactly canonical at its
+"""The section 7 effect library: every effect exactly canonical at its
 null, composing with the others, both controllers and both drag models; smoothed laws
 converging as their width shrinks, with finite gradients; each effect's physical sign;
 clear errors for bad parameters.
@@ -139,12 +139,13 @@ def _random_state(m, rng):
     y = {"w": jnp.asarray(w), "w_dot": jnp.asarray(w_dot)}
     if m.controller.n_states:
         y["controller"] = jnp.asarray(rng.normal(size=m.controller.n_states))
-    if m.effects:
+    stateful = [e for e in m.effects if isinstance(e, jslew.AbstractStatefulEffect)]
+    if stateful:
         y["effects"] = {
             e.name: jnp.asarray([w[0], w_dot[0]])
-            if e.role == "transmission"
+            if isinstance(e, jslew.AbstractTransmissionEffect)
             else jnp.zeros(e.n_states)
-            for e in m.effects
+            for e in stateful
         }
     return y
 
@@ -171,7 +172,7 @@ def test_every_effect_vector_field_exactly_canonical_at_null(controller):
                 e = m1.effect(k)
                 want = (
                     np.r_[y1["w_dot"][0], dy0["w_dot"][0]]
-                    if e.role == "transmission"
+                    if isinstance(e, jslew.AbstractTransmissionEffect)
                     else np.zeros(e.n_states)
                 )
                 np.testing.assert_array_equal(eff, want, err_msg=name)
@@ -419,6 +420,27 @@ def test_registry_names_every_section7_effect():
         assert all(v == 0 for v in d["parameters"].values()), name  # null default
         again = jslew.make_effect(name, **d["parameters"], **d["settings"])
         assert jslew.describe_effect(again) == d
+
+
+def test_effects_are_final_classes_that_fill_what_their_stages_declare():
+    """equinox's abstract/final pattern: every registered effect instantiates (no hook
+    or class variable left abstract), and no class of an effect's lineage overrides a
+    concrete method of an ancestor (abstract classes declare, final classes fill)."""
+    for name, cls in jslew.EFFECTS.items():
+        cls()
+        lineage = [k for k in cls.__mro__ if issubclass(k, jslew.AbstractEffect)]
+        for i, k in enumerate(lineage):
+            for base in lineage[i + 1 :]:
+                for attr, value in vars(base).items():
+                    if attr.startswith("__") or not callable(value):
+                        continue
+                    if getattr(value, "__isabstractmethod__", False):
+                        continue
+                    assert attr not in vars(k), (
+                        f"{name}: {k.__name__}.{attr} overrides the concrete "
+                        f"{base.__name__}.{attr}"
+                    )
+        assert not cls.__name__.startswith("Abstract"), name
 
 
 def test_parameters_by_section7_name():

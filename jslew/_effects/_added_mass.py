@@ -19,13 +19,13 @@ from jaxtyping import Array, Float
 
 from .. import _validation as v
 from .._validation import as_float
-from ._base import AbstractEffect
+from ._base import AbstractMassEffect
 
 if TYPE_CHECKING:
     from .._model import SlewModel
 
 
-class AddedMass(AbstractEffect):
+class AddedMass(AbstractMassEffect):
     """Virtual mass of the air, in air only.
 
     **Fields:**
@@ -38,6 +38,7 @@ class AddedMass(AbstractEffect):
 
     name: ClassVar[str] = "added_mass"
     parameters: ClassVar[dict[str, str]] = {"mu_a": "mu_a"}
+    settings: ClassVar[tuple[str, ...]] = ()
 
     rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("mu_a")
 

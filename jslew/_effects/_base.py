@@ -1,35 +1,45 @@
 r"""The seam through which effects plug into the model (MODEL-SPEC section 7).
 
 An effect never edits the core equations. The vector field (`jslew._vector_field`)
-asks every effect, in a fixed order, for its contribution:
+asks the effects, in a fixed order, for their contributions; which ones it asks is
+the effect's class. Each stage is an abstract class that declares one hook, and an
+effect is a final class that derives from the stages it acts at and fills their
+hooks:
 
-1. `mass_per_length(rho, atmosphere)`: the mass per length entering every mass
-   integral (e.g. air's virtual mass).
-2. `command(e_a)`: what the amplifier passes on of the controller's command
-   (e.g. a deadband). The recorded `e_a` is the command before this.
-3. One effect at most plays the **electrical** role, `motor_torque(...)`: the
-   motor's electromagnetic torque from the armature circuit (e.g. inductance:
-   the current becomes a state). Without one, the static law of eq. 15.
-4. One effect at most plays the **transmission** role, `motor_speed(...)` and
-   `hub_torque(...)`: how the motor-side shaft moves and what torque the gear mesh
-   passes to the beam root (e.g. compliance, backlash). Without one, the mesh is
-   rigid and the rotor inertia $I_m N_g^2$ sits on $\theta$.
-5. `hub_forces(...)`: generalised forces on $w = (\theta, q)$ (e.g. friction).
-6. `state_derivative(...)`: the time derivative of the effect's own states, once
-   the beam accelerations are known.
-7. `recorded(outputs)`: what the recorder adds to the sensor channels (e.g. a
-   constant offset), after the controller has seen the true signals.
+1. `AbstractMassEffect.mass_per_length(rho, model)`: the mass per length entering
+   every mass integral (e.g. air's virtual mass).
+2. `AbstractCommandEffect.command(e_a, model)`: what the amplifier passes on of the
+   controller's command (e.g. a deadband). The recorded `e_a` is the command before
+   this.
+3. The **electrical** role, `AbstractElectricalEffect.motor_torque(...)`: the motor's
+   electromagnetic torque from the armature circuit (e.g. inductance: the current
+   becomes a state). At most one effect plays it; without one, the static law of
+   eq. 15.
+4. The **transmission** role, `AbstractTransmissionEffect.motor_speed(...)`,
+   `hub_torque(...)` and `rigid()`: how the motor-side shaft moves and what torque the
+   gear mesh passes to the beam root (e.g. compliance, backlash). At most one effect
+   plays it; without one, the mesh is rigid and the rotor inertia $I_m N_g^2$ sits on
+   $\theta$.
+5. `AbstractForceEffect.hub_forces(...)`: generalised forces on $w = (\theta, q)$
+   (e.g. friction).
+6. `AbstractStatefulEffect.state_derivative(...)`: the time derivative of the
+   effect's own states (`n_states` of them, starting at `initial_state`), once the
+   beam accelerations are known. Both roles have states.
+7. `AbstractRecorderEffect.recorded(outputs, model)`: what the recorder adds to the
+   sensor channels (e.g. a constant offset), after the controller has seen the true
+   signals.
 
-Every hook defaults to "no change", so an effect overrides only what it touches.
-Each effect must reduce exactly to the canonical model at its null parameters.
+A stage an effect does not derive from leaves the model as it is there. Each effect
+must reduce exactly to the canonical model at its null parameters.
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations` here: equinox reads `AbstractVar` and
+# `AbstractClassVar` from evaluated annotations only.
 
+import abc
 from typing import TYPE_CHECKING, ClassVar
 
 import equinox as eqx
-import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation
@@ -64,56 +74,104 @@ class Signals(eqx.Module):
 
 
 class AbstractEffect(eqx.Module):
-    """Base class of effects. See the module docstring for the hooks.
+    """Base class of effects (module docstring). A final effect derives from the
+    stages it acts at and fills these class variables:
 
-    Subclasses set the class variables `name` (the section 7 name), `parameters`
-    (section 7 parameter name -> field name), and where they play one,
-    `role = "electrical"` or `role = "transmission"`.
+    - `name`: the section 7 name, e.g. `"backlash"`.
+    - `parameters`: section 7 parameter name -> field name, e.g. `{"1/k_g":
+      "compliance"}`.
+    - `settings`: the fields that are settings (a smoothing width): not fitted, not
+      addressed by `jslew.set_parameters`.
+    - `rules`: the fields' physical rules (`jslew._validation`), checked at
+      construction and, traced, in every solve.
     """
 
-    name: ClassVar[str]
-    parameters: ClassVar[dict[str, str]]
-    role: ClassVar[str | None] = None
-    n_states: ClassVar[int] = 0
-    #: The fields' physical rules (`jslew._validation`), checked at construction and,
-    #: traced, in every solve.
-    rules: ClassVar[tuple[_validation.Rule, ...]] = ()
+    name: eqx.AbstractClassVar[str]
+    parameters: eqx.AbstractClassVar[dict[str, str]]
+    settings: eqx.AbstractClassVar[tuple[str, ...]]
+    rules: eqx.AbstractClassVar[tuple[_validation.Rule, ...]]
 
     def __check_init__(self):
         _validation.enforce(self)
 
-    def initial_state(self, w0: Float[Array, " n+1"], model: SlewModel) -> Array:
-        """The effect's states at $t = 0$, shape `(n_states,)`."""
-        return jnp.zeros((self.n_states,))
 
-    def mass_per_length(self, rho, model: SlewModel):
-        return rho
+class AbstractMassEffect(AbstractEffect):
+    """An effect on the mass per length (stage 1)."""
 
-    def command(self, e_a, model: SlewModel):
-        return e_a
+    @abc.abstractmethod
+    def mass_per_length(self, rho, model: "SlewModel"):
+        """$\\rho$ as every mass integral sees it, from the `rho` before this effect,
+        kg/m."""
 
-    def hub_forces(self, state, s: Signals, model: SlewModel):
-        """Generalised forces on $w$, shape `(n+1,)`, or 0."""
-        return 0.0
 
-    def state_derivative(self, state, s: Signals, model: SlewModel) -> Array:
-        return jnp.zeros((self.n_states,))
+class AbstractCommandEffect(AbstractEffect):
+    """An effect on the command the armature receives (stage 2)."""
 
-    def recorded(self, outputs: dict[str, Array], model: SlewModel):
-        return outputs
+    @abc.abstractmethod
+    def command(self, e_a, model: "SlewModel"):
+        """The voltage passed on from the command `e_a` (before this effect), V."""
 
-    # Electrical role.
-    def motor_torque(self, state, s: Signals, model: SlewModel):
-        raise NotImplementedError
 
-    # Transmission role.
+class AbstractForceEffect(AbstractEffect):
+    """An effect that adds generalised forces on $w$ (stage 5)."""
+
+    @abc.abstractmethod
+    def hub_forces(self, state, s: Signals, model: "SlewModel"):
+        """Generalised forces on $w$, shape `(n+1,)`. `state`: the effect's states
+        (zero-size for a stateless effect)."""
+
+
+class AbstractRecorderEffect(AbstractEffect):
+    """An effect on the recorded channels (stage 7)."""
+
+    @abc.abstractmethod
+    def recorded(self, outputs: dict[str, Array], model: "SlewModel") -> dict[str, Array]:
+        """The record from the channels `outputs` (channel name -> value) before this
+        effect."""
+
+
+class AbstractStatefulEffect(AbstractEffect):
+    """An effect with states of its own (stage 6), `n_states` of them."""
+
+    n_states: eqx.AbstractClassVar[int]
+
+    @abc.abstractmethod
+    def initial_state(self, w0: Float[Array, " n+1"], model: "SlewModel") -> Array:
+        """The effect's states at $t = 0$, shape `(n_states,)`, given $w(0)$."""
+
+    @abc.abstractmethod
+    def state_derivative(self, state, s: Signals, model: "SlewModel") -> Array:
+        """The time derivative of the effect's states, shape `(n_states,)` (`s` with
+        `w_ddot` set)."""
+
+
+class AbstractElectricalEffect(AbstractStatefulEffect):
+    """The electrical role (stage 3): the armature circuit."""
+
+    @abc.abstractmethod
+    def motor_torque(self, state, s: Signals, model: "SlewModel"):
+        """The electromagnetic torque at the output, N m (`s` without `tau_motor`)."""
+
+
+class AbstractTransmissionEffect(AbstractStatefulEffect):
+    """The transmission role (stage 4): the gear mesh between rotor and beam root."""
+
+    @abc.abstractmethod
     def rigid(self):
         """Whether the mesh is rigid now (a traced bool): the rotor inertia then sits
         on $\\theta$ and `hub_torque` must return `tau_motor`."""
-        raise NotImplementedError
 
-    def motor_speed(self, state, w_dot, model: SlewModel):
-        raise NotImplementedError
+    @abc.abstractmethod
+    def motor_speed(self, state, w_dot, model: "SlewModel"):
+        """The motor-side shaft speed, output-referred, rad/s."""
 
-    def hub_torque(self, state, s: Signals, model: SlewModel):
-        raise NotImplementedError
+    @abc.abstractmethod
+    def hub_torque(self, state, s: Signals, model: "SlewModel"):
+        """The torque the mesh passes to the beam root, N m."""
+
+
+#: The roles, by the name `SlewModel.role` and its refusals use.
+ROLES: dict[str, type[AbstractStatefulEffect]] = {
+    "electrical": AbstractElectricalEffect,
+    "transmission": AbstractTransmissionEffect,
+}

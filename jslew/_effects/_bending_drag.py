@@ -34,10 +34,10 @@ from .. import _validation as v
 from .._quadrature import drag_rule
 from .._small import matvec, vecmat
 from .._validation import as_float
-from ._base import AbstractEffect, Signals
+from ._base import AbstractForceEffect, Signals
 
 
-class BendingDrag(AbstractEffect):
+class BendingDrag(AbstractForceEffect):
     """Share $\\kappa$ of the bending velocity in the quadratic drag of a `reduced`
     model.
 
@@ -50,6 +50,7 @@ class BendingDrag(AbstractEffect):
 
     name: ClassVar[str] = "bending_drag"
     parameters: ClassVar[dict[str, str]] = {"kappa": "kappa"}
+    settings: ClassVar[tuple[str, ...]] = ()
 
     rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("kappa")
 

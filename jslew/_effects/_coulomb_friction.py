@@ -25,11 +25,11 @@ from jaxtyping import Array, Float
 
 from .. import _validation as v
 from .._validation import as_float
-from ._base import AbstractEffect, Signals
+from ._base import AbstractForceEffect, Signals
 from ._smooth import smooth_sign
 
 
-class CoulombFriction(AbstractEffect):
+class CoulombFriction(AbstractForceEffect):
     """Gear-train dry friction at the beam root.
 
     **Fields:**

@@ -37,6 +37,7 @@ class GearCompliance(AbstractCompliantMesh):
 
     name: ClassVar[str] = "gear_compliance"
     parameters: ClassVar[dict[str, str]] = {"1/k_g": "compliance", "c_g": "c_g"}
+    settings: ClassVar[tuple[str, ...]] = ()
 
     rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("compliance", "c_g")
 

@@ -16,7 +16,8 @@ $k_g$ sees) and `mesh_damping` (the damper's torque), with
 $\tau_g = k_g\,\mathrm{spring}(\delta) + \mathrm{damping}(\delta, \dot\delta)$.
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations` here: equinox reads `AbstractVar` from
+# evaluated annotations only.
 
 import abc
 from typing import ClassVar
@@ -25,10 +26,10 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._base import AbstractEffect, Signals
+from ._base import AbstractTransmissionEffect, Signals
 
 
-class AbstractCompliantMesh(AbstractEffect):
+class AbstractCompliantMesh(AbstractTransmissionEffect):
     """A transmission-role effect with a compliant gear mesh (module docstring).
 
     **Fields** (declared by the final class):
@@ -40,7 +41,6 @@ class AbstractCompliantMesh(AbstractEffect):
     compliance: eqx.AbstractVar[Float[Array, ""]]
     c_g: eqx.AbstractVar[Float[Array, ""]]
 
-    role: ClassVar[str | None] = "transmission"
     n_states: ClassVar[int] = 2
 
     @abc.abstractmethod

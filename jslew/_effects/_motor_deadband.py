@@ -26,11 +26,11 @@ from jaxtyping import Array, Float
 
 from .. import _validation as v
 from .._validation import as_float
-from ._base import AbstractEffect
+from ._base import AbstractCommandEffect
 from ._smooth import dead_zone
 
 
-class MotorDeadband(AbstractEffect):
+class MotorDeadband(AbstractCommandEffect):
     """Amplifier deadband.
 
     **Fields:**

@@ -18,10 +18,10 @@ from jaxtyping import Array, Float
 
 from .. import _validation as v
 from .._validation import as_float
-from ._base import AbstractEffect, Signals
+from ._base import AbstractElectricalEffect, Signals
 
 
-class MotorInductance(AbstractEffect):
+class MotorInductance(AbstractElectricalEffect):
     """Armature inductance.
 
     **Fields:**
@@ -33,10 +33,15 @@ class MotorInductance(AbstractEffect):
 
     name: ClassVar[str] = "motor_inductance"
     parameters: ClassVar[dict[str, str]] = {"L_a": "L_a"}
-    role: ClassVar[str | None] = "electrical"
+    settings: ClassVar[tuple[str, ...]] = ()
     n_states: ClassVar[int] = 1
 
     rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("L_a")
+
+    def initial_state(self, w0, model) -> Array:
+        """The armature current at $t = 0$: 0, the circuit at rest when the slew
+        starts."""
+        return jnp.zeros((self.n_states,))
 
     def motor_torque(self, state, s: Signals, model):
         m = model.motor

@@ -39,12 +39,6 @@ EFFECTS: dict[str, type[AbstractEffect]] = {
 }
 
 
-def effect_settings(cls: type[AbstractEffect]) -> tuple[str, ...]:
-    """The fields of `cls` that are settings (e.g. a smoothing width): not fitted,
-    not addressed by `jslew.set_parameters`."""
-    return tuple(getattr(cls, "settings", ()))
-
-
 def make_effect(name: str, **params) -> AbstractEffect:
     """The section 7 effect `name` with the given values; the rest at their
     defaults (parameters at the null).
@@ -67,7 +61,7 @@ def make_effect(name: str, **params) -> AbstractEffect:
     for key, value in params.items():
         field = cls.parameters.get(key, key if key in fields else None)
         if field is None:
-            known = [*cls.parameters, *effect_settings(cls)]
+            known = [*cls.parameters, *cls.settings]
             raise ValueError(f"effect {name!r} has no parameter {key!r}; known: {', '.join(known)}")
         if field in kwargs:
             raise ValueError(f"effect {name!r}: parameter {key!r} given twice")
@@ -88,5 +82,5 @@ def describe_effect(effect: AbstractEffect) -> dict:
     return {
         "name": cls.name,
         "parameters": {k: number(getattr(effect, f)) for k, f in cls.parameters.items()},
-        "settings": {k: number(getattr(effect, k)) for k in effect_settings(cls)},
+        "settings": {k: number(getattr(effect, k)) for k in cls.settings},
     }

@@ -23,10 +23,10 @@ from jaxtyping import Array, Float
 from .. import _validation as v
 from .._channels import CHANNELS
 from .._validation import as_float
-from ._base import AbstractEffect
+from ._base import AbstractRecorderEffect
 
 
-class SensorOffset(AbstractEffect):
+class SensorOffset(AbstractRecorderEffect):
     """Recorder offsets, one per channel.
 
     **Fields:**
@@ -43,6 +43,7 @@ class SensorOffset(AbstractEffect):
 
     name: ClassVar[str] = "sensor_offset"
     parameters: ClassVar[dict[str, str]] = {f"offset_{c}": c for c in CHANNELS}
+    settings: ClassVar[tuple[str, ...]] = ()
 
     rules: ClassVar[tuple[v.Rule, ...]] = v.finite(*CHANNELS)
 
