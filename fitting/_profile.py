@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._solve import Pin, run_starts
+from ._transform import Identity
 
 CHI2_95 = 3.841458820694124
 
@@ -101,7 +102,8 @@ def profile(result, name: str, *, points: int | None = None, width: float = 3.0,
             raise ValueError(f"profile: points = {n}: need at least 2")
         half = width * se if math.isfinite(se) else math.log(10)
         if not half > 1e-6 * max(1.0, abs(u_hat[k])):  # noise-free data: s^2 ~ 0
-            half = 0.05 * max(1.0, abs(u_hat[k])) if transform.kind == "identity" else 0.05
+            signed = isinstance(transform, Identity)
+            half = 0.05 * max(1.0, abs(u_hat[k])) if signed else 0.05
         targets = u_hat[k] + np.linspace(-half, half, n)
     jac = ctx.score_jacobian * ctx.row_scale[:, None]
     weight = 1e3 * math.sqrt(max(float(jac[:, k] @ jac[:, k]), 1e-30))

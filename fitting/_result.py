@@ -33,6 +33,8 @@ import math
 
 import numpy as np
 
+from ._transform import Identity, Log
+
 RCOND = 1e-8
 COMBINATION_LIMIT = 0.5
 CORRELATION_LIMIT = 0.99
@@ -244,7 +246,7 @@ METHOD = {
 }
 
 
-def _combination(names, kinds, vec) -> str:
+def _combination(names, logs, vec) -> str:
     big = np.abs(vec) >= 0.1 * np.max(np.abs(vec))
     idx = [int(i) for i in np.flatnonzero(big)]
     idx.sort(key=lambda i: (-round(abs(float(vec[i])), 2), i))  # ties: in `names` order
@@ -253,13 +255,13 @@ def _combination(names, kinds, vec) -> str:
     terms = []
     for n, i in enumerate(idx):
         c = coef[i]
-        coord = f"log {names[i]}" if kinds[i] == "log" else f"u({names[i]})"
+        coord = f"log {names[i]}" if logs[i] else f"u({names[i]})"
         if n == 0:
             terms.append(coord)
         else:
             terms.append(f"{'-' if c < 0 else '+'} {abs(c):.2f} {coord}")
     text = " ".join(terms)
-    if len(idx) > 1 and all(kinds[i] == "log" for i in idx):
+    if len(idx) > 1 and all(logs[i] for i in idx):
         factors = []
         for n, i in enumerate(idx):
             c = coef[i]
@@ -278,7 +280,8 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
     warnings at `u` from the fit Jacobian `jac` `(n, p)` and residuals `(n,)`."""
     names = tuple(names)
     p = len(names)
-    kinds = [t.kind for t in transforms]
+    logs = [isinstance(t, Log) for t in transforms]
+    signed = [isinstance(t, Identity) for t in transforms]
     jac = np.asarray(jac, float)
     r = np.asarray(residuals, float)
     u = np.asarray(u, float)
@@ -290,7 +293,7 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
     # Scaled coordinates w = u / scale: an identity coordinate relative to its value
     # (dr/dw = scale dr/du), so that the SVD compares columns of like size (C_v ~ 1e-5
     # beside C1 ~ 3) and a combination's spread reads as a relative one.
-    scale = np.array([(abs(value[j]) or 1.0) if kinds[j] == "identity" else 1.0 for j in range(p)])
+    scale = np.array([(abs(value[j]) or 1.0) if signed[j] else 1.0 for j in range(p)])
     js = jac * scale
     if not np.all(np.isfinite(js)):
         sv = np.full(p, np.nan)
@@ -328,8 +331,7 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
     intervals = {}
     for j, (n, t) in enumerate(zip(names, transforms, strict=True)):
         if not math.isfinite(se_u[j]):
-            lo = 0.0 if t.kind == "log" else (float(t.lower) if t.kind == "bounded" else -math.inf)
-            hi = math.inf if t.kind != "bounded" else float(t.upper)
+            lo, hi = t.interval()
         else:
             lo = float(t.value(u[j] - q * se_u[j]))
             hi = float(t.value(u[j] + q * se_u[j]))
@@ -340,7 +342,7 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
         if not np.all(np.isfinite(vt[k])):
             warnings.append("the Jacobian is not finite: no identifiability analysis")
             break
-        what = _combination(names, kinds, vt[k])
+        what = _combination(names, logs, vt[k])
         if not det[k]:
             warnings.append(
                 f"the data do not determine {what}: the Jacobian is singular in this "
@@ -349,7 +351,7 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
             )
         elif math.sqrt(s2) / sv[k] > COMBINATION_LIMIT:
             big = np.abs(vt[k]) >= 0.1 * np.max(np.abs(vt[k]))
-            relative = any(kinds[i] == "identity" for i in np.flatnonzero(big))
+            relative = any(signed[i] for i in np.flatnonzero(big))
             warnings.append(
                 f"the data hardly determine {what}: standard error {math.sqrt(s2) / sv[k]:.2g} "
                 + (
@@ -367,12 +369,12 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
                 )
     for j, n in enumerate(names):
         lo, hi = intervals[n]
-        if kinds[j] == "log" and math.isfinite(se_u[j]) and q * se_u[j] > math.log(10):
+        if logs[j] and math.isfinite(se_u[j]) and q * se_u[j] > math.log(10):
             warnings.append(
                 f"{n} is not established by the data: {value[j]:.3g}, 95 % interval "
                 f"{lo:.3g} .. {hi:.3g} (more than a factor 10 either way)"
             )
-        elif kinds[j] == "identity" and math.isfinite(se_v[j]) and se_v[j] > abs(value[j]):
+        elif signed[j] and math.isfinite(se_v[j]) and se_v[j] > abs(value[j]):
             warnings.append(f"{n} is not established by the data: {value[j]:.3g} +- {se_v[j]:.3g}")
     return {
         "values": dict(zip(names, map(float, value), strict=True)),

@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -33,47 +32,61 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
-from jaxtyping import Array, Float, PyTree, Scalar
+from jaxtyping import Array, Float
 
 from jslew._compile import filter_jit
 
 
-class StepStopped(optx.AbstractGaussNewton):
+class StepStopped(optx.AbstractLeastSquaresSolver):
     """An optimistix Gauss-Newton-type solver (Levenberg-Marquardt, Gauss-Newton,
-    dogleg: its descent and its search), with one more way to stop: when the point it
-    would try next is within the tolerance on the coordinates of the iterate before the
-    last step, $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`, over
-    the last step and the next one together: optimistix's `terminate` sees the iterate
-    from before the step it just took).
+    dogleg), with one more way to stop: when the point it would try next is within the
+    tolerance on the coordinates of the iterate before the last step,
+    $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`, over the last step
+    and the next one together: optimistix's `terminate` sees the iterate from before
+    the step it just took).
 
     optimistix stops on an accepted step only, once the change is small in $u$ and in
     every residual. The residuals of an adaptive ODE solve move in their last digits with
     the step sequence, so at the minimum that residual test can keep failing while a
-    trust region rejects step after step with the estimate unchanged: measured on the
-    joint air + vacuum fit with Levenberg-Marquardt, 17 Jacobians where 8 do
-    (`benchmarks/README.md`).
+    trust region rejects step after step with the estimate unchanged
+    (`benchmarks/README.md` has the Jacobians this saves).
 
-    **Fields:** those of the solver it is made from (`StepStopped(base)`), and `kind`,
-    that solver's class name (static)."""
+    It wraps the solver (as `optimistix.BestSoFarLeastSquares` does): `init`, `step`
+    and `postprocess` are the solver's, `terminate` is the solver's or the test above.
 
-    rtol: float
-    atol: float
-    norm: Callable[[PyTree], Scalar]
-    descent: optx.AbstractDescent
-    search: optx.AbstractSearch
-    verbose: Callable[..., None]
-    kind: str = eqx.field(static=True)
+    **Fields:**
 
-    def __init__(self, base: optx.AbstractGaussNewton):
-        self.rtol, self.atol, self.norm = base.rtol, base.atol, base.norm
-        self.descent, self.search, self.verbose = base.descent, base.search, base.verbose
-        self.kind = type(base).__name__
+    - `solver`: the Gauss-Newton-type solver wrapped; its state is this one's.
+    """
+
+    solver: optx.AbstractGaussNewton
+
+    @property
+    def rtol(self):
+        return self.solver.rtol
+
+    @property
+    def atol(self):
+        return self.solver.atol
+
+    @property
+    def norm(self):
+        return self.solver.norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        return self.solver.init(fn, y, args, options, f_struct, aux_struct, tags)
+
+    def step(self, fn, y, args, options, state, tags):
+        return self.solver.step(fn, y, args, options, state, tags)
 
     def terminate(self, fn, y, args, options, state, tags):
-        done, result = super().terminate(fn, y, args, options, state, tags)
+        done, result = self.solver.terminate(fn, y, args, options, state, tags)
         scale = self.atol + self.rtol * jnp.abs(y)
         small = self.norm((state.y_eval - y) / scale) < 1
         return done | (small & ~state.first_step), result
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return self.solver.postprocess(fn, y, aux, args, options, state, tags, result)
 
 
 SOLVERS: dict[str, type] = {
@@ -104,7 +117,7 @@ def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
 
 
 def solver_name(solver) -> str:
-    kind = solver.kind if isinstance(solver, StepStopped) else type(solver).__name__
+    kind = type(solver.solver if isinstance(solver, StepStopped) else solver).__name__
     for name, cls in SOLVERS.items():
         if kind == cls.__name__:
             return name
@@ -408,11 +421,6 @@ def spread_starts(u0: np.ndarray, transforms, n: int, spread: float = 1.0) -> np
         for zi in z:
             u = u0.copy()
             for j, t in enumerate(transforms):
-                if t.kind == "log":
-                    u[j] = u0[j] + spread * math.log(10) * zi[j]
-                elif t.kind == "bounded":
-                    u[j] = 3 * spread * zi[j]
-                else:
-                    u[j] = u0[j] + spread * 0.5 * (abs(u0[j]) or 1.0) * zi[j]
+                u[j] = t.start(u0[j], zi[j], spread)
             rows.append(u)
     return np.stack(rows)

@@ -1,15 +1,25 @@
 r"""Bijections from the unconstrained fit coordinate $u \in \mathbb{R}$ to a
 parameter's value $v$ (STYLE.md: fit in an unconstrained space).
 
-- `log`: $v = e^u$, for positive quantities; a step in $u$ is a relative change.
-- `bounded`: $v = a + (b - a)\,\sigma(u)$ with the logistic $\sigma$, for a value
-  known to lie in $(a, b)$.
-- `identity`: $v = u$, for signed quantities (gains, offsets).
+`AbstractTransform` declares a transform; the final classes fill it:
+
+- `Log()`: $v = e^u$, for positive quantities; a step in $u$ is a relative change.
+- `Bounded(lower, upper)`: $v = a + (b - a)\,\sigma(u)$ with the logistic $\sigma$,
+  for a value known to lie in $(a, b)$.
+- `Identity()`: $v = u$, for signed quantities (gains, offsets).
+
+A transform's class is part of a compiled fit program (it is the pytree's
+structure); `Bounded`'s bounds are arrays, traced, so new bounds compile nothing.
+`make_transform(kind, lower, upper)` makes one from its name (`kind`: one of
+`TRANSFORMS`), the shortcut `FreeParameter(transform="identity")` uses.
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations` here: equinox reads `AbstractClassVar` from
+# evaluated annotations only.
 
-from typing import Literal
+import abc
+import math
+from typing import ClassVar, Literal
 
 import equinox as eqx
 import jax
@@ -18,95 +28,181 @@ import numpy as np
 from jaxtyping import Array, Float
 
 TransformKind = Literal["log", "bounded", "identity"]
-TRANSFORMS: tuple[str, ...] = ("log", "bounded", "identity")
 
 
-class Transform(eqx.Module):
+class AbstractTransform(eqx.Module):
     """One parameter's map $u \\mapsto v$.
+
+    **Class variable:** `kind`, the transform's name (`"log"`, `"bounded"`,
+    `"identity"`), as reports and `make_transform` write it.
+    """
+
+    kind: eqx.AbstractClassVar[str]
+
+    @abc.abstractmethod
+    def value(self, u):
+        """$v(u)$ (traceable)."""
+
+    @abc.abstractmethod
+    def slope(self, u):
+        """$dv/du$, for the delta method (traceable)."""
+
+    @abc.abstractmethod
+    def coordinate(self, v) -> float:
+        """$u(v)$ (eager, numpy): the inverse of `value`."""
+
+    @abc.abstractmethod
+    def interval(self) -> tuple[float, float]:
+        """The range of $v$, `(lo, hi)` (open; infinite ends where unbounded)."""
+
+    @abc.abstractmethod
+    def rule(self) -> str:
+        """The range in words, for error messages."""
+
+    @abc.abstractmethod
+    def label(self, name: str) -> str:
+        """The fit coordinate written in terms of the parameter, e.g. `log C1`."""
+
+    @abc.abstractmethod
+    def start(self, u0: float, z: float, spread: float) -> float:
+        """A start's coordinate about `u0` at the design point `z` in $[-1, 1]$, for
+        a design `spread` wide (`fitting._solve.spread_starts`)."""
+
+    def admits(self, v) -> bool:
+        """Whether `v` lies in the transform's range."""
+        v = float(v)
+        lo, hi = self.interval()
+        return bool(np.isfinite(v)) and lo < v < hi
+
+
+#: The name fitting's modules annotate transforms with.
+Transform = AbstractTransform
+
+
+class Log(AbstractTransform):
+    """$v = e^u$: positive values."""
+
+    kind: ClassVar[str] = "log"
+
+    def value(self, u):
+        return jnp.exp(u)
+
+    def slope(self, u):
+        return jnp.exp(u)
+
+    def coordinate(self, v) -> float:
+        return float(np.log(float(v)))
+
+    def interval(self) -> tuple[float, float]:
+        return 0.0, math.inf
+
+    def rule(self) -> str:
+        return "must be > 0 (log transform)"
+
+    def label(self, name: str) -> str:
+        return f"log {name}"
+
+    def start(self, u0: float, z: float, spread: float) -> float:
+        """Within `spread` decades of `u0`'s value."""
+        return u0 + spread * math.log(10) * z
+
+
+class Bounded(AbstractTransform):
+    """$v = a + (b - a)\\,\\sigma(u)$: values in $(a, b)$.
 
     **Fields:**
 
-    - `kind`: `"log"`, `"bounded"` or `"identity"` (static).
-    - `lower`, `upper`: the open interval $(a, b)$ of `bounded`; unused otherwise.
+    - `lower`, `upper`: $a < b$, finite.
     """
 
-    kind: TransformKind = eqx.field(static=True)
-    lower: Float[Array, ""]
-    upper: Float[Array, ""]
+    lower: Float[Array, ""] = eqx.field(converter=lambda x: jnp.asarray(x, float))
+    upper: Float[Array, ""] = eqx.field(converter=lambda x: jnp.asarray(x, float))
+
+    kind: ClassVar[str] = "bounded"
 
     def __check_init__(self):
-        if self.kind not in TRANSFORMS:
-            raise ValueError(f"transform = {self.kind!r}: must be one of {', '.join(TRANSFORMS)}")
+        if isinstance(self.lower, jax.core.Tracer) or isinstance(self.upper, jax.core.Tracer):
+            return
+        lo, hi = float(self.lower), float(self.upper)
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"bounds ({lo!r}, {hi!r}): need finite lower < upper")
 
     def value(self, u):
-        """$v(u)$."""
-        if self.kind == "log":
-            return jnp.exp(u)
-        if self.kind == "bounded":
-            return self.lower + (self.upper - self.lower) * jax.nn.sigmoid(u)
+        return self.lower + (self.upper - self.lower) * jax.nn.sigmoid(u)
+
+    def slope(self, u):
+        s = jax.nn.sigmoid(u)
+        return (self.upper - self.lower) * s * (1 - s)
+
+    def coordinate(self, v) -> float:
+        lo, hi = float(self.lower), float(self.upper)
+        x = (float(v) - lo) / (hi - lo)
+        return float(np.log(x) - np.log1p(-x))
+
+    def interval(self) -> tuple[float, float]:
+        return float(self.lower), float(self.upper)
+
+    def rule(self) -> str:
+        return f"must lie in ({float(self.lower):g}, {float(self.upper):g}) (bounded)"
+
+    def label(self, name: str) -> str:
+        return f"logit(({name} - {float(self.lower):g})/{float(self.upper - self.lower):g})"
+
+    def start(self, u0: float, z: float, spread: float) -> float:
+        """Anywhere in the central range, $|u| \\le 3$ `spread`."""
+        return 3 * spread * z
+
+
+class Identity(AbstractTransform):
+    """$v = u$: signed values."""
+
+    kind: ClassVar[str] = "identity"
+
+    def value(self, u):
         return u
 
     def slope(self, u):
-        """$dv/du$, for the delta method."""
-        if self.kind == "log":
-            return jnp.exp(u)
-        if self.kind == "bounded":
-            s = jax.nn.sigmoid(u)
-            return (self.upper - self.lower) * s * (1 - s)
         return jnp.ones_like(u)
 
     def coordinate(self, v) -> float:
-        """$u(v)$ (eager, numpy): the inverse of `value`."""
-        v = float(v)
-        if self.kind == "log":
-            return float(np.log(v))
-        if self.kind == "bounded":
-            lo, hi = float(self.lower), float(self.upper)
-            x = (v - lo) / (hi - lo)
-            return float(np.log(x) - np.log1p(-x))
-        return v
+        return float(v)
 
-    def admits(self, v) -> bool:
-        """Whether `v` lies in the transform's range (open for `log`, `bounded`)."""
-        v = float(v)
-        if not np.isfinite(v):
-            return False
-        if self.kind == "log":
-            return v > 0
-        if self.kind == "bounded":
-            return float(self.lower) < v < float(self.upper)
-        return True
+    def interval(self) -> tuple[float, float]:
+        return -math.inf, math.inf
 
     def rule(self) -> str:
-        """The range in words, for error messages."""
-        if self.kind == "log":
-            return "must be > 0 (log transform)"
-        if self.kind == "bounded":
-            return f"must lie in ({float(self.lower):g}, {float(self.upper):g}) (bounded)"
         return "must be finite"
 
     def label(self, name: str) -> str:
-        """The fit coordinate written in terms of the parameter, e.g. `log C1`."""
-        if self.kind == "log":
-            return f"log {name}"
-        if self.kind == "bounded":
-            return f"logit(({name} - {float(self.lower):g})/{float(self.upper - self.lower):g})"
         return name
+
+    def start(self, u0: float, z: float, spread: float) -> float:
+        """Within `spread` times 50 % of `u0` (of 1 where `u0` is 0)."""
+        return u0 + spread * 0.5 * (abs(u0) or 1.0) * z
+
+
+#: The transforms by name (`kind`), for `make_transform`.
+TRANSFORM_CLASSES: dict[str, type[AbstractTransform]] = {
+    cls.kind: cls for cls in (Log, Bounded, Identity)
+}
+TRANSFORMS: tuple[str, ...] = tuple(TRANSFORM_CLASSES)
 
 
 def make_transform(
     kind: TransformKind, lower: float | None = None, upper: float | None = None
-) -> Transform:
-    """A `Transform`; `bounded` needs finite `lower < upper`."""
-    if kind == "bounded":
+) -> AbstractTransform:
+    """The transform named `kind` (one of `TRANSFORMS`); `bounded` needs finite
+    `lower < upper`, the others take no bounds."""
+    if kind not in TRANSFORM_CLASSES:
+        raise ValueError(f"transform = {kind!r}: must be one of {', '.join(TRANSFORMS)}")
+    if kind == Bounded.kind:
         if lower is None or upper is None:
             raise ValueError("transform 'bounded' needs both lower and upper bounds")
         if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
             raise ValueError(f"bounds ({lower!r}, {upper!r}): need finite lower < upper")
-    elif lower is not None or upper is not None:
+        return Bounded(lower=float(lower), upper=float(upper))
+    if lower is not None or upper is not None:
         raise ValueError(
             f"bounds are given but transform = {kind!r}; bounds need transform 'bounded'"
         )
-    lo = 0.0 if lower is None else float(lower)
-    hi = 1.0 if upper is None else float(upper)
-    return Transform(kind=kind, lower=jnp.asarray(lo, float), upper=jnp.asarray(hi, float))
+    return TRANSFORM_CLASSES[kind]()

@@ -437,8 +437,7 @@ def test_effects_are_final_classes_that_fill_what_their_stages_declare():
                     if getattr(value, "__isabstractmethod__", False):
                         continue
                     assert attr not in vars(k), (
-                        f"{name}: {k.__name__}.{attr} overrides the concrete "
-                        f"{base.__name__}.{attr}"
+                        f"{name}: {k.__name__}.{attr} overrides the concrete {base.__name__}.{attr}"
                     )
         assert not cls.__name__.startswith("Abstract"), name
 

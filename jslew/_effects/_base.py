@@ -37,7 +37,7 @@ must reduce exactly to the canonical model at its null parameters.
 # `AbstractClassVar` from evaluated annotations only.
 
 import abc
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 from jaxtyping import Array, Float
