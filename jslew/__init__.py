@@ -39,17 +39,11 @@ from ._effects._registry import (
     make_effect as make_effect,
 )
 from ._effects._sensor_offset import SensorOffset as SensorOffset
-from ._era import (
-    EraMode as EraMode,
-    EraResult as EraResult,
-    StabilisationOrder as StabilisationOrder,
-    choose_order as choose_order,
-    era as era,
-    free_decay_window as free_decay_window,
-    largest_hankel as largest_hankel,
-    plot_stabilisation as plot_stabilisation,
-    stabilisation as stabilisation,
+from ._equivalent_linearisation import (
+    EquivalentLinearisation as EquivalentLinearisation,
+    equivalent_linearisation as equivalent_linearisation,
 )
+from ._era import era as era
 from ._error import (
     channel_errors as channel_errors,
     error_figure as error_figure,
@@ -86,6 +80,7 @@ from ._modes import (
 )
 from ._motor import Motor as Motor
 from ._panel import Panel as Panel
+from ._parameter_readings import parameter_readings as parameter_readings
 from ._parameters import (
     get_parameter as get_parameter,
     parameter_names as parameter_names,
@@ -97,7 +92,16 @@ from ._presets import (
     paper_atmosphere as paper_atmosphere,
     paper_controller as paper_controller,
 )
+from ._realisation import (
+    EraMode as EraMode,
+    EraResult as EraResult,
+    largest_hankel as largest_hankel,
+)
 from ._sensors import Sensors as Sensors
+from ._slew_identification import (
+    SlewIdentification as SlewIdentification,
+    identify_slew as identify_slew,
+)
 from ._solve import (
     STATUS as STATUS,
     STATUS_MESSAGES as STATUS_MESSAGES,
@@ -105,6 +109,12 @@ from ._solve import (
     simulate as simulate,
     simulate_batch as simulate_batch,
 )
+from ._stabilisation import (
+    StabilisationOrder as StabilisationOrder,
+    choose_order as choose_order,
+    stabilisation as stabilisation,
+)
+from ._stabilisation_plot import plot_stabilisation as plot_stabilisation
 from ._sweeps._config import SweepConfig as SweepConfig
 from ._sweeps._distributions import draw_samples as draw_samples
 from ._sweeps._run import run_sweep as run_sweep
@@ -112,14 +122,8 @@ from ._sweeps._store import read_sweep as read_sweep
 from ._sweeps._summaries import sweep_function as sweep_function
 from ._table3 import (
     PAPER_TABLE3 as PAPER_TABLE3,
-    EquivalentLinearisation as EquivalentLinearisation,
-    SlewIdentification as SlewIdentification,
     Table3 as Table3,
     Table3Row as Table3Row,
-    equivalent_linearisation as equivalent_linearisation,
-    identify_slew as identify_slew,
-    parameter_readings as parameter_readings,
-    slew_window as slew_window,
     table3 as table3,
 )
 from ._traces import (
@@ -136,4 +140,8 @@ from ._vector_field import (
     mechanical_energy as mechanical_energy,
     recorded_outputs as recorded_outputs,
     vector_field as vector_field,
+)
+from ._windows import (
+    free_decay_window as free_decay_window,
+    slew_window as slew_window,
 )

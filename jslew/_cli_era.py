@@ -16,18 +16,17 @@ from ._cli_common import (
     max_memory,
     read_input,
 )
-from ._era import (
-    HANKEL_MAX_BYTES,
-    era,
-    largest_hankel,
-    plot_stabilisation,
-    stabilisation,
-    uniform_dt,
-)
+from ._era import era
 from ._mac import mac_matrix
 from ._memory import check_memory
-from ._table3 import DEFAULT_CHANNELS, parameter_readings, slew_window, table3
+from ._parameter_readings import parameter_readings
+from ._realisation import HANKEL_MAX_BYTES, largest_hankel, uniform_dt
+from ._slew_identification import DEFAULT_CHANNELS
+from ._stabilisation import stabilisation
+from ._stabilisation_plot import plot_stabilisation
+from ._table3 import table3
 from ._traces import CHANNELS
+from ._windows import slew_window
 
 
 def register(sub) -> None:

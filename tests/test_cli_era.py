@@ -7,7 +7,7 @@ import pytest
 
 import jslew
 from jslew._cli import main
-from jslew._table3 import simulate_slew
+from jslew._slew_identification import simulate_slew
 
 TS = np.arange(1501) / 50.0  # as tests/test_table3.py: one compile for both
 

@@ -1,4 +1,5 @@
-"""Tests of the Eigensystem Realization Algorithm (`jslew._era`)."""
+"""Tests of the Eigensystem Realization Algorithm (`jslew.era`: `jslew._realisation`,
+`jslew._stabilisation`, `jslew._windows`, `jslew._stabilisation_plot`)."""
 
 import math
 import os
@@ -6,15 +7,11 @@ import os
 import numpy as np
 import pytest
 
-from jslew._era import (
-    DEFAULT_CMI_THRESHOLD,
-    EraResult,
-    choose_order,
-    era,
-    free_decay_window,
-    plot_stabilisation,
-    stabilisation,
-)
+from jslew._era import era
+from jslew._realisation import DEFAULT_CMI_THRESHOLD, EraResult
+from jslew._stabilisation import choose_order, stabilisation
+from jslew._stabilisation_plot import plot_stabilisation
+from jslew._windows import free_decay_window
 
 DT = 0.01
 T_END = 20.0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jslew
-from jslew._table3 import simulate_slew
+from jslew._slew_identification import simulate_slew
 
 pyyeti_era = pytest.importorskip("pyyeti.era")
 
@@ -35,8 +35,8 @@ def _noisy(y, seed):
 def test_largest_hankel_fills_the_window_within_the_cap():
     assert jslew.largest_hankel(1475, 2) == (737, 738)
     rows, cols = jslew.largest_hankel(40_000, 3)
-    assert rows * 3 * cols * 8 <= jslew._era.HANKEL_MAX_BYTES
-    assert rows * 3 * cols * 8 > 0.95 * jslew._era.HANKEL_MAX_BYTES  # as large as allowed
+    assert rows * 3 * cols * 8 <= jslew._realisation.HANKEL_MAX_BYTES
+    assert rows * 3 * cols * 8 > 0.95 * jslew._realisation.HANKEL_MAX_BYTES  # as large as allowed
     assert rows + cols <= 40_000 and abs(rows - cols) <= 1
     small = jslew.largest_hankel(1000, 2, max_bytes=80_000)
     assert small[0] * 2 * small[1] * 8 <= 80_000

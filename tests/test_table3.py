@@ -1,4 +1,6 @@
-"""The paper's Table 3 on the model (`jslew table3`, `jslew._table3`).
+"""The paper's Table 3 on the model (`jslew table3`, `jslew._table3` and the modules
+it draws on: `jslew._slew_identification`, `jslew._equivalent_linearisation`,
+`jslew._parameter_readings`).
 
 One `jslew table3` run (four 30 s slews: air and vacuum, both controllers) serves
 every test here, through its JSON rows.
@@ -12,7 +14,8 @@ import pytest
 
 import jslew
 from jslew._cli import main
-from jslew._table3 import _g_harmonic, _h_slope, simulate_slew
+from jslew._equivalent_linearisation import _g_harmonic, _h_slope
+from jslew._slew_identification import simulate_slew
 
 TS = np.arange(1501) / 50.0  # table3's default record: 30 s at 50 Hz (shares its compile)
 KEYS = {
