@@ -6,7 +6,8 @@ r"""The compiled least-squares solver: optimistix from many starts at once.
 - **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
   forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
   diffrax with the states (`fitting._lockstep`; equal to `jax.jacfwd` through
-  `diffrax.ForwardMode` to rounding, at a third of its cost), for others `jax.jacfwd`.
+  `diffrax.ForwardMode` to rounding, at a fraction of its cost: `benchmarks/README.md`,
+  fit), for others `jax.jacfwd`.
   A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
   uses with `jac="fwd"`) keeps it instead of re-running the ODE for each column. The
   rule covers the fit coordinates only: the residuals are not differentiable with
@@ -200,7 +201,7 @@ class _KeepStart(optx.AbstractLeastSquaresSolver):
     """`solver`, keeping in its state the aux of its first step. A Gauss-Newton-type
     first step evaluates the residuals at the start and accepts it, so that aux is the
     start's (the starting cost and statuses), and the start costs no solve of its own
-    (nor its compilation: about a fifth of a fit's)."""
+    (nor its compilation)."""
 
     solver: optx.AbstractLeastSquaresSolver
 
@@ -296,7 +297,7 @@ def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: in
     # optimistix traces them into a jaxpr (context: no mesh), and the Jacobian's rule
     # traces them again within that jaxpr's equations (context: the empty mesh), which
     # misses JAX's tracing cache. Naming the mesh they both see saves a trace of the
-    # ODE solve (a third of a fit's tracing, which the compilation cache cannot save).
+    # ODE solve (tracing, which the compilation cache cannot save: benchmarks/README.md).
     with jax.sharding.use_abstract_mesh(jax.sharding.get_abstract_mesh()):
         if u0s.shape[0] == 1:  # unbatched: a vmapped while loop masks its whole carry
             return jax.tree_util.tree_map(lambda x: x[None], lane(u0s[0], targets[0]))

@@ -97,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # The objects of the imports (JAX's, equinox's, ...) outlive the command: kept out of
     # the garbage collector's passes, which tracing a program's many objects triggers
-    # (a tenth of a fit's first call, compiled or loaded from the cache), and given back
-    # to it after the command for a caller that goes on.
+    # (a fit's first call pays for them, compiled or loaded from the cache:
+    # benchmarks/README.md, fit), and given back to it after the command for a caller
+    # that goes on.
     gc.freeze()
     try:
         return _run(args)

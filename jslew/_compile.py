@@ -6,10 +6,9 @@ where they are compiled from the host (`filter_jit`, and
 and that the CLI sets for its whole process (`XLA_FLAGS`, before JAX starts):
 
 - `xla_cpu_use_fusion_emitters = False`: XLA:CPU's default MLIR fusion emitters compile
-  these programs (loops over many small fused kernels) about 1.6x slower than its
-  classic emitters, and run them no faster: measured on `jslew.simulate` (compile
-  1.24 -> 0.68 s, run unchanged) and the joint fit (compile 3.0 -> 1.9 s, run 170 ->
-  150 ms; `benchmarks/README.md`). Other backends ignore the option.
+  these programs (loops over many small fused kernels) slower than its classic
+  emitters, and run them no faster (`benchmarks/README.md`, simulate and fit). Other
+  backends ignore the option.
 
 The CLI keeps its compiled programs on disk, in JAX's persistent compilation cache
 (`use_persistent_cache`, folder `cache_dir()`), so that a command compiles once per

@@ -76,11 +76,11 @@ def era(
       `max_order`), at most `T // 2`: at least four Hankel rows per state, and
       block rows spanning 2 % of the record. The block rows must span a fair
       fraction of the slowest period for its damping to come out accurately
-      (with 20 s at 1 kHz and 40 dB SNR, 40 block rows give a 0.38 Hz mode's
-      damping 28 % off, 250 under 1 %); for a heavily oversampled record,
-      low-pass filter and decimate first, or pass a larger `rows`:
-      [`largest_hankel`][] gives the largest the window allows within a memory
-      cap (`jslew era`'s default).
+      (`tests/test_era_options.py`: on an oversampled record the default misses
+      the slowest mode's damping, the largest Hankel matrix finds it); for a
+      heavily oversampled record, low-pass filter and decimate first, or pass a
+      larger `rows`: [`largest_hankel`][] gives the largest the window allows
+      within a memory cap (`jslew era`'s default).
     - `cols`: columns $c$. Default `T - rows` (all samples used).
     - `max_order`: the largest order [`choose_order`][] considers (reduced to
       $\min(\text{max\_order}, rm, c)$ when the window is short).

@@ -1,4 +1,4 @@
-r"""The virtual lab: "measured" traces from a known truth (issue 5, "Close the loop").
+r"""The virtual lab: "measured" traces from a known truth, to close the loop on.
 
 A **truth** (`LabTruth`) is the paper preset with any section 7 effects, any
 parameters changed by name, full drag and more modes than a fit model uses. The lab

@@ -52,8 +52,8 @@ from ._traces import MAX_ABS_VALUE
 #: Default consistent-mode-indicator threshold (in %) above which a mode is flagged
 #: `is_structural`. Pappa et al. (1993) accept modes whose CMI is "high", and
 #: show that noise (computational) modes score low; 50 % sits between the two
-#: populations with margin (`benchmarks/README.md`, ERA, has the scores on a test
-#: decay).
+#: populations with margin (`tests/test_era.py` checks the separation on a 3-mode,
+#: 40 dB SNR decay).
 DEFAULT_CMI_THRESHOLD = 50.0
 
 #: The memory cap of [`largest_hankel`][]: $H_0$, of `rows * m` by `cols` float64

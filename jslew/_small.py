@@ -4,15 +4,15 @@ The vector field works with matrices of a few rows ($n + 1 \le 9$) and the drag 
 $n + 1$ by $Q$ tables. How XLA:CPU runs them depends on the batch around them
 (`SlewModel.small_products`, static):
 
-- `"dot"`: `jnp.dot`. Under a large `jax.vmap` (a sweep) it is one batched GEMM.
-  Measured, `jslew.simulate_batch` x1024: 2.3 ms a trajectory, against 4.2 ms
-  `"fused"`; `simulate_batch` and the sweeps use it.
+- `"dot"`: `jnp.dot`. Under a large `jax.vmap` (a sweep) it is one batched GEMM, the
+  faster form there; `simulate_batch` and the sweeps use it.
 - `"fused"` (default): a broadcast product and a sum, always fused with the
   elementwise work around it (unbatched, XLA rewrites a matrix-vector dot this way
   itself). For a few members with tangents (the fits' lockstep solves with their
-  sensitivities) each batched `jnp.dot` is a kernel launch of its own (about 0.2 us,
-  more than its arithmetic): the joint fit of `benchmarks/fit.py` takes 0.15 s
-  `"fused"`, 0.52 s `"dot"`.
+  sensitivities) each batched `jnp.dot` is a kernel launch of its own, which costs
+  more than its arithmetic, so the fits use this form.
+
+`benchmarks/README.md` (simulate; fit, "per-kernel cost") has the timings of both.
 
 Both agree to rounding.
 """

@@ -1,4 +1,4 @@
-"""ERA as a modal engineer runs it (issue 16): the Hankel size, MSV, mode shapes and
+"""ERA as a modal engineer runs it: the Hankel size, MSV, mode shapes and
 MAC, against `pyyeti.era.ERA` (an independent implementation) on the same noisy
 traces and against the model's linear modes."""
 
@@ -48,7 +48,7 @@ def test_same_modes_as_pyyeti_and_closer_to_the_truth_than_short_block_rows(deca
     """At one order and Hankel size, jslew and pyyeti give the same frequencies,
     damping and MSV on every seed, far inside the seeds' scatter; both are the
     linear modes to within that scatter, and the largest Hankel matrix gives the
-    first mode's damping where the old 2 %-of-the-record block rows miss it."""
+    first mode's damping where the default 2 %-of-the-record block rows miss it."""
     y, lin = decay
     rows, cols = jslew.largest_hankel(*y.shape)
     ours, theirs, short = [], [], []

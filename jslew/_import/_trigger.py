@@ -12,10 +12,10 @@ Two rules find the start, each from what the physics says about the first moment
 - **pot** (`e_p`): the hub starts from rest, its speed rising to the motor's
   back-EMF-limited speed with a lag: $e_p = e_p^\text{rest} + A\,g((t - t_0)/\tau)$,
   $g(x) = x - 1 + e^{-x}$ for $x > 0$ (0 before), fitted by least squares
-  (`scipy.optimize.curve_fit`) to the record up to 20 % of the pot's swing. On the
-  virtual lab's 30-degree slews, with 0.5 % noise, this finds the start within 10 ms
-  with output feedback and 40-50 ms late with torque shaping (whose command ramps,
-  so the hub starts more gently than the lag assumes): prefer the command.
+  (`scipy.optimize.curve_fit`) to the record up to 20 % of the pot's swing. It
+  finds the start late where the command ramps (torque shaping: the hub then starts
+  more gently than the lag assumes), so the command is preferred (`docs/import.md`
+  has the accuracy of both).
 
 A record whose command is on (or whose pot moves) from its first sample has no
 pre-trigger stretch: the start is its first sample.

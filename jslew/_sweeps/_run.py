@@ -51,8 +51,8 @@ from ._summaries import SUMMARIES, resolve_eig, summary_grid, sweep_function, tr
 DEFAULT_SHARDING = "shard_map"
 #: Largest chunk per device that `memory_mb` may choose, by platform. On CPU the
 #: throughput of a vmapped solve peaks near 256 samples and falls beyond (the
-#: batch's states leave the cache: benchmarks/README.md); accelerators want wide
-#: batches (a guess, not measured here: no GPU was at hand).
+#: batch's states leave the cache: benchmarks/README.md); on other platforms the cap
+#: is wide, for accelerators, which favour wide batches (not benchmarked).
 MAX_AUTO_CHUNK = {"cpu": 256}
 MAX_AUTO_CHUNK_OTHER = 16384
 

@@ -264,7 +264,7 @@ def sweep_function(
     ts = jnp.asarray(summary_grid(config))
     solver = getattr(diffrax, config.solver)()
     # Forward mode also for plain sweeps: a `lax.while_loop` without the
-    # checkpointing buffers of the default adjoint, ~30 % faster (docs/sweeps.md).
+    # checkpointing buffers of the default adjoint, the faster (docs/sweeps.md).
     adjoint = diffrax.ForwardMode()
     eig = resolve_eig(config.eig if eig is None else eig)
     channels = config.trace_channels
