@@ -317,6 +317,31 @@ def test_standard_errors_do_not_depend_on_the_coordinate():
     np.testing.assert_allclose(b["correlation"], a["correlation"], atol=1e-9)
 
 
+def test_transforms_are_classes_and_the_class_is_the_compiled_structure():
+    """The string a user passes makes the class; each transform inverts its value, its
+    slope is the derivative, and it admits exactly its open range; the class is the
+    pytree's structure (a new program) while `Bounded`'s bounds are leaves (traced)."""
+    from fitting._transform import Bounded, Identity, Log, make_transform
+
+    assert type(fitting.FreeParameter("C2", transform="identity").resolved_transform()) is Identity
+    assert type(make_transform("log")) is Log
+    bounded = make_transform("bounded", 0.0, 2.0)
+    assert type(bounded) is Bounded
+    for t, v in ((Log(), 3e-5), (Identity(), -0.7), (bounded, 1.5)):
+        u = t.coordinate(v)
+        assert float(t.value(u)) == pytest.approx(v, rel=1e-12)
+        assert float(t.slope(u)) == pytest.approx(float(jax.grad(t.value)(u)), rel=1e-12)
+        lo, hi = t.interval()
+        assert t.admits(v) and not t.admits(lo) and not t.admits(hi) and not t.admits(math.nan)
+    structure = jax.tree_util.tree_structure
+    assert structure(Bounded(0.0, 2.0)) == structure(Bounded(-1.0, 5.0))
+    assert structure(Log()) != structure(Identity())
+    with pytest.raises(ValueError, match=r"bounds \(2.0, 1.0\): need finite lower < upper"):
+        Bounded(2.0, 1.0)
+    with pytest.raises(ValueError, match="must be one of log, bounded, identity"):
+        make_transform("logit")
+
+
 EXAMPLES = os.path.join(os.path.dirname(jslew.__file__), "examples")
 
 
