@@ -1,4 +1,6 @@
-"""Tests of the Eigensystem Realization Algorithm (`jslew.analysis._era`)."""
+"""Tests of the Eigensystem Realization Algorithm (`jslew.era`:
+`jslew.analysis._realisation`, `jslew.analysis._stabilisation`,
+`jslew.analysis._windows`, `jslew.analysis._stabilisation_plot`)."""
 
 import math
 import os
@@ -6,15 +8,11 @@ import os
 import numpy as np
 import pytest
 
-from jslew.analysis._era import (
-    DEFAULT_CMI_THRESHOLD,
-    EraResult,
-    choose_order,
-    era,
-    free_decay_window,
-    plot_stabilisation,
-    stabilisation,
-)
+from jslew.analysis._era import era
+from jslew.analysis._realisation import DEFAULT_CMI_THRESHOLD, EraResult
+from jslew.analysis._stabilisation import choose_order, stabilisation
+from jslew.analysis._stabilisation_plot import plot_stabilisation
+from jslew.analysis._windows import free_decay_window
 
 DT = 0.01
 T_END = 20.0

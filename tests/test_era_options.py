@@ -1,4 +1,4 @@
-"""ERA as a modal engineer runs it (issue 16): the Hankel size, MSV, mode shapes and
+"""ERA as a modal engineer runs it: the Hankel size, MSV, mode shapes and
 MAC, against `pyyeti.era.ERA` (an independent implementation) on the same noisy
 traces and against the model's linear modes."""
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jslew
-from jslew.analysis._table3 import simulate_slew
+from jslew.analysis._slew_identification import simulate_slew
 
 pyyeti_era = pytest.importorskip("pyyeti.era")
 
@@ -35,8 +35,10 @@ def _noisy(y, seed):
 def test_largest_hankel_fills_the_window_within_the_cap():
     assert jslew.largest_hankel(1475, 2) == (737, 738)
     rows, cols = jslew.largest_hankel(40_000, 3)
-    assert rows * 3 * cols * 8 <= jslew.analysis._era.HANKEL_MAX_BYTES
-    assert rows * 3 * cols * 8 > 0.95 * jslew.analysis._era.HANKEL_MAX_BYTES  # as large as allowed
+    assert rows * 3 * cols * 8 <= jslew.analysis._realisation.HANKEL_MAX_BYTES
+    assert (
+        rows * 3 * cols * 8 > 0.95 * jslew.analysis._realisation.HANKEL_MAX_BYTES
+    )  # as large as allowed
     assert rows + cols <= 40_000 and abs(rows - cols) <= 1
     small = jslew.largest_hankel(1000, 2, max_bytes=80_000)
     assert small[0] * 2 * small[1] * 8 <= 80_000
@@ -48,7 +50,7 @@ def test_same_modes_as_pyyeti_and_closer_to_the_truth_than_short_block_rows(deca
     """At one order and Hankel size, jslew and pyyeti give the same frequencies,
     damping and MSV on every seed, far inside the seeds' scatter; both are the
     linear modes to within that scatter, and the largest Hankel matrix gives the
-    first mode's damping where the old 2 %-of-the-record block rows miss it."""
+    first mode's damping where the default 2 %-of-the-record block rows miss it."""
     y, lin = decay
     rows, cols = jslew.largest_hankel(*y.shape)
     ours, theirs, short = [], [], []

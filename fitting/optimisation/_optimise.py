@@ -6,7 +6,8 @@ r"""The compiled least-squares solver: optimistix from many starts at once.
 - **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
   forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
   diffrax with the states (`fitting.optimisation._lockstep`; equal to `jax.jacfwd` through
-  `diffrax.ForwardMode` to rounding, at a third of its cost), for others `jax.jacfwd`.
+  `diffrax.ForwardMode` to rounding, at a fraction of its cost: `benchmarks/README.md`,
+  fit), for others `jax.jacfwd`.
   A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
   uses with `jac="fwd"`) keeps it instead of re-running the ODE for each column. The
   rule covers the fit coordinates only: the residuals are not differentiable with
@@ -25,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -33,47 +33,61 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
-from jaxtyping import Array, Float, PyTree, Scalar
+from jaxtyping import Array, Float
 
 from jslew.solve._compile import filter_jit
 
 
-class StepStopped(optx.AbstractGaussNewton):
+class StepStopped(optx.AbstractLeastSquaresSolver):
     """An optimistix Gauss-Newton-type solver (Levenberg-Marquardt, Gauss-Newton,
-    dogleg: its descent and its search), with one more way to stop: when the point it
-    would try next is within the tolerance on the coordinates of the iterate before the
-    last step, $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`, over
-    the last step and the next one together: optimistix's `terminate` sees the iterate
-    from before the step it just took).
+    dogleg), with one more way to stop: when the point it would try next is within the
+    tolerance on the coordinates of the iterate before the last step,
+    $|\\Delta u| < $ `atol + rtol` $|u|$ in `norm` (scipy's `xtol`, over the last step
+    and the next one together: optimistix's `terminate` sees the iterate from before
+    the step it just took).
 
     optimistix stops on an accepted step only, once the change is small in $u$ and in
     every residual. The residuals of an adaptive ODE solve move in their last digits with
     the step sequence, so at the minimum that residual test can keep failing while a
-    trust region rejects step after step with the estimate unchanged: measured on the
-    joint air + vacuum fit with Levenberg-Marquardt, 17 Jacobians where 8 do
-    (`benchmarks/README.md`).
+    trust region rejects step after step with the estimate unchanged
+    (`benchmarks/README.md` has the Jacobians this saves).
 
-    **Fields:** those of the solver it is made from (`StepStopped(base)`), and `kind`,
-    that solver's class name (static)."""
+    It wraps the solver (as `optimistix.BestSoFarLeastSquares` does): `init`, `step`
+    and `postprocess` are the solver's, `terminate` is the solver's or the test above.
 
-    rtol: float
-    atol: float
-    norm: Callable[[PyTree], Scalar]
-    descent: optx.AbstractDescent
-    search: optx.AbstractSearch
-    verbose: Callable[..., None]
-    kind: str = eqx.field(static=True)
+    **Fields:**
 
-    def __init__(self, base: optx.AbstractGaussNewton):
-        self.rtol, self.atol, self.norm = base.rtol, base.atol, base.norm
-        self.descent, self.search, self.verbose = base.descent, base.search, base.verbose
-        self.kind = type(base).__name__
+    - `solver`: the Gauss-Newton-type solver wrapped; its state is this one's.
+    """
+
+    solver: optx.AbstractGaussNewton
+
+    @property
+    def rtol(self):
+        return self.solver.rtol
+
+    @property
+    def atol(self):
+        return self.solver.atol
+
+    @property
+    def norm(self):
+        return self.solver.norm
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        return self.solver.init(fn, y, args, options, f_struct, aux_struct, tags)
+
+    def step(self, fn, y, args, options, state, tags):
+        return self.solver.step(fn, y, args, options, state, tags)
 
     def terminate(self, fn, y, args, options, state, tags):
-        done, result = super().terminate(fn, y, args, options, state, tags)
+        done, result = self.solver.terminate(fn, y, args, options, state, tags)
         scale = self.atol + self.rtol * jnp.abs(y)
         small = self.norm((state.y_eval - y) / scale) < 1
         return done | (small & ~state.first_step), result
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return self.solver.postprocess(fn, y, aux, args, options, state, tags, result)
 
 
 SOLVERS: dict[str, type] = {
@@ -104,7 +118,7 @@ def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
 
 
 def solver_name(solver) -> str:
-    kind = solver.kind if isinstance(solver, StepStopped) else type(solver).__name__
+    kind = type(solver.solver if isinstance(solver, StepStopped) else solver).__name__
     for name, cls in SOLVERS.items():
         if kind == cls.__name__:
             return name
@@ -187,7 +201,7 @@ class _KeepStart(optx.AbstractLeastSquaresSolver):
     """`solver`, keeping in its state the aux of its first step. A Gauss-Newton-type
     first step evaluates the residuals at the start and accepts it, so that aux is the
     start's (the starting cost and statuses), and the start costs no solve of its own
-    (nor its compilation: about a fifth of a fit's)."""
+    (nor its compilation)."""
 
     solver: optx.AbstractLeastSquaresSolver
 
@@ -283,7 +297,7 @@ def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: in
     # optimistix traces them into a jaxpr (context: no mesh), and the Jacobian's rule
     # traces them again within that jaxpr's equations (context: the empty mesh), which
     # misses JAX's tracing cache. Naming the mesh they both see saves a trace of the
-    # ODE solve (a third of a fit's tracing, which the compilation cache cannot save).
+    # ODE solve (tracing, which the compilation cache cannot save: benchmarks/README.md).
     with jax.sharding.use_abstract_mesh(jax.sharding.get_abstract_mesh()):
         if u0s.shape[0] == 1:  # unbatched: a vmapped while loop masks its whole carry
             return jax.tree_util.tree_map(lambda x: x[None], lane(u0s[0], targets[0]))
@@ -408,11 +422,6 @@ def spread_starts(u0: np.ndarray, transforms, n: int, spread: float = 1.0) -> np
         for zi in z:
             u = u0.copy()
             for j, t in enumerate(transforms):
-                if t.kind == "log":
-                    u[j] = u0[j] + spread * math.log(10) * zi[j]
-                elif t.kind == "bounded":
-                    u[j] = 3 * spread * zi[j]
-                else:
-                    u[j] = u0[j] + spread * 0.5 * (abs(u0[j]) or 1.0) * zi[j]
+                u[j] = t.start(u0[j], zi[j], spread)
             rows.append(u)
     return np.stack(rows)

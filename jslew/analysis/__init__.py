@@ -1,16 +1,12 @@
 """Analysis of the closed loop and of traces: linear modes, ERA and its stabilisation,
 MAC, the error figure, the paper's Table 3."""
 
+from ._equivalent_linearisation import (
+    EquivalentLinearisation as EquivalentLinearisation,
+    equivalent_linearisation as equivalent_linearisation,
+)
 from ._era import (
-    EraMode as EraMode,
-    EraResult as EraResult,
-    StabilisationOrder as StabilisationOrder,
-    choose_order as choose_order,
     era as era,
-    free_decay_window as free_decay_window,
-    largest_hankel as largest_hankel,
-    plot_stabilisation as plot_stabilisation,
-    stabilisation as stabilisation,
 )
 from ._error import (
     channel_errors as channel_errors,
@@ -27,15 +23,33 @@ from ._mac import (
     mac as mac,
     mac_matrix as mac_matrix,
 )
+from ._parameter_readings import (
+    parameter_readings as parameter_readings,
+)
+from ._realisation import (
+    EraMode as EraMode,
+    EraResult as EraResult,
+    largest_hankel as largest_hankel,
+)
+from ._slew_identification import (
+    SlewIdentification as SlewIdentification,
+    identify_slew as identify_slew,
+)
+from ._stabilisation import (
+    StabilisationOrder as StabilisationOrder,
+    choose_order as choose_order,
+    stabilisation as stabilisation,
+)
+from ._stabilisation_plot import (
+    plot_stabilisation as plot_stabilisation,
+)
 from ._table3 import (
     PAPER_TABLE3 as PAPER_TABLE3,
-    EquivalentLinearisation as EquivalentLinearisation,
-    SlewIdentification as SlewIdentification,
     Table3 as Table3,
     Table3Row as Table3Row,
-    equivalent_linearisation as equivalent_linearisation,
-    identify_slew as identify_slew,
-    parameter_readings as parameter_readings,
-    slew_window as slew_window,
     table3 as table3,
+)
+from ._windows import (
+    free_decay_window as free_decay_window,
+    slew_window as slew_window,
 )

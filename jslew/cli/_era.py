@@ -7,16 +7,15 @@ import argparse
 
 import numpy as np
 
-from ..analysis._era import (
-    HANKEL_MAX_BYTES,
-    era,
-    largest_hankel,
-    plot_stabilisation,
-    stabilisation,
-    uniform_dt,
-)
+from ..analysis._era import era
 from ..analysis._mac import mac_matrix
-from ..analysis._table3 import DEFAULT_CHANNELS, parameter_readings, slew_window, table3
+from ..analysis._parameter_readings import parameter_readings
+from ..analysis._realisation import HANKEL_MAX_BYTES, largest_hankel, uniform_dt
+from ..analysis._slew_identification import DEFAULT_CHANNELS
+from ..analysis._stabilisation import stabilisation
+from ..analysis._stabilisation_plot import plot_stabilisation
+from ..analysis._table3 import table3
+from ..analysis._windows import slew_window
 from ..io._atomic import write_json, write_text
 from ..io._traces import CHANNELS
 from ..solve._memory import check_memory

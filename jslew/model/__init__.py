@@ -52,7 +52,14 @@ from ._vector_field import (
 )
 from .effects import (
     EFFECTS as EFFECTS,
+    AbstractCommandEffect as AbstractCommandEffect,
     AbstractEffect as AbstractEffect,
+    AbstractElectricalEffect as AbstractElectricalEffect,
+    AbstractForceEffect as AbstractForceEffect,
+    AbstractMassEffect as AbstractMassEffect,
+    AbstractRecorderEffect as AbstractRecorderEffect,
+    AbstractStatefulEffect as AbstractStatefulEffect,
+    AbstractTransmissionEffect as AbstractTransmissionEffect,
     AddedMass as AddedMass,
     Backlash as Backlash,
     BendingDrag as BendingDrag,

@@ -4,6 +4,7 @@ status (MODEL-SPEC; the second and third error tiers of STYLE.md)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import diffrax
 import equinox as eqx
@@ -13,12 +14,14 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int, PyTree
 
-from ..io._traces import Trace
 from ..model._controllers import controller_name
 from ..model._model import SlewModel, assemble
 from ..model._parameters import parameter_checks, parameter_rules
 from ..model._validation import check
 from ..model._vector_field import initial_state, recorded_outputs, vector_field
+
+if TYPE_CHECKING:
+    from ..io._traces import Trace
 
 #: Status codes of a `Simulation` (`STATUS[code]` is its name).
 STATUS = (
@@ -85,6 +88,10 @@ class Simulation(eqx.Module):
         - `channels`: which channels to keep; default all.
         - `meta`: extra metadata lines.
         """
+        # The io layer sits above this one (the virtual lab simulates): its trace type
+        # is imported where it is made.
+        from ..io._traces import Trace
+
         if int(self.status) != 0:
             raise ValueError(f"simulation failed ({STATUS[int(self.status)]}): no trace")
         names = tuple(self.outputs) if channels is None else tuple(channels)

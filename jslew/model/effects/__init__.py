@@ -7,7 +7,14 @@ from ._backlash import (
     Backlash as Backlash,
 )
 from ._base import (
+    AbstractCommandEffect as AbstractCommandEffect,
     AbstractEffect as AbstractEffect,
+    AbstractElectricalEffect as AbstractElectricalEffect,
+    AbstractForceEffect as AbstractForceEffect,
+    AbstractMassEffect as AbstractMassEffect,
+    AbstractRecorderEffect as AbstractRecorderEffect,
+    AbstractStatefulEffect as AbstractStatefulEffect,
+    AbstractTransmissionEffect as AbstractTransmissionEffect,
     Signals as Signals,
 )
 from ._bending_drag import (
