@@ -11,6 +11,7 @@ from .optimisation import (
     TABLE3 as TABLE3,
     Composite as Composite,
     FitError as FitError,
+    FitResult as FitResult,
     ModalFit as ModalFit,
     ModalProblem as ModalProblem,
     ModalTarget as ModalTarget,
@@ -29,7 +30,6 @@ from .reports import (
     write_loop_report as write_loop_report,
 )
 from .statistics import (
-    FitResult as FitResult,
     Profile as Profile,
     ScoreResult as ScoreResult,
     autocorrelation as autocorrelation,

@@ -13,8 +13,8 @@ import numpy as np
 
 import fitting
 import jslew
+from fitting.optimisation._layout import row_scale, score_residuals
 from fitting.optimisation._optimise import make_solver, multistart, no_pin
-from fitting.problem._layout import row_scale, score_residuals
 from jslew.solve._compile import host_checks
 from jslew.solve._solve import _simulate
 

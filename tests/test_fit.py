@@ -300,8 +300,8 @@ def test_standard_errors_do_not_depend_on_the_coordinate():
     """The delta method: a parameter fitted in a log or in a signed (identity) coordinate
     has the same standard error at the same estimate (issue 12: identity coordinates
     were scaled the wrong way, se(C_v) = 1.4e4 for C_v = 9e-6)."""
+    from fitting.optimisation._result import analyse
     from fitting.problem._transform import make_transform
-    from fitting.statistics._result import analyse
 
     rng = np.random.default_rng(0)
     values = np.array([4.5, 8.7e-3, 9.3e-6])
@@ -390,8 +390,8 @@ def test_covariance_is_the_least_squares_one_in_any_coordinates():
     scales (a value of order 3 beside one of order 1e-5): the standard errors are the
     textbook s^2 (X^T X)^-1, whether the coordinates are the values themselves
     (identity, scaled relative to the value inside) or their logs (delta method)."""
+    from fitting.optimisation._result import analyse
     from fitting.problem._transform import make_transform
-    from fitting.statistics._result import analyse
 
     rng = np.random.default_rng(3)
     n = 400

@@ -39,12 +39,15 @@ def _imports(name: str, path: pathlib.Path, *, module_level: bool):
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     if module_level:
         nodes = []
-        for node in tree.body:
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+        todo = list(tree.body)
+        while todo:  # every statement run on import: not inside a function body
+            node = todo.pop()
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
                 continue
             if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
                 continue
-            nodes.extend(ast.walk(node))
+            nodes.append(node)
+            todo.extend(ast.iter_child_nodes(node))
     else:
         nodes = list(ast.walk(tree))
     for node in nodes:
@@ -200,3 +203,33 @@ def test_fittings_commands_join_the_jslew_command_with_or_without_entry_points(m
     assert installed[-2:] == ["fit", "closeloop"]
     monkeypatch.setattr(importlib.metadata, "entry_points", lambda **kw: ())
     assert _command_names() == installed
+
+
+#: Each package's layers, lowest first (docs/architecture.md): a module imports, when
+#: it is imported, only from its own layer and the layers below; so importing any
+#: layer (which runs its `__init__`, re-exporting its family) never needs one above.
+LAYERS = {
+    "jslew": ("model", "solve", "io", "analysis", "sweeps", "cli", "internal"),
+    "fitting": ("problem", "optimisation", "statistics", "loop", "reports", "cli"),
+}
+
+
+@pytest.mark.parametrize("package", ["jslew", "fitting"])
+def test_layers_import_only_downward(package):
+    order = {layer: i for i, layer in enumerate(LAYERS[package])}
+    top = _modules(package)
+    on_disk = {name.split(".")[1] for name in top if name.count(".") >= 1}
+    assert on_disk <= set(order) | {name.split(".")[1] for name in top if name.count(".") == 1}
+    bad = []
+    for name, path in top.items():
+        parts = name.split(".")
+        if len(parts) < 2 or parts[1] not in order:
+            continue
+        for module, _ in _imports(name, path, module_level=True):
+            target = module.split(".")
+            if target[0] == package and len(target) > 1 and target[1] in order:
+                if order[target[1]] > order[parts[1]]:
+                    bad.append(f"{_rel(path)} ({parts[1]}) imports {module} ({target[1]})")
+    assert not bad, "; ".join(bad)
+    for layer in LAYERS[package]:
+        assert (ROOT / package / layer / "__init__.py").is_file(), f"{package}/{layer}/"

@@ -13,8 +13,8 @@ import pytest
 
 import fitting
 import jslew
+from fitting.optimisation._layout import score_jacobian, score_residuals
 from fitting.optimisation._optimise import StepStopped, make_solver, run_starts
-from fitting.problem._layout import score_jacobian, score_residuals
 
 KW = dict(n_modes=2, rtol=1e-8, atol=1e-10, max_ode_steps=4096)
 
@@ -88,7 +88,7 @@ def test_stopping_rule_ends_the_rejected_step_tail():
 
     plain = run_starts(
         score_residuals,
-        fitting.problem._layout.row_scale,
+        fitting.optimisation._layout.row_scale,
         optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10),
         u0,
         layout,
@@ -96,7 +96,7 @@ def test_stopping_rule_ends_the_rejected_step_tail():
     )
     ours = run_starts(
         score_residuals,
-        fitting.problem._layout.row_scale,
+        fitting.optimisation._layout.row_scale,
         StepStopped(optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10)),
         u0,
         layout,

@@ -24,8 +24,8 @@ import numpy as np
 import jslew
 
 from ..optimisation._fit import experiment_rows, fit
+from ..optimisation._result import FitResult, _clean
 from ..problem._problem import Problem
-from ..statistics._result import FitResult, _clean
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

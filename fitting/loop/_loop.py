@@ -48,11 +48,11 @@ import numpy as np
 import jslew
 
 from ..optimisation._composite import Composite
+from ..optimisation._layout import score_residuals
 from ..optimisation._optimise import evaluate
-from ..problem._layout import score_residuals
+from ..optimisation._result import FitResult
 from ..problem._problem import Experiment, FreeParameter, Problem
 from ..statistics import _diagnostics as diag
-from ..statistics._result import FitResult
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
 from ._extrapolate import extrapolation
 

@@ -1,5 +1,6 @@
-"""Solving a fitting problem: the compiled least-squares solvers, the lockstep with
-sensitivities, trace fits, modal fits, fits inside a composite model."""
+"""Solving a fitting problem: the problem packed with its residuals, the lockstep with
+sensitivities, the compiled least-squares solvers, what a fit found (estimates,
+covariance), trace fits, modal fits, fits inside a composite model."""
 
 from ._composite import (
     Composite as Composite,
@@ -18,4 +19,7 @@ from ._modal import (
 )
 from ._optimise import (
     FitError as FitError,
+)
+from ._result import (
+    FitResult as FitResult,
 )

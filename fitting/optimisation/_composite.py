@@ -7,7 +7,7 @@ effect with its parameters free, then fits the air alone to predict the vacuum:
 built as separate problems, each would compile its own forward-mode Jacobian
 through diffrax (tens of seconds on two cores, the dominant cost). Here the model
 holds every candidate effect once; a fit selects which parameters are free
-(`fitting.problem._layout.Selection`: coordinate $j$ drives parameter `slot`$^{-1}(j)$, every
+(`fitting.optimisation._layout.Selection`: coordinate $j$ drives parameter `slot`$^{-1}(j)$, every
 other parameter sits at a pinned value, by default its null). Each effect is exactly
 the canonical model at its null (MODEL-SPEC section 7; `jslew` tests it to 1e-12), so
 a fit in the composite is the fit of the smaller model, with the same estimate.
@@ -33,11 +33,11 @@ import numpy as np
 
 import jslew
 
-from ..problem._layout import Selection, row_scale, score_residuals
 from ..problem._problem import FreeParameter, Problem
-from ..statistics._result import FitResult
 from ._fit import build_result, starts_for
+from ._layout import Selection, row_scale, score_residuals
 from ._optimise import Solved, make_solver, run_starts
+from ._result import FitResult
 
 
 class Composite:

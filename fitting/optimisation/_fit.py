@@ -9,16 +9,16 @@ import numpy as np
 
 import jslew
 
-from ..problem._layout import (
+from ..problem._problem import Problem
+from ._layout import (
     Layout,
     experiment_outputs,
     row_scale as layout_row_scale,
     rows,
     score_residuals,
 )
-from ..problem._problem import Problem
-from ..statistics._result import METHOD, ExperimentFit, FitResult, StartSummary, analyse
 from ._optimise import FitError, Solved, make_solver, run_starts, solver_name, spread_starts
+from ._result import METHOD, ExperimentFit, FitResult, StartSummary, analyse
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -34,9 +34,9 @@ import jslew
 
 from ..problem._problem import AIR_PARAMETERS, DEFAULT_INITIAL, FreeParameter
 from ..problem._transform import Transform
-from ..statistics._result import METHOD, FitResult, StartSummary, _clean, analyse
 from ._fit import FitContext, _values
 from ._optimise import FitError, make_solver, run_starts, solver_name, spread_starts
+from ._result import METHOD, FitResult, StartSummary, _clean, analyse
 
 #: The paper's Table 3 (`jslew.PAPER_TABLE3`) by row:
 #: `(rows, controller, atmosphere) -> [(frequency Hz, damping %)]` by mode, up to the

@@ -151,7 +151,7 @@ def _zero_tangent(x):
 def value_and_jacobian(fn, u, args):
     """`(r, jac, aux)` of `fn(u, args) -> (r, aux)` at `u`: by `fn.jacobian(u, args)`
     where `fn` has one (the trace residuals' forward sensitivities,
-    `fitting.problem._layout.score_jacobian`), else by `jax.jacfwd`."""
+    `fitting.optimisation._layout.score_jacobian`), else by `jax.jacfwd`."""
     own = getattr(fn, "jacobian", None)
     if own is not None:
         return own(u, args)

@@ -1,5 +1,4 @@
-"""A fitting problem: experiments, free parameters and their transforms, the packed
-layout and its residuals."""
+"""A fitting problem: experiments, free parameters and their transforms."""
 
 from ._problem import (
     Experiment as Experiment,

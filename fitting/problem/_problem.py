@@ -437,9 +437,9 @@ class Problem:
         return Problem(**kwargs)
 
     def layout(self):
-        """The problem packed for the compiled solver (see `fitting.problem._layout`)."""
+        """The problem packed for the compiled solver (see `fitting.optimisation._layout`)."""
         if self._layout is None:
-            from ._layout import build_layout
+            from ..optimisation._layout import build_layout
 
             self._layout = build_layout(self)
         return self._layout

@@ -9,7 +9,7 @@ import os
 from jslew.internal import atomic_paths, check_folder_target, save_figure, write_text
 
 from ..loop._loop import LoopResult
-from ..statistics._result import _clean
+from ..optimisation._result import _clean
 from ._report import plot_fit, write_report
 
 LOOP_FILES = ("report.json", "report.md", "fit_before.png", "fit_after.png", "candidates.png")

@@ -12,7 +12,7 @@ import numpy as np
 
 from jslew.internal import atomic_path, save_figure as _save_figure
 
-from ..statistics._result import FitResult, _clean
+from ..optimisation._result import FitResult, _clean
 
 
 def write_report(path: str | os.PathLike, report: dict) -> None:

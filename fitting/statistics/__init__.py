@@ -1,5 +1,5 @@
-"""What a fit found and how sure it is: results and covariance, profiles, score tests,
-the residual diagnostics (scipy-backed) and their sentences."""
+"""How sure a fit is and what its residual says: profiles, score tests, the residual
+diagnostics (scipy-backed) and their sentences."""
 
 from ._diagnostics import (
     autocorrelation as autocorrelation,
@@ -11,9 +11,6 @@ from ._diagnostics import (
 from ._profile import (
     Profile as Profile,
     profile as profile,
-)
-from ._result import (
-    FitResult as FitResult,
 )
 from ._score import (
     ScoreResult as ScoreResult,

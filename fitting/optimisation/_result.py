@@ -146,7 +146,7 @@ class FitResult:
 
     def profile(self, name: str, **kwargs):
         """The profile likelihood of `name` (see `fitting.profile`)."""
-        from ._profile import profile
+        from ..statistics._profile import profile
 
         return profile(self, name, **kwargs)
 

@@ -27,8 +27,8 @@ from jaxtyping import Array, Bool, Float, Int
 
 import jslew
 
-from ..optimisation._lockstep import simulate_lockstep
-from ._transform import Transform
+from ..problem._transform import Transform
+from ._lockstep import simulate_lockstep
 
 #: nrmse given to every channel of an experiment whose simulation failed: large
 #: against any fit (E ~ 0.01-1), finite so that the trust region can reject the step.
