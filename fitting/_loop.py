@@ -50,11 +50,22 @@ import jslew
 from . import _diagnostics as diag
 from ._composite import Composite
 from ._extrapolate import extrapolation
-from ._layout import score_residuals
+from ._layout import rows, score_residuals
+from ._noise import blocks, describe_noise, estimate_noise, noise_floor, whiten
 from ._problem import Experiment, FreeParameter, Problem
 from ._result import FitResult
 from ._score import ScoreResult, bic, keep_effect, score_test
+from ._selection import (
+    ALIAS_BIC,
+    Alias,
+    Removal,
+    aliases,
+    backward_eliminate,
+    evidence_sentence,
+    separation,
+)
 from ._solve import evaluate
+from ._verdict import judge
 
 #: Baseline free parameters (signed coordinates for those whose truth may be 0).
 BASELINE = (
@@ -180,6 +191,11 @@ SUBSUMES = {"backlash": "gear_compliance"}
 #: understates its refit fourfold, and friction's refit won unopposed.)
 PASS_OVER = 1.1
 
+#: ... unless the score predicts it at least this share of that refit's drop of the sum
+#: of squares: then it may be an alias and is refitted (a dead zone's one-step
+#: prediction from its null understates its refit fourfold).
+ALIAS_SHARE = 0.25
+
 
 @dataclasses.dataclass(frozen=True)
 class CandidateReport:
@@ -224,31 +240,16 @@ class LoopResult:
     vacuum_from_air: dict | None
     timings: dict[str, float]
     problem_config: dict
-
-
-def noise_floor(result: FitResult) -> float:
-    r"""The section 9 error a perfect model would have against these noisy data,
-    estimated from a fit's residual: $\sqrt{\mathrm{mean}_c\,\hat\sigma_c^2 / s_c^2}$,
-    $s_c = \mathrm{rms}(y_c - \bar y_c)$, with the white-noise level
-    $\hat\sigma_c^2 = \mathrm{median}_k P_k / \ln 2$ of the residual's periodogram
-    $P_k = |\mathrm{DFT}(r_c)_k|^2 / N$, $0 < k < N/2$. White noise gives
-    $P_k \sim \sigma^2\,\mathrm{Exp}(1)$, whose median is $\sigma^2 \ln 2$; a misfit
-    sits in the few bins of the modes' lines and the slew's low frequencies and leaves
-    the median alone. (Differences of the data, the usual estimator, fail here: a
-    mode at a quarter of the sample rate is not smooth at that rate.)"""
-    ratios = []
-    for ef in result.experiments:
-        if ef.held_out:
-            continue
-        if ef.model is None:
-            return math.nan
-        for c, y in ef.measured.channels.items():
-            y = np.asarray(y, float)
-            r = np.asarray(ef.model.channels[c], float) - y
-            n = r.size
-            p = np.abs(np.fft.rfft(r - r.mean())[1 : (n + 1) // 2]) ** 2 / n
-            ratios.append(float(np.median(p)) / math.log(2) / float(np.var(y)))
-    return float(math.sqrt(np.mean(ratios)))
+    verdict_label: str = ""
+    aliases: tuple[Alias, ...] = ()
+    elimination: tuple[str, ...] = ()
+    signature: dict | None = None
+    best_imitation: dict | None = None
+    model_order: dict | None = None
+    whiteness: tuple = ()
+    white: bool | None = None
+    noise: dict = dataclasses.field(default_factory=dict)
+    effect_parameters: dict = dataclasses.field(default_factory=dict)
 
 
 def _effect_values(result: FitResult, names) -> dict[str, float]:
@@ -441,6 +442,22 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
         jacobians[key] = jac
     if () not in jacobians:
         raise ValueError(f"score tests: the current model's simulation failed ({failed})")
+    # Prewhitening (`fitting._noise`): each fitted channel of each trace by the noise
+    # model of its own residual, so that the tests stay calibrated for coloured noise
+    # and mains hum.
+    dts = [
+        float(np.median(np.diff(np.asarray(ef.measured.t, float)))) for ef in current.experiments
+    ]
+    pieces = []
+    for k, _, sl in rows(layout):
+        if np.any(r[sl] != 0):
+            pieces.append((sl, estimate_noise(r[sl], dts[k])))
+
+    def white(x):
+        return np.concatenate([whiten(x[sl], nm) for sl, nm in pieces], axis=0)
+
+    r = white(r)
+    jacobians = {key: white(jac) for key, jac in jacobians.items()}
     nuisance = [column[n] for n in current.names if n in column]
     jb = jacobians[()][:, nuisance]
     sigma2 = float(r @ r) / max(1, r.size - len(nuisance))
@@ -585,6 +602,14 @@ def close_loop(
     selected: list[str] = []
     selected_values: dict[str, dict[str, float]] = {}
     rounds = []
+    by_name = {s.name: s for s in specs}
+    if "gear_compliance" in by_name:
+        by_name["backlash"] = BACKLASH
+    # (chosen, alternative, the alternative's refit, BIC difference, the fit it was
+    # measured against) for every alias a round found.
+    found: list[tuple[str, str, FitResult, float, FitResult]] = []
+    elimination: list[str] = []
+    n_cand = 1
     for index in range(max_rounds):
         t0 = time.perf_counter()
         say(f"round {index + 1}: diagnostics")
@@ -606,8 +631,11 @@ def close_loop(
             for rank, (name, (_, sc)) in enumerate(ranked)
             if (refit_top is None or rank < refit_top) and sc.p_value < alpha_c and sc.identifiable
         }
+        # The score statistic is on the prewhitened residuals: its drop of the plain
+        # sum of squares is the statistic times the plain residual variance.
+        s2_plain = e0**2 / max(1, current.n_obs - len(current.names))
         predicted = {
-            name: math.sqrt(max(e0**2 - sc.expected_drop, 0.0)) for name, (_, sc) in ranked
+            name: math.sqrt(max(e0**2 - sc.statistic * s2_plain, 0.0)) for name, (_, sc) in ranked
         }
         # Refit the most promising first (by the score's predicted error), so that once
         # a kept refit leaves only noise the rest can be passed over: the refits of
@@ -624,7 +652,7 @@ def close_loop(
                 i,
             ),
         )
-        best_error, best_floor = math.inf, 0.0
+        best_error, best_floor, best_drop, best_name = math.inf, 0.0, 0.0, None
         for rank in order:
             name, (spec, sc) = ranked[rank]
             refit = None
@@ -635,25 +663,32 @@ def close_loop(
             )
             t_c = time.perf_counter()
             smaller = SUBSUMES.get(name)
+            drop_pred = e0**2 - predicted[name] ** 2
             if name in will_refit and smaller in will_refit:
                 decision = (
                     f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
                     f"refitted first, and {name}'s extra parameters are score-tested at "
                     f"{smaller}'s estimate in the next round if it is kept"
                 )
-            elif name in will_refit and best_error <= PASS_OVER * best_floor:
+            elif (
+                name in will_refit
+                and best_error <= PASS_OVER * best_floor
+                and drop_pred < ALIAS_SHARE * best_drop
+            ):
                 decision = (
-                    f"not refitted: a kept refit already reached error {best_error:.4g}, "
-                    f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}: "
-                    "nothing is left for another effect to explain"
+                    f"not refitted: a kept refit ({best_name}) already reached error "
+                    f"{best_error:.4g}, within {PASS_OVER:g}x its residual's noise floor "
+                    f"{best_floor:.4g}, and the score predicts this candidate "
+                    f"{100 * drop_pred / best_drop:.0f} % of that refit's drop (an alias "
+                    f"would need {100 * ALIAS_SHARE:.0f} %, allowing for a one-step "
+                    "prediction's understatement)"
                 )
             elif name in will_refit:
                 say(f"round {index + 1}: refit {name}")
                 refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
                 if refit.converged:
                     error, method = refit.error, "refitted with its parameters free"
-                    rho = _lag1(refit)
-                    n_eff = _n_eff(refit.n_obs, rho)
+                    n_eff = _n_eff(refit.n_obs, _lag1(refit))
                     k_extra = len(refit.names) - len(current.names)
                     dec = keep_effect(
                         current.cost,
@@ -671,6 +706,7 @@ def close_loop(
                         kept.append((name, refit, spec, n_eff, k_extra))
                         if refit.error < best_error:
                             best_error, best_floor = refit.error, noise_floor(refit)
+                            best_drop, best_name = current.cost - refit.cost, name
                 else:
                     decision = f"refit did not converge ({refit.status}): not a result"
                     error, method = None, "refit did not converge"
@@ -715,21 +751,41 @@ def close_loop(
             )
         timings[f"round {index + 1} refits"] = time.perf_counter() - t0
         top = ranked[0][0] if ranked else None
+        top_decision = reports[0].decision if ranked else ""
         best = _best(kept, len(current.names))
         if best is None:
-            reasons.append(
-                "no candidate is significant: the loop stops"
-                + (f" (top score: {top}, p = {ranked[0][1][1].p_value:.2g})" if top else "")
-            )
+            if top is None:
+                reasons.append("no candidate could be tested: the loop stops")
+            elif ranked[0][1][1].p_value >= alpha_c:
+                reasons.append(
+                    "no candidate is significant: the loop stops (top score: "
+                    f"{top}, p = {ranked[0][1][1].p_value:.2g} >= {alpha_c:.2g})"
+                )
+            else:
+                reasons.append(
+                    f"no candidate is kept: the loop stops (top score: {top}, p = "
+                    f"{ranked[0][1][1].p_value:.2g}: {top_decision})"
+                )
             rounds.append(
                 Round(index, current, tuple(selected), diagnostics, reports, None, reasons)
             )
             break
-        name, refit, spec, why = best
-        reasons.append(
-            f"score test ranks {top} first; {name} refitted: error {current.error:.4g} -> "
-            f"{refit.error:.4g}; kept ({why})"
+        name, refit, spec, why, bics = best
+        lead = (
+            f"score test ranks {top} first; "
+            if top == name
+            else f"score test ranks {top} first, but {top} was not chosen ({top_decision}); "
         )
+        reasons.append(
+            f"{lead}{name} refitted: error {current.error:.4g} -> {refit.error:.4g}; kept ({why})"
+        )
+        for alt, delta in aliases(bics, name).items():
+            alt_fit = next(k[1] for k in kept if k[0] == alt)
+            found.append((name, alt, alt_fit, delta, refit))
+            reasons.append(
+                f"{alt} is an alias of {name}: its refit's BIC is {delta:.1f} higher (below "
+                f"{ALIAS_BIC:g}: the data do not tell them apart)"
+            )
         rounds.append(Round(index, current, tuple(selected), diagnostics, reports, name, reasons))
         smaller = SUBSUMES.get(name)
         if smaller in selected:  # the larger effect replaces the one it holds
@@ -739,26 +795,97 @@ def close_loop(
         selected.append(name)
         selected_values[name] = _effect_values(refit, spec.refit)
         current = refit
+        if len(selected) > 1:
+            say(f"round {index + 1}: re-test earlier picks ({', '.join(selected[:-1])})")
+
+            def removal(n, state, n_cand=n_cand):
+                fit_, values_ = state
+                reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **options)
+                if not reduced.converged:
+                    return Removal(
+                        False, math.inf, f"{n} stays: the fit without it did not converge"
+                    )
+                n_eff = _n_eff(fit_.n_obs, _lag1(fit_))
+                dec = keep_effect(
+                    reduced.cost,
+                    fit_.cost,
+                    n_eff,
+                    len(fit_.names) - len(reduced.names),
+                    len(reduced.names),
+                    n_candidates=n_cand,
+                    alpha=alpha,
+                    n_one_sided=_one_sided_count(by_name[n], fit_.names, reduced.names),
+                    name=n,
+                )
+                rest = {m: v for m, v in values_.items() if m != n}
+                return Removal(
+                    not dec.keep,
+                    dec.lr.statistic,
+                    f"re-test of {n} beside the later picks: {dec.reason}",
+                    (reduced, rest),
+                )
+
+            t0 = time.perf_counter()
+            survivors, (current, selected_values), said = backward_eliminate(
+                selected, [name], (current, dict(selected_values)), removal
+            )
+            timings[f"round {index + 1} re-tests"] = time.perf_counter() - t0
+            dropped = [n for n in selected if n not in survivors]
+            selected[:] = survivors
+            for n in selected:
+                selected_values[n] = _effect_values(current, by_name[n].refit)
+            reasons.extend(said)
+            elimination.extend(said)
+            if dropped:
+                reasons.append(
+                    f"final set after the re-tests: {', '.join(selected)} (fitted jointly)"
+                )
     timings["loop"] = time.perf_counter() - t_all
+    # Aliases of the final set: each alternative a round found, swapped in for the pick
+    # it rivals, against the final joint fit.
+    alias_list = []
+    for chosen, alt, alt_fit, delta, measured_against in found:
+        if chosen not in selected or alt in selected:
+            continue
+        if measured_against is not current:
+            t0 = time.perf_counter()
+            say(f"alias check: {alt} in place of {chosen}")
+            swapped = _swap(
+                comp,
+                current,
+                by_name[chosen],
+                by_name[alt],
+                alt_fit,
+                selected_values,
+                refit_starts,
+                **options,
+            )
+            timings[f"alias check {alt} for {chosen}"] = time.perf_counter() - t0
+            if not swapped.converged:
+                continue
+            alt_fit = swapped
+            n_ref = _n_eff(current.n_obs, _lag1(current))
+            delta = _bic(alt_fit, n_ref) - _bic(current, n_ref)
+        if abs(delta) >= ALIAS_BIC:
+            continue
+        alt_set = tuple(alt if n == chosen else n for n in selected)
+        alias_list.append(
+            Alias(
+                chosen=tuple(selected),
+                alternative=alt_set,
+                delta_bic=float(delta),
+                evidence=evidence_sentence(delta)
+                + f"; {chosen}: error {current.error:.4g}, {alt}: error {alt_fit.error:.4g}",
+                separation=tuple(separation(chosen, alt, current, alt_fit)),
+            )
+        )
     floor = noise_floor(current)
-    explained = current.error <= 1.5 * floor
-    if explained:
-        verdict = (
-            f"the final error {current.error:.4g} is within 1.5x the noise floor {floor:.4g} "
-            "(the white-noise level of the final residual's periodogram): the residual is "
-            "explained"
-        )
-    elif selected:
-        verdict = (
-            f"partial: {', '.join(selected)} reduce the error {baseline.error:.4g} -> "
-            f"{current.error:.4g}, but it stays {current.error / floor:.1f}x the noise floor "
-            f"{floor:.4g}: residual structure remains that the library does not explain"
-        )
-    else:
-        verdict = (
-            f"no library effect is significant, yet the error {current.error:.4g} is "
-            f"{current.error / floor:.1f}x the noise floor {floor:.4g}: residual structure "
-            "the library does not explain"
+    judged = judge(current, baseline, selected)
+    explained, verdict = judged.explained, judged.sentence
+    if alias_list:
+        verdict += "; aliases: " + "; ".join(
+            f"{' + '.join(a.alternative)} explains the data about as well (BIC {a.delta_bic:+.1f})"
+            for a in alias_list
         )
     vfa = None
     if vacuum_from_air and {"air", "vacuum"} <= {e.atmosphere for e in base.experiments}:
@@ -797,6 +924,18 @@ def close_loop(
         vacuum_from_air=vfa,
         timings=timings,
         problem_config=current.context.problem.describe(),
+        verdict_label=judged.label,
+        aliases=tuple(alias_list),
+        elimination=tuple(elimination),
+        signature=judged.signature,
+        best_imitation=judged.best_imitation,
+        model_order=judged.model_order,
+        whiteness=judged.whiteness,
+        white=judged.white,
+        noise=describe_noise(blocks(current)),
+        effect_parameters={
+            n: [p for p in by_name[n].refit if p in current.names] for n in selected
+        },
     )
 
 
@@ -804,11 +943,17 @@ def _silent(_: str) -> None:
     """No progress report."""
 
 
+def _bic(result: FitResult, n_ref: float) -> float:
+    """A fit's BIC on the effective sample size `n_ref` (one for fits compared)."""
+    return bic(max(result.cost, 1e-300) * n_ref, max(1, round(n_ref)), len(result.names))
+
+
 def _best(kept, n_params: int):
     """The kept refit with the lowest BIC, all on one effective sample size (the
     smallest of theirs), so that nested candidates (backlash holds gear compliance)
     are compared fairly: the larger one wins only if its extra fit pays for its extra
-    parameters. Returns `(name, refit, spec, why)` or `None`."""
+    parameters. Returns `(name, refit, spec, why, bics)` (`bics`: name -> BIC of every
+    kept refit) or `None`."""
     if not kept:
         return None
     n_ref = min(k[3] for k in kept)
@@ -816,17 +961,70 @@ def _best(kept, n_params: int):
         (bic(max(refit.cost, 1e-300) * n_ref, max(1, round(n_ref)), n_params + k_extra), name)
         for name, refit, _, _, k_extra in kept
     ]
+    bics = {name: b for b, name in scored}
     order = sorted(range(len(kept)), key=lambda i: scored[i][0])
     name, refit, spec, _, _ = kept[order[0]]
     if len(kept) == 1:
-        return name, refit, spec, "the only significant refit"
+        return name, refit, spec, "the only significant refit", bics
     others = ", ".join(
         f"{scored[i][1]} {scored[i][0] - scored[order[0]][0]:+.1f}" for i in order[1:]
     )
-    return name, refit, spec, f"lowest BIC of the {len(kept)} significant refits; others: {others}"
+    why = f"lowest BIC of the {len(kept)} significant refits; others: {others}"
+    return name, refit, spec, why, bics
+
+
+def _without(
+    comp: Composite,
+    current: FitResult,
+    spec: CandidateSpec,
+    selected_values: dict[str, dict[str, float]],
+    starts: int,
+    **fit_options,
+) -> FitResult:
+    """`current` refitted without `spec`'s effect (its parameters pinned at their
+    nulls), every other parameter free from its current estimate."""
+    drop = set(spec.refit)
+    free = [
+        dataclasses.replace(p, initial=float(current.values[p.name]))
+        for p in current.context.problem.free
+        if p.name not in drop
+    ]
+    effects = {n: v for n, v in selected_values.items() if n != spec.name}
+    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
+
+
+def _swap(
+    comp: Composite,
+    current: FitResult,
+    out: CandidateSpec,
+    into: CandidateSpec,
+    into_fit: FitResult,
+    selected_values: dict[str, dict[str, float]],
+    starts: int,
+    **fit_options,
+) -> FitResult:
+    """`current` refitted with `into`'s effect in place of `out`'s: `into`'s parameters
+    from `into_fit` (its refit in the round that found it), the rest from `current`."""
+    drop = set(out.refit) - set(into.refit)
+    free = [
+        dataclasses.replace(p, initial=float(current.values[p.name]))
+        for p in current.context.problem.free
+        if p.name not in drop
+    ]
+    have = {p.name for p in free}
+    for n, default in into.refit.items():
+        if n not in have:
+            free.append(_refit_parameter(into, n, float(into_fit.values.get(n, default))))
+    effects = {n: v for n, v in selected_values.items() if n != out.name}
+    effects[into.name] = _effect_values(into_fit, into.refit)
+    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
 
 
 def _lag1(result: FitResult) -> float:
+    """The lag-one autocorrelation for Bartlett's effective sample size: the larger of
+    the residual's own (mean over channels) and its noise models' AR(1) coefficient
+    (mean; `fitting._noise`): mains hum pulls the former down, a misfit pushes it up."""
+    phis = [b.noise.phi for b in blocks(result)]
     rhos = []
     for ef in result.experiments:
         if ef.model is None or ef.held_out:
@@ -837,7 +1035,8 @@ def _lag1(result: FitResult) -> float:
             den = float(r @ r)
             if den > 0:
                 rhos.append(float(r[1:] @ r[:-1]) / den)
-    return float(np.mean(rhos)) if rhos else 0.0
+    own = float(np.mean(rhos)) if rhos else 0.0
+    return max(own, float(np.mean(phis))) if phis else own
 
 
 def _n_eff(n: int, rho: float) -> float:

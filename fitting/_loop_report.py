@@ -27,8 +27,18 @@ METHOD = {
     "candidates.error_if_added": "error of the refit with the effect's parameters free where "
     "refitted (error_if_added_method says which), else predicted from the score's one-step "
     "Gauss-Newton estimate",
-    "noise_floor": "error a perfect model would have against these data: white-noise level "
-    "per channel from the final residual's periodogram (median / ln 2), over rms(y - mean y)",
+    "noise_floor": "error a perfect model would have against these data: per channel the "
+    "noise variance of the final residual's noise model (an AR(1) spectrum fitted to its "
+    "periodogram's band medians and refined by Whittle's likelihood, plus mains-hum lines), "
+    "over var(y)",
+    "verdict": "explained only where the final error is within 1.5x the noise floor and every "
+    "channel's residual, prewhitened by its noise model, passes the Ljung-Box test (1 %, "
+    "Bonferroni over channels); where only the whiteness fails, the same estimate with 2 more "
+    "modes is tried (model order); otherwise unexplained, with the residual's signature",
+    "aliases": "candidate sets whose BICs (one effective sample size) differ by less than 10, "
+    "each swapped into the final joint fit",
+    "selected_details": "each selected effect's parameters at the final joint fit: estimate, "
+    "standard error and 95 % interval (transform-mapped) in physical units",
     "vacuum_from_air": "air traces fitted alone (vacuum held out), vacuum traces predicted "
     "and scored with the section 9 error; before: baseline model, after: selected effects",
 }
@@ -71,8 +81,85 @@ def loop_report(res: LoopResult) -> dict:
             "timings_s": dict(res.timings),
             "model": res.problem_config,
             "method": METHOD,
+            "verdict_label": res.verdict_label,
+            "white": res.white,
+            "whiteness": [
+                {"trace": lab, "channel": c, "ljung_box_q": q, "p_value": p}
+                for lab, c, q, p in res.whiteness
+            ],
+            "signature": res.signature,
+            "best_imitation": res.best_imitation,
+            "model_order": res.model_order,
+            "aliases": [a.to_dict() for a in res.aliases],
+            "elimination": list(res.elimination),
+            "noise": dict(res.noise),
+            "selected_details": selected_details(res),
         }
     )
+
+
+def selected_details(res: LoopResult) -> list[dict]:
+    """Each selected effect with its parameters' estimates, standard errors and 95 %
+    intervals in physical units (`unit`)."""
+    out = []
+    for name in res.selected:
+        params = []
+        for p in res.effect_parameters.get(name, ()):
+            lo, hi = res.final.intervals.get(p, (None, None))
+            params.append(
+                {
+                    "parameter": p,
+                    "unit": unit(p),
+                    "estimate": res.final.values.get(p),
+                    "stderr": res.final.stderr.get(p),
+                    "interval_95": [lo, hi],
+                }
+            )
+        out.append({"effect": name, "parameters": params})
+    return out
+
+
+#: Physical units of the parameters a loop may fit (MODEL-SPEC sections 6, 7, 7a).
+UNITS = {
+    "C1": "N s^2/m^3 per m",
+    "C2": "N s^2/m^3 per m",
+    "C_v": "N m s/rad (motor side)",
+    "1/k_g": "rad/(N m)",
+    "c_g": "N m s/rad",
+    "b": "rad",
+    "T_c": "N m",
+    "e_0": "V",
+    "mu_a": "kg/m",
+    "L_a": "H",
+    "kappa": "1",
+    "EI": "N m^2",
+    "rho": "kg/m",
+    "I_m": "kg m^2",
+    "c_p": "V/rad",
+    "c_s": "V per unit strain",
+    "k_p": "1",
+    "k_1": "1",
+    "k_2": "1",
+    "k_3": "1",
+    "a": "1/s",
+    "delay": "s",
+    "slew_deg": "deg",
+    "point_mass": "kg",
+    "m": "kg",
+    "x_m": "m",
+    "k_r": "N m/rad",
+    "x_r": "m",
+}
+
+
+def unit(name: str) -> str:
+    """`name`'s physical unit (`UNITS`; a sensor offset is in V, a scale factor is
+    dimensionless), or `""` where the table does not say."""
+    if name.startswith("offset_"):
+        return "V"
+    if name.startswith(("s_", "scale_")):
+        return "1"
+    return UNITS.get(name, "")
 
 
 def _candidate(c) -> dict:
@@ -101,6 +188,47 @@ def report_markdown(rep: dict) -> str:
         f"- noise floor: {rep['noise_floor']:.4g} ({METHOD['noise_floor']})",
         f"- selected effects: {', '.join(rep['selected_effects']) or 'none'}",
     ]
+    for d in rep.get("selected_details") or []:
+        for p in d["parameters"]:
+            lo, hi = p["interval_95"]
+            lines.append(
+                f"  - {d['effect']}: {p['parameter']} = {_pm(p['estimate'], p['stderr'])} "
+                f"{p['unit']} (95 %: {_f(lo)} .. {_f(hi)})"
+            )
+    sig = rep.get("signature")
+    if sig:
+        lines.append(f"- residual signature: {sig['words']}")
+    if rep.get("best_imitation"):
+        b = rep["best_imitation"]
+        lines.append(
+            f"- best imitation (not a finding): {', '.join(b['effects'])}, error "
+            f"{b['error_before']:.4g} -> {b['error_after']:.4g}"
+        )
+    if rep.get("model_order"):
+        m = rep["model_order"]
+        lines.append(
+            f"- model order: the final estimate with {m['n_modes']} modes: error "
+            f"{m['error']:.4g} (its noise floor {m['noise_floor']:.4g}), "
+            f"{'white' if m['white'] else 'not white'}"
+        )
+    failing = [w for w in rep.get("whiteness") or [] if w["p_value"] is not None]
+    if failing:
+        worst = min(failing, key=lambda w: w["p_value"])
+        lines.append(
+            f"- whiteness (prewhitened residual, Ljung-Box): "
+            f"{'passes' if rep.get('white') else 'fails'}; lowest p = "
+            f"{worst['p_value']:.2g} ({worst['trace']} {worst['channel']})"
+        )
+    if rep.get("aliases"):
+        lines += ["", "## Aliases (candidate sets the data do not tell apart)", ""]
+        for a in rep["aliases"]:
+            lines.append(
+                f"- {' + '.join(a['chosen'])} or {' + '.join(a['alternative'])}: {a['evidence']}"
+            )
+            lines += [f"  - to separate them: {x}" for x in a["separation"]]
+    if rep.get("elimination"):
+        lines += ["", "## Re-tests of earlier picks (backward elimination)", ""]
+        lines += [f"- {x}" for x in rep["elimination"]]
     vfa = rep.get("vacuum_from_air")
     if vfa:
         lines.append(

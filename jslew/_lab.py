@@ -9,13 +9,18 @@ sample rate, channels), adds **measurement noise** (`LabNoise`) drawn from a see
 what a lab notebook would (atmosphere, controller, slew), and the truth to a separate
 JSON file that a fitter never reads; `read_lab_truth` reads it back for scoring.
 
-Noise, per channel $c$ with clean samples $y_c$:
-$\tilde y_c = Q(y_c + \sigma_c n)$, $n \sim N(0, 1)$ white,
-$\sigma_c^2 = (r\,\mathrm{rms}(y_c - \bar y_c))^2 + a^2$ (`relative` $r$, `absolute`
-$a$ V), $Q$ rounding to multiples of the ADC step `quantum` (0: none). The relative
-part is scaled by the same rms as the error figure's normaliser (MODEL-SPEC section 9),
-so a perfect model scores $\approx \sqrt{r^2 + \dots}$ against the noisy trace: the
-**noise floor** of the error figure (`noise_floor`).
+Noise, per channel $c$ with clean samples $y_c$ at times $t$:
+$\tilde y_c = Q(y_c + \sigma_c n + h_c \sin(2\pi f_h t + \varphi_c))$, $n$ a
+stationary AR(1) sequence of unit variance, $n_0 = w_0$,
+$n_k = \phi n_{k-1} + \sqrt{1 - \phi^2}\, w_k$, $w \sim N(0, 1)$ white ($\phi$ =
+`ar1`; 0: white), $\sigma_c^2 = (r\,\mathrm{rms}(y_c - \bar y_c))^2 + a^2$ (`relative`
+$r$, `absolute` $a$ V), mains hum of amplitude $h_c = $ `hum` $\mathrm{rms}(y_c - \bar
+y_c)$ at `hum_hz` $f_h$ with a uniform random phase $\varphi_c$ (sampled at the record's
+times, so it appears at its alias: 60 Hz sampled at 50 Hz is a 10 Hz line), $Q$ rounding
+to multiples of the ADC step `quantum` (0: none). The relative parts are scaled by the
+same rms as the error figure's normaliser (MODEL-SPEC section 9), so a perfect model
+scores $\approx \sqrt{r^2 + h^2/2 + \dots}$ against the noisy trace: the **noise
+floor** of the error figure (`noise_floor`).
 
 Experiment $k$ of a run with seed $s$ draws from `numpy.random.default_rng([s, k])`:
 the same seed gives the same traces, and adding an experiment leaves the others as
@@ -33,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.signal
 
 from ._atmosphere import AtmosphereName
 from ._atomic import write_text
@@ -61,7 +67,7 @@ def _number(owner: str, name: str, value, *, minimum: float = 0.0) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class LabNoise:
-    """Measurement noise of the virtual lab's recorder (see the module docstring).
+    r"""Measurement noise of the virtual lab's recorder (see the module docstring).
 
     **Fields:**
 
@@ -69,36 +75,71 @@ class LabNoise:
       rms about its mean (0.005: 0.5 %).
     - `absolute`: white-noise standard deviation added to every channel, V.
     - `quantum`: ADC step, V: samples are rounded to multiples of it (0: none).
+    - `ar1`: the Gaussian noise's lag-one autocorrelation per sample, in $[0, 1)$
+      (0: white); its variance stays $\sigma_c^2$.
+    - `hum`: mains hum amplitude as a fraction of each channel's rms about its mean
+      (0: none).
+    - `hum_hz`: the mains frequency, Hz (> 0; 50 or 60).
+
+    With `ar1` and `hum` at 0 the draws are those of white noise alone: the same seed
+    gives the same traces as before these fields existed.
     """
 
     relative: float = 0.0
     absolute: float = 0.0
     quantum: float = 0.0
+    ar1: float = 0.0
+    hum: float = 0.0
+    hum_hz: float = 50.0
 
     def __post_init__(self):
-        for name in ("relative", "absolute", "quantum"):
+        for name in ("relative", "absolute", "quantum", "ar1", "hum", "hum_hz"):
             object.__setattr__(self, name, _number("LabNoise", name, getattr(self, name)))
+        if not self.ar1 < 1:
+            raise ValueError(f"LabNoise.ar1 = {self.ar1!r}: must be in [0, 1)")
+        if not self.hum_hz > 0:
+            raise ValueError(f"LabNoise.hum_hz = {self.hum_hz!r}: must be > 0")
 
     def sigma(self, clean: np.ndarray) -> float:
         """The white-noise standard deviation for a channel with samples `clean`, V."""
         rms = float(np.sqrt(np.mean((clean - np.mean(clean)) ** 2)))
         return math.hypot(self.relative * rms, self.absolute)
 
-    def apply(self, clean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """`clean` with this noise drawn from `rng` (then quantised)."""
+    def apply(
+        self, clean: np.ndarray, rng: np.random.Generator, t: np.ndarray | None = None
+    ) -> np.ndarray:
+        """`clean` with this noise drawn from `rng` (then quantised); `t`, the sample
+        times (s), is needed for hum."""
         clean = np.asarray(clean, dtype=float)
-        out = clean + self.sigma(clean) * rng.standard_normal(clean.shape)
+        w = rng.standard_normal(clean.shape)
+        if self.ar1 > 0 and w.size > 1:
+            w = np.concatenate(
+                [
+                    w[:1],
+                    scipy.signal.lfilter(
+                        [math.sqrt(1 - self.ar1**2)], [1.0, -self.ar1], w[1:], zi=[self.ar1 * w[0]]
+                    )[0],
+                ]
+            )
+        out = clean + self.sigma(clean) * w
+        if self.hum > 0:
+            if t is None or np.shape(t) != clean.shape:
+                raise ValueError("LabNoise.apply: hum needs the sample times t (one per sample)")
+            rms = float(np.sqrt(np.mean((clean - np.mean(clean)) ** 2)))
+            phase = rng.uniform(0.0, 2 * math.pi)
+            out = out + self.hum * rms * np.sin(2 * math.pi * self.hum_hz * np.asarray(t) + phase)
         if self.quantum > 0:
             out = self.quantum * np.round(out / self.quantum)
         return out
 
     def noise_floor(self, clean: np.ndarray) -> float:
         """The expected `nrmse` of the clean signal against the noisy one: the rms of
-        the noise (white plus the quantisation's $q^2/12$) over the channel's rms
-        about its mean."""
+        the noise (Gaussian, the hum's $h^2/2$ and the quantisation's $q^2/12$) over
+        the channel's rms about its mean."""
         clean = np.asarray(clean, dtype=float)
         rms = float(np.sqrt(np.mean((clean - np.mean(clean)) ** 2)))
-        total = math.sqrt(self.sigma(clean) ** 2 + self.quantum**2 / 12)
+        hum = self.hum * rms
+        total = math.sqrt(self.sigma(clean) ** 2 + hum**2 / 2 + self.quantum**2 / 12)
         return total / rms if rms > 0 else math.inf
 
 
@@ -338,7 +379,7 @@ def lab_traces(
             )
         rng = np.random.default_rng([int(seed), k])
         ys = {c: np.asarray(outputs[c], dtype=float) for c in exp.channels}
-        noisy = {c: noise.apply(ys[c], rng) for c in exp.channels}
+        noisy = {c: noise.apply(ys[c], rng, ts) for c in exp.channels}
         meta = {"origin": "jslew virtual lab"}
         common = dict(
             atmosphere=exp.atmosphere,

@@ -1,0 +1,223 @@
+r"""Which candidates the close-the-loop search keeps, whatever the order it found them
+in: backward elimination of earlier picks, alias groups (candidate sets the data cannot
+tell apart), and what measurement would separate two aliases.
+
+- **Backward elimination** (`backward_eliminate`). After a pick is kept, every earlier
+  pick is tested for removal: the model is refitted without it (its parameters at
+  their null, the rest free), and the pick stays only if the likelihood ratio of the
+  model with it against the model without still passes the selection rule
+  (`fitting._score.keep_effect`: significant at the Bonferroni-corrected level and
+  lowering the BIC). A pick made redundant by a later one (an imitation of what the
+  later pick is) costs less than that threshold and goes; the weakest goes first,
+  then the rest are tested again against the smaller model.
+- **Aliases** (`aliases`). Two candidate sets whose BICs (on one effective sample
+  size) differ by less than `ALIAS_BIC` explain the data about equally well: the
+  report names both and the evidence between them (Kass & Raftery 1995: a BIC
+  difference under 10 is not "very strong" evidence).
+- **Separation** (`separation`). Where the two sets' fitted predictions differ most,
+  against the noise: by trace (atmosphere, slew), channel, and before or after the
+  slew's transient; plus, for the effects whose physics says so (`SIGNATURES`), the
+  experiment that would tell them apart.
+
+**References.** Kass & Raftery (1995), "Bayes factors", JASA 90, section 3.2 (the
+BIC scale); Miller (2002), *Subset Selection in Regression*, ch. 3 (forward selection
+with backward elimination, "stepwise").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+#: Candidate sets whose BICs differ by less than this are aliases.
+ALIAS_BIC = 10.0
+
+#: Where an effect shows itself, for the sentence saying how to separate two aliases.
+#: A candidate not named here (any `CandidateSpec` may take part) gets the measured
+#: comparison only.
+SIGNATURES = {
+    "gear_compliance": "a linear mesh spring: the same fraction of any slew, both atmospheres",
+    "backlash": "a free play: relatively largest in small motions and at reversals",
+    "coulomb_friction": "a constant torque against the hub's motion: relatively largest in "
+    "a small or slow slew, and in the settling tail",
+    "motor_deadband": "a dead zone of the command: acts only where |e_a| is small, late in "
+    "the slew and in the tail, whatever the slew's speed",
+    "added_mass": "air only: absent in vacuum",
+    "sensor_offset": "a constant per channel: visible before the slew starts and at rest after it",
+    "motor_inductance": "a lag of the armature current: acts at high frequency, in the "
+    "slew's first instants",
+    "bending_drag": "air only, growing with the panel's bending speed (large slews)",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Removal:
+    """The test of removing one pick: `drop` (its removal costs less than the selection
+    threshold), `statistic` (the likelihood ratio that keeps it; lower: weaker),
+    `reason` (one sentence) and `state` (the model without it, for the next test)."""
+
+    drop: bool
+    statistic: float
+    reason: str
+    state: object = None
+
+
+def backward_eliminate(
+    picks: Sequence[str],
+    protect: Sequence[str],
+    state,
+    removal: Callable[[str, object], Removal],
+) -> tuple[list[str], object, list[str]]:
+    """Backward elimination of `picks` (module docstring), never testing `protect`
+    (the pick just kept).
+
+    **Arguments:**
+
+    - `picks`: the selected candidates, in the order found.
+    - `protect`: picks not tested for removal.
+    - `state`: the current model (anything `removal` understands).
+    - `removal`: `removal(name, state) -> Removal` refits `state` without `name` and
+      decides.
+
+    **Returns:** `(survivors, state, reasons)`: the picks that stay (in order), the
+    model without the dropped ones, and one sentence per test.
+    """
+    survivors = list(picks)
+    reasons: list[str] = []
+    while True:
+        tests = {n: removal(n, state) for n in survivors if n not in protect}
+        reasons += [t.reason for t in tests.values()]
+        dropped = [n for n, t in tests.items() if t.drop]
+        if not dropped:
+            return survivors, state, reasons
+        weakest = min(dropped, key=lambda n: tests[n].statistic)
+        survivors.remove(weakest)
+        state = tests[weakest].state
+        reasons.append(
+            f"{weakest} removed: the later picks make it redundant (the weakest of "
+            f"{', '.join(dropped)}); the others are tested again without it"
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class Alias:
+    """Two candidate sets the data do not tell apart: `chosen` and `alternative`
+    (each a tuple of candidate names), `delta_bic` (the alternative's BIC minus the
+    chosen's, >= 0), `separation` (sentences: what measurement would separate them)
+    and `evidence` (one sentence)."""
+
+    chosen: tuple[str, ...]
+    alternative: tuple[str, ...]
+    delta_bic: float
+    evidence: str
+    separation: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict:
+        return {
+            "chosen": list(self.chosen),
+            "alternative": list(self.alternative),
+            "delta_bic": self.delta_bic,
+            "evidence": self.evidence,
+            "separation": list(self.separation),
+        }
+
+
+def aliases(bics: dict[str, float], chosen: str, limit: float = ALIAS_BIC) -> dict[str, float]:
+    """The candidates whose BIC is within `limit` of `chosen`'s (name -> BIC
+    difference, >= 0 where `chosen` is the lowest)."""
+    b0 = bics[chosen]
+    return {n: b - b0 for n, b in bics.items() if n != chosen and b - b0 < limit}
+
+
+def evidence_sentence(delta: float) -> str:
+    """The BIC difference in words (Kass & Raftery's scale, as $2 \\ln B$)."""
+    if delta < 2:
+        words = "no evidence either way"
+    elif delta < 6:
+        words = "positive but weak evidence"
+    else:
+        words = "strong, not very strong, evidence"
+    return f"BIC difference {delta:.1f}: {words} for the chosen set"
+
+
+def separation(a: str, b: str, fit_a, fit_b, floor_rms: dict | None = None) -> list[str]:
+    """Sentences saying what would separate the aliases `a` (fitted as `fit_a`) and `b`
+    (`fit_b`): where their fitted predictions differ most on the records at hand,
+    against each channel's noise (`floor_rms`: `(label, channel) -> noise rms`, else
+    the rms of `fit_a`'s residual), before and after the slew's transient; and what
+    each one's physics predicts elsewhere (`SIGNATURES`)."""
+    rows = []
+    for ea, eb in zip(fit_a.experiments, fit_b.experiments, strict=False):
+        if ea.model is None or eb.model is None:
+            continue
+        label = str(getattr(ea.experiment, "label", ""))
+        atm = str(getattr(ea.experiment, "atmosphere", ""))
+        t = np.asarray(ea.measured.t, float)
+        for c in ea.model.channels:
+            d = np.asarray(ea.model.channels[c], float) - np.asarray(eb.model.channels[c], float)
+            noise = (floor_rms or {}).get((label, c))
+            if not noise:
+                r = np.asarray(ea.model.channels[c]) - np.asarray(ea.measured.channels[c])
+                noise = float(np.std(r)) or 1.0
+            split = _transient_end(t, np.asarray(ea.measured.channels[c], float))
+            early, late = t <= split, t > split
+            for part, sel in (("during the slew's transient", early), ("after it", late)):
+                if np.count_nonzero(sel) > 1:
+                    rows.append((float(np.sqrt(np.mean(d[sel] ** 2))) / noise, atm, label, c, part))
+    out = []
+    if rows:
+        rows.sort(reverse=True)
+        ratio, atm, label, c, part = rows[0]
+        out.append(
+            f"the two fits differ most in {atm} {c} {part} ({label}): by {ratio:.2g} times "
+            "the noise rms there; a longer or repeated record of that channel and stretch "
+            "would separate them"
+            if ratio < 1
+            else f"the two fits differ most in {atm} {c} {part} ({label}), by {ratio:.2g} "
+            "times the noise rms"
+        )
+        atms = {x[1] for x in rows}
+        if len(atms) > 1:
+            by_atm = {m: max(x[0] for x in rows if x[1] == m) for m in atms}
+            out.append(
+                "largest difference by atmosphere: "
+                + ", ".join(f"{m} {v:.2g}x noise" for m, v in sorted(by_atm.items()))
+            )
+    for n in (a, b):
+        for part in n.split("+"):
+            if part in SIGNATURES:
+                out.append(f"{part}: {SIGNATURES[part]}")
+    if any(p in SIGNATURES for p in (*a.split("+"), *b.split("+"))):
+        out.append(
+            "a slew of another size or speed, and a record in the other atmosphere, test "
+            "those predictions"
+        )
+    return out
+
+
+def _transient_end(t: np.ndarray, y: np.ndarray) -> float:
+    """Where the slew's transient ends in one channel: the first time after which the
+    deviation from its final value stays below 10 % of its largest."""
+    if t.size < 4:
+        return float(t[-1]) if t.size else 0.0
+    tail = max(1, t.size // 10)
+    dev = np.abs(y - np.mean(y[-tail:]))
+    peak = float(np.max(dev))
+    if peak <= 0:
+        return float(t[0])
+    above = np.flatnonzero(dev > 0.1 * peak)
+    return float(t[above[-1]]) if above.size else float(t[0])
+
+
+__all__ = [
+    "ALIAS_BIC",
+    "SIGNATURES",
+    "Alias",
+    "Removal",
+    "aliases",
+    "backward_eliminate",
+    "evidence_sentence",
+    "separation",
+]

@@ -1,0 +1,316 @@
+r"""The close-the-loop verdict: is what is left of the residual noise, and if not, what
+does it look like?
+
+**Explained** only where both hold for the final fit:
+
+1. its error is within `FLOOR_FACTOR` (1.5) times the noise floor
+   (`fitting._noise.noise_floor`: coloured noise and hum counted), and
+2. every fitted channel's residual, prewhitened by its own noise model, passes the
+   Ljung-Box test (`fitting._noise.whiteness`, 1 % Bonferroni-corrected over the
+   channels).
+
+Where (1) holds and (2) fails, the **model order** is checked: the same estimate
+simulated with `MORE_MODES` more panel modes. If that residual passes (1) and (2), what
+the tests found is the fit model's modal truncation (structure the chosen `n` modes
+cannot hold), the verdict is still *explained*, and the sentence says so.
+
+Otherwise **unexplained**, with the residual's **signature** (`signature`): which
+channels carry structure beyond their noise, at which frequencies (lines above the
+noise spectrum), in which atmospheres, whether it grows with the motion's amplitude
+(the slope of the excess rms against the signal's rms over time windows), and whether
+it sits before or after the slew's transient; and the selected effects are reported as
+the library's **best imitation**, not as findings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+import jslew
+from jslew.internal import filter_jit
+
+from ._noise import Block, blocks, estimate_noise, noise_floor, whiteness
+from ._selection import _transient_end
+
+#: The error may be this many times the noise floor.
+FLOOR_FACTOR = 1.5
+#: Panel modes added for the model-order check.
+MORE_MODES = 2
+#: A channel carries structure when its residual's mean square exceeds its noise
+#: variance by this factor.
+EXCESS = 1.5**2
+#: A line above the noise spectrum: a bin exceeding it with this false-alarm level over
+#: the channel's bins.
+LINE_ALARM = 1e-3
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    """`explained`; `label` ("explained" or "unexplained"); `sentence`; `white` (the
+    whiteness test's outcome), `whiteness` (per channel `(trace, channel, Q, p)`);
+    `signature` (JSON-ready, `None` when explained and white); `model_order` (the
+    check's record, or `None` where not made); `best_imitation` (JSON-ready, `None`
+    unless unexplained with effects selected)."""
+
+    explained: bool
+    label: str
+    sentence: str
+    white: bool
+    whiteness: tuple
+    signature: dict | None
+    model_order: dict | None
+    best_imitation: dict | None
+
+
+def _fmt_hz(f: float) -> str:
+    return f"{f:.3g} Hz"
+
+
+def signature(bs: Sequence[Block]) -> dict:
+    """The residual's signature (module docstring), JSON-ready, with `"words"`: one
+    sentence."""
+    chans, lines, atm_excess = [], {}, {}
+    growth, early_share = [], []
+    for b in bs:
+        ms = float(np.mean(b.r**2))
+        ratio = ms / b.noise.variance if b.noise.variance > 0 else math.inf
+        atm_excess.setdefault(b.atmosphere, []).append(ratio)
+        if ratio > EXCESS:
+            chans.append(
+                {
+                    "trace": b.label,
+                    "atmosphere": b.atmosphere,
+                    "channel": b.channel,
+                    "excess": ratio,
+                }
+            )
+        # Lines above the noise spectrum.
+        x = b.r - b.r.mean()
+        n = x.size
+        p = np.abs(np.fft.rfft(x)) ** 2 / n
+        spec = b.noise.spectrum()
+        k = np.arange(1, p.size)
+        keep = np.ones(p.size, bool)
+        keep[list(b.noise.hum_bins)] = False
+        keep[0] = False
+        ratio_k = np.where(keep, p / np.where(spec > 0, spec, np.inf), 0.0)
+        thr = -math.log(LINE_ALARM / max(1, k.size))
+        df = 1.0 / (n * b.noise.dt)
+        for kk in np.flatnonzero(ratio_k > thr):
+            f = round(float(kk * df), 2)
+            lines[f] = lines.get(f, 0.0) + float(p[kk] - spec[kk]) * 2 / n
+        # Amplitude and timing of the excess.
+        split = _transient_end(b.t, b.y)
+        exc = b.r**2 - b.noise.variance
+        total = float(np.sum(np.clip(exc, 0, None)))
+        if total > 0 and ratio > EXCESS:
+            early_share.append(float(np.sum(np.clip(exc[b.t <= split], 0, None))) / total)
+            w = np.array_split(np.arange(n), 10)
+            sig = np.array(
+                [np.sqrt(np.mean((b.y[i] - np.mean(b.y[-max(1, n // 10) :])) ** 2)) for i in w]
+            )
+            ex = np.array([max(float(np.mean(exc[i])), 0.0) for i in w])
+            ok = (sig > 0) & (ex > 0)
+            if np.count_nonzero(ok) >= 4:
+                growth.append(float(np.polyfit(np.log(sig[ok]), 0.5 * np.log(ex[ok]), 1)[0]))
+    # Merge neighbouring lines (within 0.2 Hz) and keep the strongest few.
+    merged: list[list[float]] = []
+    for f in sorted(lines):
+        if merged and f - merged[-1][0] <= 0.2:
+            merged[-1][1] += lines[f]
+        else:
+            merged.append([f, lines[f]])
+    merged.sort(key=lambda x: -x[1])
+    top = [{"hz": f, "power": pw} for f, pw in merged[:5]]
+    atms = sorted(a for a, v in atm_excess.items() if max(v) > EXCESS)
+    slope = float(np.median(growth)) if growth else None
+    share = float(np.mean(early_share)) if early_share else None
+    if slope is None:
+        amplitude = "not measured"
+    elif slope >= 0.5:
+        amplitude = "grows with the motion's amplitude"
+    else:
+        amplitude = "does not grow with the motion's amplitude"
+    if share is None:
+        timing = "not measured"
+    elif share >= 0.7:
+        timing = "during the slew's transient"
+    elif share <= 0.3:
+        timing = "after the slew's transient"
+    else:
+        timing = "both during and after the slew's transient"
+    words = []
+    if chans:
+        words.append(
+            "structure beyond the noise in "
+            + ", ".join(
+                f"{c['atmosphere']} {c['channel']} ({c['excess']:.2g}x its noise variance)"
+                for c in chans
+            )
+        )
+    else:
+        words.append("no channel's residual exceeds its noise variance by 1.5^2")
+    if top:
+        words.append(
+            "lines above the noise spectrum at " + ", ".join(_fmt_hz(x["hz"]) for x in top)
+        )
+    if atms:
+        all_atms = sorted(atm_excess)
+        words.append(
+            ("in " + " and ".join(atms) + (" only" if len(atms) < len(all_atms) else ""))
+            if len(all_atms) > 1
+            else f"in {atms[0]} (the only atmosphere recorded)"
+        )
+    if slope is not None:
+        words.append(f"{amplitude} (excess rms ~ signal rms^{slope:.2f} over time windows)")
+    if share is not None:
+        words.append(f"{timing} ({100 * share:.0f} % of the excess before its end)")
+    return {
+        "channels": chans,
+        "frequencies_hz": top,
+        "atmospheres": atms,
+        "amplitude": amplitude,
+        "amplitude_exponent": slope,
+        "timing": timing,
+        "transient_share": share,
+        "words": "; ".join(words),
+    }
+
+
+@filter_jit
+def _outputs(model, ts, slew_deg, rtol, atol):
+    s = jslew.simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
+    return s.outputs, s.status
+
+
+def more_modes_blocks(result, extra: int = MORE_MODES) -> list[Block] | None:
+    """The residual blocks of `result`'s estimate simulated with `extra` more panel
+    modes, or `None` if a simulation failed."""
+    problem = result.context.problem
+    more = problem.replace(n_modes=problem.n_modes + extra)
+    out = []
+    for k, (e, ef) in enumerate(zip(more.experiments, result.experiments, strict=True)):
+        if ef.held_out or ef.model is None:
+            continue
+        values = {
+            n: result.values[n] for n, a in zip(more.names, more.applies(k), strict=False) if a
+        }
+        model = jslew.set_parameters(more.models[k], values, check=False)
+        t_all = np.asarray(e.trace.t, float)
+        outputs, status = _outputs(
+            model, t_all, np.asarray(e.slew_deg, float), problem.rtol, problem.atol
+        )
+        if int(status) != 0:
+            return None
+        t = np.asarray(ef.measured.t, float)
+        dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+        for c, y in ef.measured.channels.items():
+            y = np.asarray(y, float)
+            r = np.asarray(outputs[c], float)[e.window] - y
+            out.append(Block(k, e.label, e.atmosphere, c, t, y, r, estimate_noise(r, dt)))
+    return out
+
+
+def _error(bs: Sequence[Block]) -> float:
+    return float(math.sqrt(np.mean([np.mean(b.r**2) / np.var(b.y) for b in bs])))
+
+
+def _floor(bs: Sequence[Block]) -> float:
+    return float(math.sqrt(np.mean([b.noise.variance / np.var(b.y) for b in bs])))
+
+
+def judge(final, baseline, selected: Sequence[str], *, model_order: bool = True) -> Verdict:
+    """The verdict on `final` (the loop's final fit; `baseline` its first, `selected`
+    the effects in it); `model_order`: make the model-order check where it applies."""
+    bs = blocks(final)
+    floor = noise_floor(final)
+    error = final.error
+    at_floor = error <= FLOOR_FACTOR * floor
+    white = whiteness(bs)
+    check = None
+    if at_floor and white.white:
+        return Verdict(
+            True,
+            "explained",
+            f"explained: the final error {error:.4g} is within {FLOOR_FACTOR:g}x the noise "
+            f"floor {floor:.4g} and every channel's residual, prewhitened by its noise "
+            "model, passes the whiteness test",
+            True,
+            white.blocks,
+            None,
+            None,
+            None,
+        )
+    failing = ", ".join(f"{lab} {c} (Q = {q:.0f})" for lab, c, q, _ in white.failing)
+    if at_floor and model_order:
+        more = more_modes_blocks(final)
+        if more is not None:
+            e_m, f_m = _error(more), _floor(more)
+            w_m = whiteness(more)
+            n_more = final.context.problem.n_modes + MORE_MODES
+            check = {
+                "n_modes": n_more,
+                "error": e_m,
+                "noise_floor": f_m,
+                "white": w_m.white,
+                "explains": bool(e_m <= FLOOR_FACTOR * f_m and w_m.white),
+            }
+            if check["explains"]:
+                return Verdict(
+                    True,
+                    "explained",
+                    f"explained: the final error {error:.4g} is within {FLOOR_FACTOR:g}x the "
+                    f"noise floor {floor:.4g}; the whiteness test finds structure in "
+                    f"{failing}, and the same estimate with {n_more} modes takes it away "
+                    f"(error {e_m:.4g}, white): the {final.context.problem.n_modes}-mode fit "
+                    "model's modal truncation (model order), not a missing effect",
+                    False,
+                    white.blocks,
+                    signature(bs),
+                    check,
+                    None,
+                )
+    sig = signature(bs)
+    why = []
+    if not at_floor:
+        why.append(
+            f"the final error {error:.4g} is {error / floor:.1f}x the noise floor {floor:.4g}"
+        )
+    else:
+        why.append(
+            f"the final error {error:.4g} is within {FLOOR_FACTOR:g}x the noise floor {floor:.4g}"
+        )
+    if not white.white:
+        why.append(f"the prewhitened residual is not white in {failing}")
+    if check is not None:
+        why.append(f"{check['n_modes']} modes do not take it away (error {check['error']:.4g})")
+    imitation = None
+    tail = "residual structure the library does not explain"
+    if selected:
+        imitation = {
+            "effects": list(selected),
+            "error_before": baseline.error,
+            "error_after": error,
+            "note": "the library's best imitation of the residual, not a finding",
+        }
+        tail += (
+            f"; the best imitation the library found: {', '.join(selected)} (error "
+            f"{baseline.error:.4g} -> {error:.4g}), an imitation, not a finding"
+        )
+    return Verdict(
+        False,
+        "unexplained",
+        f"unexplained: {'; '.join(why)}: {tail}. Signature: {sig['words']}",
+        white.white,
+        white.blocks,
+        sig,
+        check,
+        imitation,
+    )
+
+
+__all__ = ["FLOOR_FACTOR", "MORE_MODES", "Verdict", "judge", "more_modes_blocks", "signature"]

@@ -1,0 +1,242 @@
+"""The close-the-loop search's selection and verdict (issue 14 items 3-6), on small
+problems that need no loop: backward elimination, aliases, the coloured-noise floor
+and prewhitened score tests, the verdict and the residual's signature."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import jslew
+from fitting._noise import blocks, estimate_noise, noise_floor, whiten, whiteness
+from fitting._score import bic, keep_effect, score_test
+from fitting._selection import Removal, aliases, backward_eliminate, separation
+from fitting._verdict import judge
+
+T = np.arange(401) / 50.0  # 8 s at 50 Hz
+CLEAN = np.sin(2 * np.pi * 0.4 * T) * np.exp(-0.2 * T)
+
+
+# --------------------------------------------------------------------------------------
+# Backward elimination and aliases, on linear least squares.
+# --------------------------------------------------------------------------------------
+
+REGRESSORS = {
+    "base": np.ones_like(T),
+    "b": np.exp(-0.3 * T) * np.sin(2 * np.pi * 1.1 * T),
+    "c": np.cos(2 * np.pi * 0.7 * T) * np.exp(-0.1 * T),
+}
+# An imitation of b: half of it plus a slow trend, found first because it also
+# explains the trend in the data below.
+REGRESSORS["a"] = 0.5 * REGRESSORS["b"] + 0.3 * T / T[-1]
+
+
+def linear_fit(y, names):
+    x = np.stack([REGRESSORS[n] for n in ("base", *names)], axis=1)
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    r = y - x @ coef
+    return SimpleNamespace(names=tuple(names), cost=float(r @ r), coef=coef)
+
+
+def removal_rule(y, n_candidates=3):
+    def removal(name, state):
+        rest = [n for n in state.names if n != name]
+        reduced = linear_fit(y, rest)
+        dec = keep_effect(
+            reduced.cost, state.cost, y.size, 1, 1 + len(rest), n_candidates=n_candidates
+        )
+        return Removal(not dec.keep, dec.lr.statistic, dec.reason, reduced)
+
+    return removal
+
+
+def test_backward_elimination_removes_a_pick_made_redundant_by_a_later_one():
+    """`a` (half of `b` plus a trend) is kept first; once `b` is in, `a` is an
+    imitation of it and goes, unless the data hold the trend too. Found the other way
+    round (`b` first), `a` is never kept: the same final set."""
+    rng = np.random.default_rng(3)
+    noise = 0.05 * rng.standard_normal(T.size)
+    trend = T / T[-1]
+    imitated = 2.0 * REGRESSORS["b"] + noise
+    both = imitated + 0.6 * trend
+    for y in (imitated, both):
+        assert keep_effect(linear_fit(y, []).cost, linear_fit(y, ["a"]).cost, y.size, 1, 1).keep
+    survivors, state, reasons = backward_eliminate(
+        ["a", "b"], ["b"], linear_fit(imitated, ["a", "b"]), removal_rule(imitated)
+    )
+    assert survivors == ["b"], reasons
+    assert state.names == ("b",)
+    assert any(x.startswith("a removed") for x in reasons), reasons
+    survivors, _, reasons = backward_eliminate(
+        ["a", "b"], ["b"], linear_fit(both, ["a", "b"]), removal_rule(both)
+    )
+    assert survivors == ["a", "b"], reasons
+    after_b = keep_effect(
+        linear_fit(imitated, ["b"]).cost, linear_fit(imitated, ["b", "a"]).cost, T.size, 1, 2
+    )
+    assert not after_b.keep, after_b.reason
+
+
+def test_two_candidates_that_fit_alike_are_aliases_and_a_worse_one_is_not():
+    rng = np.random.default_rng(5)
+    y = REGRESSORS["b"] + 0.05 * rng.standard_normal(T.size)
+    REGRESSORS["b_alike"] = REGRESSORS["b"] + 1e-3 * np.sin(2 * np.pi * 5.0 * T)
+    try:
+        fits = {n: linear_fit(y, [n]) for n in ("b", "b_alike", "c")}
+        bics = {n: bic(f.cost, y.size, 2) for n, f in fits.items()}
+        best = min(bics, key=bics.get)
+        found = aliases(bics, best)
+        other = "b_alike" if best == "b" else "b"
+        assert set(found) == {other}, (bics, found)
+        assert 0 <= found[other] < 10
+    finally:
+        REGRESSORS.pop("b_alike")
+
+
+def fake_fit(label_channels, error=None):
+    """A `FitResult`-like record: experiments with measured and model channels."""
+    experiments = []
+    for (atm, label), chans in label_channels.items():
+        experiments.append(
+            SimpleNamespace(
+                held_out=False,
+                experiment=SimpleNamespace(label=label, atmosphere=atm),
+                measured=SimpleNamespace(t=T, channels={c: m for c, (m, _) in chans.items()}),
+                model=SimpleNamespace(channels={c: f for c, (_, f) in chans.items()}),
+            )
+        )
+    res = SimpleNamespace(experiments=experiments)
+    bs = blocks(res)
+    res.error = (
+        error
+        if error is not None
+        else float(np.sqrt(np.mean([np.mean(b.r**2) / np.var(b.y) for b in bs])))
+    )
+    return res
+
+
+def test_separation_names_where_two_aliases_differ():
+    rng = np.random.default_rng(0)
+    clean = np.sin(2 * np.pi * 0.4 * T) * np.exp(-0.8 * T)  # settled by t = 3 s
+    y = clean + 0.005 * rng.standard_normal(T.size)
+    late = (T > 4).astype(float)
+    a = fake_fit({("air", "air"): {"e_o1": (y, clean), "e_p": (y, clean)}})
+    b = fake_fit(
+        {("air", "air"): {"e_o1": (y, clean), "e_p": (y, clean + 0.02 * late * np.sin(9 * T))}}
+    )
+    words = separation("coulomb_friction", "motor_deadband", a, b)
+    assert "air e_p after it" in words[0], words
+    assert any(w.startswith("coulomb_friction:") for w in words)
+    assert any(w.startswith("motor_deadband:") for w in words)
+
+
+# --------------------------------------------------------------------------------------
+# Coloured noise: the floor, the prewhitened score test, whiteness.
+# --------------------------------------------------------------------------------------
+
+NOISE = jslew.LabNoise(relative=0.005, ar1=0.6, hum=0.004, hum_hz=60.0)
+
+
+def test_lab_noise_is_coloured_as_asked_and_white_as_before():
+    rng = np.random.default_rng([1, 0])
+    white = jslew.LabNoise(relative=0.005).apply(CLEAN, rng, T)
+    rng = np.random.default_rng([1, 0])
+    expected = CLEAN + jslew.LabNoise(relative=0.005).sigma(CLEAN) * rng.standard_normal(T.size)
+    np.testing.assert_array_equal(white, expected)
+    long_t = np.arange(20001) / 50.0
+    clean = np.sin(2 * np.pi * 0.4 * long_t)
+    n = jslew.LabNoise(relative=0.005, ar1=0.6).apply(clean, np.random.default_rng(2)) - clean
+    assert abs(np.corrcoef(n[1:], n[:-1])[0, 1] - 0.6) < 0.03
+    assert abs(np.std(n) / jslew.LabNoise(relative=0.005).sigma(clean) - 1) < 0.05
+    with pytest.raises(ValueError, match=r"LabNoise\.ar1 = 1\.0: must be in \[0, 1\)"):
+        jslew.LabNoise(ar1=1.0)
+    with pytest.raises(ValueError, match="hum needs the sample times"):
+        jslew.LabNoise(hum=0.01).apply(clean, np.random.default_rng(0))
+
+
+def test_coloured_noise_floor_and_score_p_values_are_calibrated():
+    """Pure AR(1) + 60 Hz hum (a 10 Hz alias at 50 Hz) on 8 s records: the floor is the
+    true one, and the prewhitened score test of smooth candidate columns rejects at
+    its nominal rate, where the plain test rejects several times too often."""
+    J = np.stack([np.exp(-0.3 * T), np.sin(2 * np.pi * 1.1 * T) * np.exp(-0.2 * T), T / 8], 1)
+    Jb = np.stack([np.ones_like(T), np.cos(2 * np.pi * 0.4 * T)], 1)
+    ratios, plain, white, hum_found = [], [], [], []
+    for seed in range(200):
+        y = NOISE.apply(CLEAN, np.random.default_rng(seed), T)
+        r = y - CLEAN
+        nm = estimate_noise(r, 0.02)
+        hum_found.append(any(abs(f - 10.0) < 0.3 for f in nm.hum_hz))
+        if seed < 40:
+            res = fake_fit({("air", "air"): {"e_o1": (y, CLEAN)}})
+            ratios.append(noise_floor(res) / NOISE.noise_floor(CLEAN))
+        plain.append(score_test(r, Jb, J, float(r @ r) / (r.size - 2)).p_value)
+        rw = whiten(r, nm)
+        white.append(score_test(rw, whiten(Jb, nm), whiten(J, nm), rw @ rw / (rw.size - 2)).p_value)
+    assert all(hum_found)
+    assert abs(np.mean(ratios) - 1) < 0.05, np.mean(ratios)
+    assert max(abs(np.array(ratios) - 1)) < 0.2, ratios
+    plain, white = np.array(plain), np.array(white)
+    assert np.mean(plain < 0.05) > 0.15  # uncorrected: miscalibrated (measured 0.25)
+    assert np.mean(white < 0.05) < 0.09, np.mean(white < 0.05)  # nominal 0.05
+    assert np.mean(white < 0.01) < 0.03, np.mean(white < 0.01)
+
+
+def test_prewhitened_whiteness_passes_coloured_noise_and_fails_a_misfit():
+    passed = []
+    for seed in range(20):
+        y = NOISE.apply(CLEAN, np.random.default_rng(seed), T)
+        passed.append(whiteness(blocks(fake_fit({("air", "air"): {"e_o1": (y, CLEAN)}}))).white)
+    assert np.mean(passed) >= 0.85, passed
+    y = NOISE.apply(CLEAN, np.random.default_rng(0), T)
+    misfit = CLEAN + 0.01 * np.sin(2 * np.pi * 3.0 * T) * np.exp(-0.3 * T)
+    assert not whiteness(blocks(fake_fit({("air", "air"): {"e_o1": (y, misfit)}}))).white
+
+
+# --------------------------------------------------------------------------------------
+# The verdict.
+# --------------------------------------------------------------------------------------
+
+
+def test_verdict_is_unexplained_with_its_signature_where_the_library_cannot_explain():
+    """Lab traces of a heavier panel (rho + 15 %: outside this branch's library),
+    scored against the canonical model: the verdict says unexplained, names the
+    strain channels, both atmospheres, the transient, and labels the selected effect
+    an imitation. The canonical model against its own noisy traces is explained."""
+    experiments = [
+        jslew.LabExperiment(atmosphere=a, duration=8.0, rate=50.0, channels=("e_p", "e_o1"))
+        for a in ("air", "vacuum")
+    ]
+    noise = jslew.LabNoise(relative=0.005)
+    truth = jslew.lab_traces(
+        experiments, jslew.LabTruth(parameters={"rho": 3.08 * 1.15}, n_modes=3), noise=noise
+    )
+    canon = jslew.lab_traces(experiments, jslew.LabTruth(n_modes=3), noise=noise, seed=4)
+
+    def result(measured):
+        return fake_fit(
+            {
+                (e.atmosphere, e.name): {
+                    c: (measured.traces[e.name].channels[c], canon.clean[e.name].channels[c])
+                    for c in e.channels
+                }
+                for e in experiments
+            }
+        )
+
+    baseline = SimpleNamespace(error=1.0)
+    bad = result(truth)
+    v = judge(bad, baseline, ("added_mass",), model_order=False)
+    assert not v.explained and v.label == "unexplained", v.sentence
+    assert v.sentence.startswith("unexplained")
+    assert "an imitation, not a finding" in v.sentence
+    assert v.best_imitation["effects"] == ["added_mass"]
+    sig = v.signature
+    assert {c["channel"] for c in sig["channels"]} >= {"e_o1"}
+    assert sig["atmospheres"] == ["air", "vacuum"]
+    assert sig["frequencies_hz"], sig
+    assert sig["timing"] != "not measured"
+    assert sig["words"]
+    good = judge(result(canon), baseline, (), model_order=False)
+    assert good.explained and good.label == "explained", good.sentence
