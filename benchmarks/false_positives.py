@@ -31,8 +31,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-import jslew  # noqa: E402
 import fitting._loop as loop  # noqa: E402
+import jslew  # noqa: E402
 from fitting._noise import BlockNoise  # noqa: E402
 from fitting._problem import Problem  # noqa: E402
 

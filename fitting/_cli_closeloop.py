@@ -118,7 +118,10 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"error after:  {rep['error_after']:.4g}  (with {', '.join(res.selected) or 'no effect'})"
     )
-    print(f"noise floor:  {rep['noise_floor']:.4g}  (white-noise level of the final residual)")
+    print(
+        f"noise floor:  {rep['noise_floor']:.4g}  (noise level of the final residual: "
+        "coloured noise and hum counted)"
+    )
     for r in res.rounds:
         for reason in r.reasons:
             print(f"round {r.index + 1}: {reason}")

@@ -19,20 +19,37 @@ One round:
 4. **Refit** every significant candidate (one-sided $p$ below $\alpha$ / candidates)
    with its parameters free, from the score's one-step estimate, most promising first
    (by the score's predicted error); once a kept refit is within 1.1x its residual's
-   noise floor the rest are passed over. Every fit runs inside one composite model
-   (`fitting._composite`: all candidates present, the others pinned at their nulls),
-   so the refits share one compiled program. A nested candidate (backlash holds gear
-   compliance) is refitted once the smaller one is selected, its extra parameter
+   noise floor, a candidate whose score predicts under a quarter of that refit's drop
+   is passed over (it could be no alias of it). Every fit runs inside one composite
+   model (`fitting._composite`: all candidates present, the others pinned at their
+   nulls), so the refits share one compiled program. A nested candidate (backlash holds
+   gear compliance) is refitted once the smaller one is selected, its extra parameter
    score-tested at that estimate; kept, it replaces the smaller one.
 5. **Keep** a refit only if significant: likelihood ratio below the
    Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls. Of the
-   kept refits the one with the lowest BIC (on one effective sample size) is added.
+   kept refits the one with the lowest BIC (on one effective sample size) is added;
+   every other kept refit within BIC 10 of it is an **alias** (`fitting._selection`).
+6. **Re-test** every earlier pick beside the new one (backward elimination,
+   `fitting._selection.backward_eliminate`): refitted without it, a pick whose removal
+   costs less than the selection rule goes. The fit after the re-tests is the joint fit
+   of the survivors, every parameter free: the final model is the same whatever the
+   order in which its effects were found.
 
-Rounds repeat until nothing significant remains. Finally the residual is compared
-with the noise floor estimated from the final residual's periodogram (its median: the
-white-noise level, which a misfit's few spectral lines leave alone): a
-residual well above it is reported as structure the library does not explain, and a
-selected effect that leaves it is labelled a partial candidate.
+Rounds repeat until nothing significant remains. Each alias of a pick still in the
+final set is then swapped into the final joint fit and its BIC difference measured
+there; those within 10 are reported with what measurement would separate them.
+
+**Coloured noise.** The score tests run on residuals and Jacobians prewhitened per
+channel by the noise model of the residual itself (`fitting._noise`: an AR(1)
+spectrum and mains-hum lines from the periodogram), and the effective sample size of
+the likelihood ratio uses the larger of the residual's lag-one correlation and the
+noise model's. The noise floor is that model's noise variance (hum included).
+
+**Verdict** (`fitting._verdict`): *explained* only where the final error is within
+1.5x the noise floor and every channel's prewhitened residual passes the whiteness
+test (or, failing only that, the same estimate with two more modes does: model
+order); otherwise *unexplained*, with the residual's signature and the selected
+effects labelled the library's best imitation.
 """
 
 from __future__ import annotations
@@ -225,10 +242,20 @@ class Round:
 
 @dataclasses.dataclass(frozen=True)
 class LoopResult:
-    """What `close_loop` found. `rounds[0].base` is the baseline fit, `final` the fit
-    with `selected` effects; `noise_floor` the error figure pure noise would give
-    (the white-noise level of the final residual, `noise_floor`); `explained` whether the final
-    error is within 1.5x of it; `verdict` says it in words."""
+    """What `close_loop` found. `rounds[0].base` is the baseline fit, `final` the joint
+    fit with the `selected` effects; `noise_floor` the error figure pure noise would
+    give (the noise variance of the final residual's noise model, `noise_floor`);
+    `explained` whether the final error is within 1.5x of it and the prewhitened
+    residual is white (`fitting._verdict.judge`); `verdict` says it in words, and
+    `verdict_label` in one ("explained" or "unexplained").
+
+    Beside those: `aliases` (`fitting._selection.Alias`: candidate sets within BIC
+    10 of the final one), `elimination` (the re-tests of earlier picks, one sentence
+    each), `signature` (the residual's, where not plainly explained), `best_imitation`
+    (where unexplained with effects selected), `model_order` (the check with more
+    modes, where made), `whiteness` (per channel `(trace, channel, Q, p)`), `white`,
+    `noise` (each channel's noise model) and `effect_parameters` (each selected
+    effect's fitted parameters)."""
 
     rounds: list[Round]
     selected: tuple[str, ...]
@@ -556,7 +583,8 @@ def close_loop(
     - `n_modes`, `drag`, `channels`, `rtol`, `atol`: the fit model (default `full`
       drag, as MODEL-SPEC section 2 says fits must).
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
-    - `max_rounds`: at most this many effects are added.
+    - `max_rounds`: at most this many rounds (each adds at most one effect; re-tests
+      may remove earlier ones).
     - `refit_top`: how many significant candidates (by score p-value) are refitted per
       round; default all of them (refits share one compiled program, so each costs its
       solver steps only).
@@ -573,9 +601,11 @@ def close_loop(
       before and after.
     - `progress`: called with one line of text as each stage starts, in this order:
       `"baseline fit ..."`; per round `"round k: diagnostics"`, `"round k: score
-      tests"`, then `"round k: refit <candidate>"` for each candidate refitted; then
-      `"vacuum from air ..."`. `None` (default): silent. (`jslew closeloop` prints
-      them to stderr with the elapsed time.)
+      tests"`, then `"round k: refit <candidate>"` for each candidate refitted, and
+      `"round k: re-test earlier picks (...)"` once a round adds a second pick or more;
+      then `"alias check: <alternative> in place of <pick>"` for each alias measured
+      against the final fit, then `"vacuum from air ..."`. `None` (default): silent.
+      (`jslew closeloop` prints them to stderr with the elapsed time.)
     """
     say = progress if progress is not None else _silent
     timings = {}

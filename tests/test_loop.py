@@ -128,7 +128,8 @@ def test_loop_finds_bending_drag_for_a_reduced_drag_model():
 @pytest.mark.slow
 def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
     """A heavier panel (rho + 15 %, in air and vacuum alike: no library effect is
-    that) must come out as unexplained structure or a labelled partial candidate."""
+    that) must come out as unexplained, with the residual's signature, and any effect
+    selected labelled the library's best imitation."""
     traces, floor = lab([], seed=3, parameters={"rho": 3.08 * 1.15})
     # One round, the two best candidates refitted: every candidate is significant
     # here and none reaches the floor, so refitting all would only cost time (200 s).
@@ -137,10 +138,12 @@ def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
     )
     assert not res.explained
     assert res.final.error > 1.5 * floor
-    if res.selected:
-        assert res.verdict.startswith("partial")
-    else:
-        assert "does not explain" in res.verdict
+    assert res.verdict_label == "unexplained"
+    assert res.verdict.startswith("unexplained") and "does not explain" in res.verdict
+    if res.selected:  # labelled an imitation, not a finding
+        assert "an imitation, not a finding" in res.verdict
+        assert res.best_imitation["effects"] == list(res.selected)
+    assert res.signature["channels"] and res.signature["words"]
     assert np.isfinite(res.noise_floor)
 
 
