@@ -240,3 +240,57 @@ def test_verdict_is_unexplained_with_its_signature_where_the_library_cannot_expl
     assert sig["words"]
     good = judge(result(canon), baseline, (), model_order=False)
     assert good.explained and good.label == "explained", good.sentence
+
+
+def test_report_states_aliases_intervals_signature_and_the_imitation():
+    from fitting._loop_report import report_markdown, unit
+
+    rep = {
+        "verdict": "unexplained: ...",
+        "error_before": 0.5,
+        "error_after": 0.02,
+        "noise_floor": 0.005,
+        "selected_effects": ["coulomb_friction"],
+        "selected_details": [
+            {
+                "effect": "coulomb_friction",
+                "parameters": [
+                    {
+                        "parameter": "T_c",
+                        "unit": unit("T_c"),
+                        "estimate": 2.9,
+                        "stderr": 0.1,
+                        "interval_95": [2.7, 3.1],
+                    }
+                ],
+            }
+        ],
+        "signature": {"words": "structure beyond the noise in air e_o1"},
+        "best_imitation": {
+            "effects": ["coulomb_friction"],
+            "error_before": 0.5,
+            "error_after": 0.02,
+        },
+        "aliases": [
+            {
+                "chosen": ["coulomb_friction"],
+                "alternative": ["motor_deadband"],
+                "delta_bic": 3.8,
+                "evidence": "BIC difference 3.8: positive but weak evidence for the chosen set",
+                "separation": ["the two fits differ most in air e_p after it"],
+            }
+        ],
+        "elimination": ["re-test of added_mass beside the later picks: drop added_mass: ..."],
+        "params_before": {"C1": 2.7},
+        "params_after": {"C1": 2.8, "T_c": 2.9},
+        "stderr_before": {"C1": 0.1},
+        "stderr_after": {"C1": 0.1, "T_c": 0.1},
+        "rounds": [],
+    }
+    md = report_markdown(rep)
+    assert "coulomb_friction: T_c = 2.9 ± 0.1 N m (95 %: 2.7 .. 3.1)" in md
+    assert "best imitation (not a finding): coulomb_friction" in md
+    assert "## Aliases" in md and "coulomb_friction or motor_deadband" in md
+    assert "to separate them: the two fits differ most in air e_p after it" in md
+    assert "## Re-tests of earlier picks" in md
+    assert unit("offset_e_o1") == "V" and unit("1/k_g") == "rad/(N m)"
