@@ -2,7 +2,7 @@ r"""A `Problem` packed for the compiled solver, and its residuals.
 
 Experiments whose models have the same structure and that are sampled at the same
 times are a **group**: their models are stacked along a leading axis and simulated
-as one ODE in lockstep (`fitting._lockstep`), so a residual evaluation simulates
+as one ODE in lockstep (`jslew.internal.lockstep`), so a residual evaluation simulates
 each experiment once, in one unbatched solve per group. Air and vacuum models differ
 only in the static atmosphere name and the values of `C1`, `C2`, `rho_a`; without
 effects the core never reads the name (only effects such as `added_mass` do), so then
@@ -26,8 +26,8 @@ import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
 import jslew
+from jslew.internal import lockstep
 
-from ._lockstep import simulate_lockstep
 from ._transform import Transform
 
 #: nrmse given to every channel of an experiment whose simulation failed: large
@@ -80,17 +80,15 @@ class Selection(eqx.Module):
 
 
 class Layout(eqx.Module):
-    """A problem for the compiled residuals: groups plus the static structure;
-    `selection` (optional) maps fewer coordinates onto the parameters."""
+    """A problem for the compiled residuals: groups plus the static structure (the
+    simulations' `options`, every field set); `selection` (optional) maps fewer
+    coordinates onto the parameters."""
 
     groups: tuple[Group, ...]
     transforms: tuple[Transform, ...]
     names: tuple[str, ...] = eqx.field(static=True)
     channels: tuple[str, ...] = eqx.field(static=True)
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
-    solver: diffrax.AbstractSolver | None = eqx.field(static=True)
-    max_ode_steps: int = eqx.field(static=True)
+    options: jslew.SolveOptions = eqx.field(static=True)
     n_experiments: int = eqx.field(static=True)
     selection: Selection | None = None
 
@@ -162,10 +160,7 @@ def build_layout(problem) -> Layout:
         transforms=tuple(problem.transforms),
         names=tuple(problem.names),
         channels=tuple(problem.channels),
-        rtol=problem.rtol,
-        atol=problem.atol,
-        solver=problem.solver,
-        max_ode_steps=problem.max_ode_steps,
+        options=problem.options,
         n_experiments=len(problem.experiments),
     )
 
@@ -201,18 +196,17 @@ def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensiti
 
         return jax.vmap(own)(group.models, group.applies)
 
-    outputs, status, tangents = simulate_lockstep(
+    solved = lockstep(
         setup,
         u,
         group.ts,
         group.slew,
-        rtol=layout.rtol,
-        atol=layout.atol,
-        solver=layout.solver,
-        max_steps=layout.max_ode_steps,
+        layout.options,
         sensitivities=sensitivities,
         signed=signed_names(layout),
+        adjoint=diffrax.ForwardMode(),  # the Jacobian is the sensitivities, not AD
     )
+    outputs, status, tangents = solved.outputs, solved.status, solved.tangents
     out = jnp.stack([outputs[c] for c in layout.channels], axis=1)
     if tangents is None:
         return out, status, None
@@ -255,9 +249,9 @@ def score_residuals(u, layout: Layout):
 
 def score_jacobian(u, layout: Layout):
     """`(r, jac, aux)`: `score_residuals` and its Jacobian $\\partial r/\\partial u$ from
-    the forward sensitivities of the simulations (`fitting._lockstep`), one solve per
-    group with `p` tangents. Equal to `jax.jacfwd(score_residuals)` to rounding (and so
-    inaccurate where that is: `fitting._lockstep`'s known limit); failed experiments'
+    the forward sensitivities of the simulations (`jslew.internal.lockstep`), one solve
+    per group with `p` tangents. Equal to `jax.jacfwd(score_residuals)` to rounding (and
+    so inaccurate where that is: the lockstep's known limit, `jslew._lockstep`); failed experiments'
     rows are 0, as there."""
     return _score(u, layout, True)
 

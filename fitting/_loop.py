@@ -522,8 +522,9 @@ def close_loop(
     refit_top: int | None = None,
     starts: int = 2,
     refit_starts: int = 1,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    options: jslew.SolveOptions | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
     fit_rtol: float = 1e-6,
     fit_atol: float = 1e-8,
     max_steps: int = 60,
@@ -536,8 +537,11 @@ def close_loop(
 
     - `traces`: `jslew.Trace`s (or `fitting.Experiment`s) whose metadata say their
       atmosphere, controller and slew.
-    - `n_modes`, `drag`, `channels`, `rtol`, `atol`: the fit model (default `full`
-      drag, as MODEL-SPEC section 2 says fits must).
+    - `n_modes`, `drag`, `channels`: the fit model (default `full` drag, as
+      MODEL-SPEC section 2 says fits must).
+    - `options`, `rtol`, `atol`: the simulations' solver settings, as
+      `fitting.Problem`'s (`rtol`, `atol` shortcuts for those fields of `options`;
+      `options.max_steps` is the ODE's step limit, not `max_steps` below).
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
     - `max_rounds`: at most this many effects are added.
     - `refit_top`: how many significant candidates (by score p-value) are refitted per
@@ -569,15 +573,16 @@ def close_loop(
         n_modes=n_modes,
         drag=drag,
         channels=channels,
+        options=options,
         rtol=rtol,
         atol=atol,
     )
     specs = candidate_specs(base.channels, drag)
     comp = _composite_model(base, specs, base.free)
-    options = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
+    fit_kw = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
     t0 = time.perf_counter()
     say(f"baseline fit ({', '.join(base.names)} free; {starts} start(s))")
-    current = comp.fit(base.free, starts=starts, throw=False, **options)
+    current = comp.fit(base.free, starts=starts, throw=False, **fit_kw)
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
         raise ValueError(f"the baseline fit did not converge ({current.status}): no loop")
@@ -649,7 +654,7 @@ def close_loop(
                 )
             elif name in will_refit:
                 say(f"round {index + 1}: refit {name}")
-                refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
+                refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **fit_kw)
                 if refit.converged:
                     error, method = refit.error, "refitted with its parameters free"
                     rho = _lag1(refit)

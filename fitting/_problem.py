@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 import jslew
+from jslew.internal import solve_options
 
 from ._transform import TRANSFORMS, Transform, make_transform
 
@@ -204,6 +205,10 @@ class FreeParameter:
         return owner
 
 
+#: A fit's simulation settings where the caller gives none (`jslew.SolveOptions`).
+DEFAULT_OPTIONS = jslew.SolveOptions(max_steps=16_384)
+
+
 class Problem:
     """A model configuration, experiments, and the free parameters.
 
@@ -217,10 +222,16 @@ class Problem:
       ...) are set in air experiments only.
     - `channels`: the channels fitted; default the first experiment's. Every experiment
       must have every fitted channel.
-    - `rtol`, `atol`, `solver`, `max_ode_steps`: the simulation's tolerances, diffrax
-      solver (default `Dopri8`) and step limit. A trial point whose simulation needs
-      more than `max_ode_steps` steps (an absurd, stiff parameter set) fails fast and is
-      rejected rather than stalling every start.
+    - `options`: the simulations' solver settings, a `jslew.SolveOptions` (default:
+      its defaults, `max_steps` 16 384). A trial point whose simulation needs more than
+      `max_steps` steps (an absurd, stiff parameter set) fails fast and is rejected
+      rather than stalling every start.
+    - `rtol`, `atol`, `solver`, `max_ode_steps` (>= 16): shortcuts for the fields
+      `rtol`, `atol`, `solver`, `max_steps` of `options`; one given both ways with two
+      values is refused.
+
+    The settings are kept as `options`, and as the attributes `rtol`, `atol`, `solver`
+    and `max_ode_steps`.
     """
 
     def __init__(
@@ -233,10 +244,11 @@ class Problem:
         effects: Sequence[jslew.AbstractEffect] = (),
         fixed: Mapping[str, float] | None = None,
         channels: Sequence[str] | None = None,
-        rtol: float = 1e-8,
-        atol: float = 1e-10,
+        options: jslew.SolveOptions | None = None,
+        rtol: float | None = None,
+        atol: float | None = None,
         solver=None,
-        max_ode_steps: int = 16_384,
+        max_ode_steps: int | None = None,
     ):
         experiments = tuple(e if isinstance(e, Experiment) else Experiment(e) for e in experiments)
         if not experiments:
@@ -248,14 +260,38 @@ class Problem:
         self.drag = drag
         self.effects = tuple(effects)
         self.fixed = dict(fixed or {})
-        for key, value in (("rtol", rtol), ("atol", atol)):
+        options = solve_options(
+            "Problem",
+            options,
+            DEFAULT_OPTIONS,
+            {"max_steps": "max_ode_steps"},
+            rtol=rtol,
+            atol=atol,
+            solver=solver,
+            max_steps=max_ode_steps,
+        )
+        for key, value in (("rtol", options.rtol), ("atol", options.atol)):
             if not (math.isfinite(float(value)) and float(value) > 0):
                 raise ValueError(f"{key} = {value!r}: must be > 0")
-        self.rtol, self.atol = float(rtol), float(atol)
-        self.solver = solver
-        if int(max_ode_steps) < 16:
-            raise ValueError(f"max_ode_steps = {max_ode_steps!r}: must be >= 16")
-        self.max_ode_steps = int(max_ode_steps)
+        if int(options.max_steps) < 16:
+            raise ValueError(f"max_ode_steps = {options.max_steps!r}: must be >= 16")
+        bound, dt0 = options.divergence_bound, options.dt0
+        if not (math.isfinite(float(bound)) and float(bound) > 0):
+            raise ValueError(f"divergence_bound = {bound!r}: must be > 0")
+        if dt0 is not None and not (math.isfinite(float(dt0)) and float(dt0) > 0):
+            raise ValueError(f"dt0 = {dt0!r}: must be > 0")
+        # Python numbers: the options are static in the compiled residuals.
+        self.options = jslew.SolveOptions(
+            rtol=float(options.rtol),
+            atol=float(options.atol),
+            solver=options.solver,
+            max_steps=int(options.max_steps),
+            divergence_bound=float(bound),
+            dt0=None if dt0 is None else float(dt0),
+        )
+        self.rtol, self.atol = self.options.rtol, self.options.atol
+        self.solver = self.options.solver
+        self.max_ode_steps = self.options.max_steps
 
         self.models = tuple(self._base_model(e) for e in experiments)
         self.channels = self._channels(channels)
@@ -428,11 +464,14 @@ class Problem:
             effects=self.effects,
             fixed=self.fixed,
             channels=self.channels,
-            rtol=self.rtol,
-            atol=self.atol,
-            solver=self.solver,
-            max_ode_steps=self.max_ode_steps,
+            options=self.options,
         )
+        changes = dict(changes)
+        if "options" not in changes:  # a shortcut changes that field of the options
+            fields = {"rtol": "rtol", "atol": "atol", "solver": "solver"}
+            fields["max_ode_steps"] = "max_steps"
+            moved = {f: changes.pop(k) for k, f in fields.items() if k in changes}
+            kwargs["options"] = dataclasses.replace(self.options, **moved)
         kwargs.update(changes)
         return Problem(**kwargs)
 

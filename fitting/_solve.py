@@ -5,7 +5,7 @@ r"""The compiled least-squares solver: optimistix from many starts at once.
   minimiser.
 - **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
   forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
-  diffrax with the states (`fitting._lockstep`; equal to `jax.jacfwd` through
+  diffrax with the states (`jslew.internal.lockstep`; equal to `jax.jacfwd` through
   `diffrax.ForwardMode` to rounding, at a third of its cost), for others `jax.jacfwd`.
   A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
   uses with `jac="fwd"`) keeps it instead of re-running the ODE for each column. The
@@ -35,7 +35,8 @@ import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, Float, PyTree, Scalar
 
-from jslew._compile import filter_jit
+import jslew
+from jslew.internal import filter_jit
 
 
 class StepStopped(optx.AbstractGaussNewton):
@@ -86,7 +87,7 @@ SOLVERS: dict[str, type] = {
 _RESULT_NAMES = {int(item._value): name for name, item in optx.RESULTS._name_to_item.items()}
 
 
-class FitError(ValueError):
+class FitError(jslew.JslewError, ValueError):
     """A fit that did not converge (raised by `fit(..., throw=True)`)."""
 
 
@@ -331,8 +332,6 @@ class Solved:
             parts.append(f"optimistix: {result_name(self.result[i])}")
         bad = np.flatnonzero(self.status[i] != 0)
         if bad.size:
-            import jslew
-
             parts.append(
                 "simulation failed at the end point ("
                 + ", ".join(f"experiment {k}: {jslew.STATUS[int(self.status[i][k])]}" for k in bad)

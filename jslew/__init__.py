@@ -45,6 +45,11 @@ from ._error import (
     error_figure as error_figure,
     nrmse as nrmse,
 )
+from ._exceptions import (
+    InvalidInput as InvalidInput,
+    JslewError as JslewError,
+    SolveError as SolveError,
+)
 from ._import import (
     ImportedTrace as ImportedTrace,
     TraceImportError as TraceImportError,
@@ -75,6 +80,7 @@ from ._modes import (
     mode_shapes as mode_shapes,
 )
 from ._motor import Motor as Motor
+from ._options import SolveOptions as SolveOptions
 from ._panel import Panel as Panel
 from ._parameters import (
     get_parameter as get_parameter,
@@ -89,11 +95,14 @@ from ._presets import (
 )
 from ._sensors import Sensors as Sensors
 from ._solve import (
-    STATUS as STATUS,
-    STATUS_MESSAGES as STATUS_MESSAGES,
     Simulation as Simulation,
     simulate as simulate,
     simulate_batch as simulate_batch,
+)
+from ._status import (
+    STATUS as STATUS,
+    STATUS_MESSAGES as STATUS_MESSAGES,
+    Status as Status,
 )
 from ._sweeps._config import SweepConfig as SweepConfig
 from ._sweeps._distributions import draw_samples as draw_samples

@@ -36,13 +36,13 @@ import numpy as np
 
 from ._atmosphere import AtmosphereName
 from ._atomic import write_text
-from ._compile import filter_jit
 from ._effects._base import AbstractEffect
 from ._effects._registry import describe_effect, make_effect
 from ._model import SlewModel
 from ._parameters import get_parameter, parameter_names, set_parameters
 from ._presets import CONTROLLER_NAMES, paper
-from ._solve import STATUS, simulate
+from ._solve import simulate
+from ._status import OK, STATUS
 from ._traces import ATMOSPHERES, CHANNELS, Trace, write_trace
 
 LAB_FORMAT = 1
@@ -273,12 +273,6 @@ class LabRun:
     truth: dict
 
 
-@filter_jit
-def _outputs(model, ts, slew_deg, rtol, atol):
-    s = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
-    return s.outputs, s.status
-
-
 def lab_traces(
     experiments: Sequence[LabExperiment],
     truth: LabTruth | None = None,
@@ -325,8 +319,9 @@ def lab_traces(
             model = dataclasses.replace(model, small_products=small_products)
         ts = exp.times
         slew = np.asarray(exp.slew_deg, dtype=float)  # traced: one compilation
-        outputs, status = _outputs(model, ts, slew, rtol, atol)
-        if int(status) != 0:
+        sim = simulate(model, ts, slew_deg=slew, rtol=rtol, atol=atol, throw=False)
+        outputs, status = sim.outputs, sim.status
+        if int(status) != OK:
             raise ValueError(
                 f"lab_traces: experiment {exp.name!r} failed to simulate ({STATUS[int(status)]})"
             )

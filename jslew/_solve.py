@@ -14,35 +14,18 @@ import optimistix as optx
 from jaxtyping import Array, Float, Int, PyTree
 
 from ._controllers import controller_name
+from ._exceptions import InvalidInput, SolveError
+from ._lockstep import lockstep
 from ._model import SlewModel, assemble
+from ._options import SolveOptions, solve_options
 from ._parameters import parameter_checks, parameter_rules
+from ._status import INVALID, OK, STATUS, STATUS_MESSAGES, Status, as_status, solve_status
 from ._traces import Trace
 from ._validation import check
 from ._vector_field import initial_state, recorded_outputs, vector_field
 
-#: Status codes of a `Simulation` (`STATUS[code]` is its name).
-STATUS = (
-    "ok",
-    "max_steps_reached",
-    "diverged",
-    "step_size_collapsed",
-    "nonfinite",
-    "invalid_parameter",
-)
-#: The status of a member whose parameters break a physical rule (`jslew._validation`:
-#: checked on traced values too, once per solve); it is not solved.
-INVALID = STATUS.index("invalid_parameter")
-STATUS_MESSAGES = (
-    "",
-    "jslew.simulate: the solver reached max_steps before t_end; raise max_steps or "
-    "loosen rtol/atol",
-    "jslew.simulate: the solution diverged (a state exceeded divergence_bound); the "
-    "closed loop is unstable or the parameters are unphysical",
-    "jslew.simulate: the step size collapsed (the problem is too stiff or singular for the solver)",
-    "jslew.simulate: the solution became non-finite (NaN or inf)",
-    "jslew.simulate: a parameter breaks its physical rule (non-finite, or a positive "
-    "quantity <= 0, a non-negative one < 0): not simulated",
-)
+#: `simulate`'s and `simulate_batch`'s solver settings where the caller gives none.
+DEFAULT_OPTIONS = SolveOptions(max_steps=200_000)
 
 
 class Simulation(eqx.Module):
@@ -53,8 +36,9 @@ class Simulation(eqx.Module):
     - `ts`: sample times, s.
     - `outputs`: recorded channels (`e_p`, `e_o1`.., `e_a`), V, each `(T,)`.
     - `states`: the state pytree at `ts` (see `jslew.vector_field`).
-    - `status`: int code, `STATUS[status]` its name; 0 is success. A failed sample's
-      `outputs` and `states` are NaN, never a partial answer.
+    - `status`: the integer code of its `jslew.Status` (`STATUS[status]` its name,
+      `result` the member); 0 (`ok`) is success. A failed sample's `outputs` and
+      `states` are NaN, never a partial answer.
     - `num_steps`: accepted solver steps.
     """
 
@@ -66,7 +50,12 @@ class Simulation(eqx.Module):
 
     @property
     def ok(self):
-        return self.status == 0
+        return self.status == OK
+
+    @property
+    def result(self) -> Status:
+        """`status` as a member of `jslew.Status` (batched where `status` is)."""
+        return as_status(self.status)
 
     def to_trace(
         self,
@@ -85,8 +74,8 @@ class Simulation(eqx.Module):
         - `channels`: which channels to keep; default all.
         - `meta`: extra metadata lines.
         """
-        if int(self.status) != 0:
-            raise ValueError(f"simulation failed ({STATUS[int(self.status)]}): no trace")
+        if int(self.status) != OK:
+            raise InvalidInput(f"simulation failed ({STATUS[int(self.status)]}): no trace")
         names = tuple(self.outputs) if channels is None else tuple(channels)
         return Trace(
             t=np.asarray(self.ts),
@@ -98,29 +87,19 @@ class Simulation(eqx.Module):
         )
 
 
-def _check_times(ts, rtol, atol):
+def _check_times(ts, options: SolveOptions):
     ts = jnp.asarray(ts, float)
     if ts.ndim != 1 or ts.shape[0] < 1:
-        raise ValueError(f"ts has shape {ts.shape}: must be a 1-d array of times")
+        raise InvalidInput(f"ts has shape {ts.shape}: must be a 1-d array of times")
     if not isinstance(ts, jax.core.Tracer):
         tsn = np.asarray(ts)
         if not np.all(np.isfinite(tsn)) or tsn[0] < 0 or np.any(np.diff(tsn) < 0):
-            raise ValueError("ts: sample times must be finite, >= 0 and non-decreasing")
+            raise InvalidInput("ts: sample times must be finite, >= 0 and non-decreasing")
         if tsn[-1] <= 0:
-            raise ValueError("ts: the last sample time must be > 0")
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        check("simulate", name, tol, "tolerances must be > 0", lambda v: v > 0)
+            raise InvalidInput("ts: the last sample time must be > 0")
+    for name in ("rtol", "atol"):
+        check("simulate", name, getattr(options, name), "tolerances must be > 0", lambda v: v > 0)
     return ts
-
-
-def _status(result, ys):
-    """jslew status code from a diffrax result and the saved states."""
-    status = jnp.where(result == diffrax.RESULTS.successful, 0, 4)
-    status = jnp.where(result == diffrax.RESULTS.max_steps_reached, 1, status)
-    status = jnp.where(result == diffrax.RESULTS.event_occurred, 2, status)
-    status = jnp.where(result == diffrax.RESULTS.dt_min_reached, 3, status)
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(ys)]))
-    return jnp.where((status == 0) & ~finite, 4, status)
 
 
 def simulate(
@@ -128,13 +107,14 @@ def simulate(
     ts: Float[Array, " T"],
     *,
     slew_deg: float | Float[Array, ""] = 30.0,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    options: SolveOptions | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
     solver: diffrax.AbstractSolver | None = None,
-    max_steps: int = 200_000,
+    max_steps: int | None = None,
     throw: bool = True,
     adjoint: diffrax.AbstractAdjoint | None = None,
-    divergence_bound: float = 1e6,
+    divergence_bound: float | None = None,
     y0: PyTree | None = None,
     dt0: float | None = None,
 ) -> Simulation:
@@ -145,58 +125,71 @@ def simulate(
     - `model`: the `SlewModel`.
     - `ts`: sample times, s, increasing, starting at or after 0.
     - `slew_deg`: slew $S$, degrees (may be traced: vmap over it).
-    - `rtol`, `atol`: the step-size controller's tolerances (max-norm over states).
-    - `solver`: a diffrax solver; default `diffrax.Dopri8()`.
-    - `max_steps`: solver step limit.
+    - `options`: the solver settings, a `jslew.SolveOptions` (default: its defaults,
+      `max_steps` 200 000).
+    - `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`, `dt0`: shortcuts for
+      the fields of `options` (`SolveOptions` says what each is); one given both ways
+      with two values is refused. The solve stops as `diverged` when any state's
+      magnitude exceeds `divergence_bound`.
     - `throw`: raise on failure (eager or jit; the message names the broken rule of an
-      invalid parameter). Under `jax.vmap` pass `False` and read `status` per sample.
+      invalid parameter): eagerly a `jslew.SolveError`, inside the caller's `jit` an
+      `equinox.EquinoxRuntimeError`. Under `jax.vmap` pass `False` and read `status`
+      per sample.
     - `adjoint`: diffrax adjoint; default `RecursiveCheckpointAdjoint` (reverse
       mode). For `jax.jacfwd` / `jax.jvp` pass `diffrax.ForwardMode()`.
-    - `divergence_bound`: the solve stops as `diverged` when any state's magnitude
-      exceeds this.
     - `y0`: initial state pytree instead of the slew's (see `initial_state`).
-    - `dt0`: initial step, s; default chosen by the controller.
 
     **Returns:** a `Simulation`. A model whose parameters break a physical rule (the
     construction rules of its parts, here evaluated on traced values too: under `jit`,
     `vmap`, `grad`), or a non-finite `slew_deg` or `y0`, is not solved: its status is
     `invalid_parameter` and its outputs NaN.
     """
-    ts = _check_times(ts, rtol, atol)
+    options = solve_options(
+        "simulate",
+        options,
+        DEFAULT_OPTIONS,
+        rtol=rtol,
+        atol=atol,
+        solver=solver,
+        max_steps=max_steps,
+        divergence_bound=divergence_bound,
+        dt0=dt0,
+    )
+    ts = _check_times(ts, options)
     f = jnp.asarray
     sim, broken, rules = _simulate(
         model,
         ts,
         f(slew_deg, float),
-        f(rtol, float),
-        f(atol, float),
-        solver,
-        int(max_steps),
+        f(options.rtol, float),
+        f(options.atol, float),
+        options.solver,
+        int(options.max_steps),
         adjoint,
-        f(divergence_bound, float),
+        f(options.divergence_bound, float),
         y0,
-        None if dt0 is None else f(dt0, float),
+        None if options.dt0 is None else f(options.dt0, float),
     )
     return _raise_failed(sim, broken, rules) if throw else sim
 
 
 def _raise_failed(sim, broken, rules):
-    """`sim`, raising `equinox.EquinoxRuntimeError` with its status's message (an invalid
-    model's names its first broken rule) when it failed: on the host where the status is
-    a value, so that the compiled solve carries no host callback (and the persistent
-    compilation cache can hold it, `jslew._compile`); by `eqx.branched_error_if` where
-    `simulate` is traced inside the caller's `jit`."""
+    """`sim`, raising its status's message (`jslew.Status`; an invalid model's names
+    its first broken rule) when it failed: on the host where the status is a value, as a
+    `SolveError`, so that the compiled solve carries no host callback (and the
+    persistent compilation cache can hold it, `jslew._compile`); by
+    `eqx.branched_error_if` where `simulate` is traced inside the caller's `jit`."""
     messages = STATUS_MESSAGES + tuple(f"jslew.simulate: invalid parameter: {r}" for r in rules)
     if isinstance(sim.status, jax.core.Tracer):
         invalid = sim.status == INVALID
         which = jnp.where(invalid, len(STATUS_MESSAGES) + jnp.argmax(broken), sim.status)
-        outputs = eqx.branched_error_if(sim.outputs, sim.status != 0, which, messages)
+        outputs = eqx.branched_error_if(sim.outputs, sim.status != OK, which, messages)
         return eqx.tree_at(lambda s: s.outputs, sim, outputs)
     status = int(sim.status)
-    if status == 0:
+    if status == OK:
         return sim
     which = len(STATUS_MESSAGES) + int(np.argmax(broken)) if status == INVALID else status
-    raise eqx.EquinoxRuntimeError(messages[which])
+    raise SolveError(messages[which])
 
 
 class _Diverged(eqx.Module):
@@ -256,8 +249,8 @@ def _simulate(
         event=diffrax.Event(_Diverged(divergence_bound)),
         throw=False,
     )
-    status = jnp.where(invalid, INVALID, _status(sol.result, sol.ys))
-    ok = status == 0
+    status = jnp.where(invalid, INVALID, solve_status(sol.result, sol.ys))
+    ok = status == OK
     states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), sol.ys)
     outputs = jax.vmap(lambda y: recorded_outputs(sys, y))(states)
     sim = Simulation(
@@ -288,15 +281,17 @@ def simulate_batch(
     ts: Float[Array, " T"],
     *,
     slew_deg: float | Float[Array, " B"] = 30.0,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    options: SolveOptions | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
     solver: diffrax.AbstractSolver | None = None,
-    max_steps: int = 200_000,
-    divergence_bound: float = 1e6,
+    max_steps: int | None = None,
+    divergence_bound: float | None = None,
     dt0: float | None = None,
     adjoint: diffrax.AbstractAdjoint | None = None,
 ) -> Simulation:
-    """Simulate a batch of parameter sets as one system stepped in lockstep.
+    """Simulate a batch of parameter sets as one system stepped in lockstep
+    (`jslew._lockstep`, the engine the fits run too).
 
     `jax.vmap(simulate)` gives every member its own adaptive steps, but a vmapped
     `while` loop masks its whole carry, so saving at `ts` costs O(len(ts)) per
@@ -314,84 +309,37 @@ def simulate_batch(
 
     - `models`: a `SlewModel` whose array leaves carry a leading batch axis `B`
       (e.g. `jax.vmap(lambda c: set_parameters(base, {"C1": c}))(c1s)`).
-    - `ts`, `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`, `dt0`,
-      `adjoint`: as `simulate` (`diffrax.ForwardMode()` for forward-mode derivatives).
+    - `ts`, `options`, `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`,
+      `dt0`, `adjoint`: as `simulate` (`diffrax.ForwardMode()` for forward-mode
+      derivatives).
     - `slew_deg`: one slew, or one per member.
 
     **Returns:** a `Simulation` whose every field has a leading axis `B`.
     """
-    ts = _check_times(ts, rtol, atol)
+    options = solve_options(
+        "simulate_batch",
+        options,
+        DEFAULT_OPTIONS,
+        rtol=rtol,
+        atol=atol,
+        solver=solver,
+        max_steps=max_steps,
+        divergence_bound=divergence_bound,
+        dt0=dt0,
+    )
+    ts = _check_times(ts, options)
     leaves = jax.tree_util.tree_leaves(eqx.filter(models, eqx.is_array))
     if not leaves or jnp.ndim(leaves[0]) < 1:
-        raise ValueError("simulate_batch: models must carry a leading batch axis")
+        raise InvalidInput("simulate_batch: models must carry a leading batch axis")
     batch = jnp.shape(leaves[0])[0]
-    sys = jax.vmap(
-        # A batch's small products are batched dots (`jslew._small`: 2x faster at 1024).
-        lambda m: assemble(dataclasses.replace(m, small_products="dot"))
-    )(models)
+    # A batch's small products are batched dots (`jslew._small`: 2x faster at 1024).
+    members = jax.vmap(lambda m: dataclasses.replace(m, small_products="dot"))(models)
     slew = jnp.broadcast_to(jnp.asarray(slew_deg, float), (batch,))
-    invalid = jax.vmap(lambda m, s: jnp.any(_invalid(m, s, None)[0]))(models, slew)
-    y0 = jax.vmap(initial_state)(models, slew)
-    solver = diffrax.Dopri8() if solver is None else solver
-    one = jax.vmap(vector_field, in_axes=(None, 0, 0))
-
-    def member_max(y):
-        return jnp.max(
-            jnp.stack(
-                [
-                    jnp.max(jnp.abs(x.reshape(batch, -1)), axis=1)
-                    for x in jax.tree_util.tree_leaves(y)
-                ]
-            ),
-            axis=0,
-        )
-
-    def field(t, y, args):
-        dy = one(t, y, args)
-        bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(member_max(dy)) | invalid
-        return jax.tree_util.tree_map(
-            lambda d: jnp.where(bad.reshape((batch,) + (1,) * (d.ndim - 1)), 0.0, d), dy
-        )
-
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver,
-        t0=0.0,
-        t1=ts[-1],
-        dt0=dt0,
-        y0=y0,
-        args=sys,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm),
-        max_steps=max_steps,
-        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
-        throw=False,
-    )
-    ys = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), sol.ys)  # (B, T, ...)
-    peak = jax.vmap(member_max)(sol.ys).max(axis=0)
-    finite = jax.vmap(
-        lambda y: jnp.all(
-            jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(y)])
-        )
-    )(ys)
-    # A member frozen where its field is non-finite keeps finite states: ask the field.
-    last = jax.tree_util.tree_map(lambda x: x[-1], sol.ys)
-    stuck = ~jnp.isfinite(member_max(one(ts[-1], last, sys)))
-    status = jnp.broadcast_to(_status(sol.result, 0.0), (batch,))
-    status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
-    status = jnp.where((status == 0) & (~finite | stuck), 4, status)
-    status = jnp.where(invalid, INVALID, status)
-    ok = status == 0
-
-    def mask(x):
-        return jnp.where(ok.reshape((batch,) + (1,) * (x.ndim - 1)), x, jnp.nan)
-
-    states = jax.tree_util.tree_map(mask, ys)
-    outputs = jax.vmap(lambda s, y: jax.vmap(lambda yy: recorded_outputs(s, yy))(y))(sys, states)
+    out = lockstep(lambda u: members, jnp.zeros((0,)), ts, slew, options, adjoint=adjoint)
     return Simulation(
         ts=jnp.broadcast_to(ts, (batch,) + ts.shape),
-        outputs=outputs,
-        states=states,
-        status=status,
-        num_steps=jnp.broadcast_to(sol.stats["num_accepted_steps"], (batch,)),
+        outputs=out.outputs,
+        states=out.states,
+        status=out.status,
+        num_steps=jnp.broadcast_to(out.num_steps, (batch,)),
     )

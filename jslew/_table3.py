@@ -57,15 +57,16 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from ._compile import filter_jit
 from ._era import EraResult, era, free_decay_window, uniform_dt
+from ._exceptions import InvalidInput
 from ._linear import modal_table, state_matrix
 from ._model import SlewModel, assemble
 from ._modes import mode_shapes
 from ._parameters import set_parameters
 from ._presets import CONTROLLER_NAMES, paper
 from ._quadrature import drag_rule
-from ._solve import STATUS, simulate
+from ._solve import simulate
+from ._status import OK, STATUS
 
 __all__ = [
     "PAPER_TABLE3",
@@ -627,19 +628,12 @@ class Table3:
         return out
 
 
-@filter_jit
-def _simulate(model, ts, rtol, atol, slew_deg):
-    return simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
-
-
 def simulate_slew(model: SlewModel, ts, slew_deg: float = 30.0, rtol=1e-8, atol=1e-10):
-    """`simulate`, compiled once per model structure and trace length (tolerances and
-    slew traced); a failed solve is a `ValueError`."""
-    sim = _simulate(
-        model, jnp.asarray(ts, float), jnp.asarray(rtol), jnp.asarray(atol), jnp.asarray(slew_deg)
-    )
-    if int(sim.status) != 0:
-        raise ValueError(f"simulation failed: {STATUS[int(sim.status)]}")
+    """`simulate` (compiled once per model structure and trace length: tolerances and
+    slew are traced); a failed solve is an `InvalidInput` naming its status."""
+    sim = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
+    if int(sim.status) != OK:
+        raise InvalidInput(f"simulation failed: {STATUS[int(sim.status)]}")
     return sim
 
 

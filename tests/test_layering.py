@@ -12,14 +12,6 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
-# Imports of jslew's private modules in fitting modules that another change is
-# rewriting (the one lockstep engine); each moves to `jslew.internal` with it.
-PENDING = {
-    ("fitting/_lockstep.py", "jslew._parameters"),
-    ("fitting/_lockstep.py", "jslew._solve"),
-    ("fitting/_solve.py", "jslew._compile"),
-}
-
 
 def _modules(package: str) -> dict[str, pathlib.Path]:
     out = {}
@@ -88,8 +80,7 @@ def test_fitting_uses_only_jslew_and_jslew_internal():
                 if private:
                     bad.append(f"{_rel(path)} imports {', '.join(private)} from jslew")
             elif module.startswith("jslew.") and module != "jslew.internal":
-                if (_rel(path), module) not in PENDING:
-                    bad.append(f"{_rel(path)} imports {module}")
+                bad.append(f"{_rel(path)} imports {module}")
     assert not bad, "; ".join(bad)
 
 

@@ -1,5 +1,5 @@
 """The fits' Jacobian: forward sensitivities integrated with the states
-(`fitting._lockstep`) against `jax.jacfwd` through diffrax (`diffrax.ForwardMode`) of
+(`jslew.internal.lockstep`) against `jax.jacfwd` through diffrax (`diffrax.ForwardMode`) of
 the same residuals, and the solver's stopping rule.
 
 Short traces (3 s at 20 Hz) and two modes keep the four compilations cheap.
@@ -128,7 +128,7 @@ def test_lockstep_invalid_member_fails_but_a_signed_coordinate_may_cross_its_bou
     """Issue 12 item 3: the fits' lockstep gives a member whose parameters break a
     physical rule the status `invalid_parameter` (a failed trial point); a fit's signed
     coordinate (`C_v` in the loop's baseline) keeps only its finiteness."""
-    from fitting._lockstep import simulate_lockstep
+    from jslew.internal import lockstep
 
     base = jslew.paper("air", n_modes=2)
     ts = jnp.linspace(0.0, 2.0, 21)
@@ -139,8 +139,9 @@ def test_lockstep_invalid_member_fails_but_a_signed_coordinate_may_cross_its_bou
 
     @jax.jit
     def status(u):
-        kw = dict(rtol=1e-8, atol=1e-10, signed=("C_v",))
-        return simulate_lockstep(setup, u, ts, jnp.full(2, 30.0), **kw)[:2]
+        options = jslew.SolveOptions(rtol=1e-8, atol=1e-10, max_steps=16_384)
+        out = lockstep(setup, u, ts, jnp.full(2, 30.0), options, signed=("C_v",))
+        return out.outputs, out.status
 
     outputs, codes = status(jnp.array([-1e-7]))
     assert [jslew.STATUS[int(c)] for c in codes] == ["ok", "invalid_parameter"]

@@ -63,6 +63,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import diffrax
+
+from .._exceptions import InvalidInput
+from .._options import SolveOptions
 from ._distributions import (
     DISTRIBUTIONS,
     METHODS,
@@ -235,6 +239,13 @@ class SweepConfig:
     - `[run]` `memory_mb`, `chunk_size` (0: from `memory_mb`), `sharding`,
       `eig`, `retries`, `plots`.
     - `source`: where the config came from (named in error messages).
+
+    `options` (a `jslew.SolveOptions`, construction only) gives `rtol`, `atol`,
+    `max_steps`, `divergence_bound` and `solver` (one of `SOLVERS`, default settings)
+    at once: a field it sets (not `None`) replaces the keyword's value where the
+    keyword was left at its default, and is refused where the keyword says otherwise;
+    a sweep chooses its first step, so `options.dt0` must be `None`.
+    `solve_options` is the config's simulation settings as a `jslew.SolveOptions`.
     """
 
     parameters: dict[str, AbstractDistribution]
@@ -266,6 +277,40 @@ class SweepConfig:
     retries: int = 2
     plots: bool = True
     source: str = dataclasses.field(default="sweep config", compare=False)
+    options: dataclasses.InitVar[SolveOptions | None] = None
+
+    def __post_init__(self, options: SolveOptions | None) -> None:
+        if options is None:
+            return
+        if not isinstance(options, SolveOptions):
+            raise InvalidInput(f"SweepConfig.options = {options!r}: must be a jslew.SolveOptions")
+        if options.dt0 is not None:
+            raise InvalidInput(
+                f"SweepConfig.options.dt0 = {options.dt0!r}: must be None (a sweep's "
+                "solver chooses its first step)"
+            )
+        given = {
+            f: getattr(options, f)
+            for f in ("rtol", "atol", "max_steps", "divergence_bound")
+            if getattr(options, f) is not None
+        }
+        if options.solver is not None:
+            name = type(options.solver).__name__
+            if name not in SOLVERS or options.solver != getattr(diffrax, name)():
+                raise InvalidInput(
+                    f"SweepConfig.options.solver = {options.solver!r}: must be one of "
+                    f"{', '.join(SOLVERS)} with its default settings"
+                )
+            given["solver"] = name
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name, value in given.items():
+            current = getattr(self, name)
+            if current != defaults[name] and current != value:
+                raise InvalidInput(
+                    f"SweepConfig: {name} = {current!r} and options.{name} = {value!r} "
+                    "disagree; give one of them"
+                )
+            object.__setattr__(self, name, value)
 
     # -- construction -----------------------------------------------------------
 
@@ -377,6 +422,18 @@ class SweepConfig:
     @property
     def parameter_names(self) -> tuple[str, ...]:
         return tuple(self.parameters)
+
+    @property
+    def solve_options(self) -> SolveOptions:
+        """The simulation settings (`[simulation]`'s `rtol`, `atol`, `max_steps`,
+        `divergence_bound`, `solver`) as a `jslew.SolveOptions`."""
+        return SolveOptions(
+            rtol=self.rtol,
+            atol=self.atol,
+            solver=getattr(diffrax, self.solver)(),
+            max_steps=self.max_steps,
+            divergence_bound=self.divergence_bound,
+        )
 
 
 def _effects(source, table) -> dict[str, dict[str, float]]:

@@ -262,7 +262,7 @@ def sweep_function(
     model = build_model(config)
     names = config.parameter_names
     ts = jnp.asarray(summary_grid(config))
-    solver = getattr(diffrax, config.solver)()
+    options = config.solve_options
     # Forward mode also for plain sweeps: a `lax.while_loop` without the
     # checkpointing buffers of the default adjoint, ~30 % faster (docs/sweeps.md).
     adjoint = diffrax.ForwardMode()
@@ -308,13 +308,9 @@ def sweep_function(
             m,
             ts,
             slew_deg=slew,
-            rtol=config.rtol,
-            atol=config.atol,
-            solver=solver,
-            max_steps=config.max_steps,
+            options=options,
             throw=False,
             adjoint=adjoint,
-            divergence_bound=config.divergence_bound,
         )
         return reduce(m, sim)
 
@@ -330,11 +326,7 @@ def sweep_function(
                     ms,
                     ts,
                     slew_deg=slews,
-                    rtol=config.rtol,
-                    atol=config.atol,
-                    solver=solver,
-                    max_steps=config.max_steps,
-                    divergence_bound=config.divergence_bound,
+                    options=options,
                 )
                 out.update(jax.vmap(reduce)(ms, sims))
             if part != "trajectory":

@@ -14,6 +14,12 @@ package imports from jslew only `jslew` (the public API) and `jslew.internal`
   for functions called from the host only: fits, lab traces, sweep chunks).
 - Parameters: `parameter_checks` (the model's parameter rules as a boolean vector,
   traceable: a solve's invalid-parameter status).
+- Solving: `lockstep` (the lockstep engine of `jslew.simulate_batch`: a batch of
+  members as one ODE, with their forward sensitivities on request) and its result
+  `Lockstep`; `linearise_leaves` (a function's output leaves with their derivatives,
+  and which depend on its input at all); `solve_options` (a function's
+  `jslew.SolveOptions` from its `options=` and its keyword shortcuts, one refusal where
+  they disagree).
 - The command line: `add_mapping_options`, `check_outputs`, `finite_float`,
   `read_input` (the options and output checks shared by every `jslew` sub-command;
   a sibling package adds its sub-commands through the entry-point group
@@ -34,9 +40,16 @@ from .._cli_common import (
     read_input as read_input,
 )
 from .._compile import filter_jit as filter_jit
+from .._lockstep import (
+    Lockstep as Lockstep,
+    linearise_leaves as linearise_leaves,
+    lockstep as lockstep,
+)
+from .._options import solve_options as solve_options
 from .._parameters import parameter_checks as parameter_checks
 
 __all__ = [
+    "Lockstep",
     "add_mapping_options",
     "atomic_path",
     "atomic_paths",
@@ -44,8 +57,11 @@ __all__ = [
     "check_outputs",
     "filter_jit",
     "finite_float",
+    "linearise_leaves",
+    "lockstep",
     "parameter_checks",
     "read_input",
     "save_figure",
+    "solve_options",
     "write_text",
 ]

@@ -1,13 +1,13 @@
-r"""Simulate a group of experiments as one ODE stepped in lockstep, with their forward
-sensitivities.
+r"""The lockstep engine: a batch of simulations solved as one ODE, optionally with their
+forward sensitivities. `jslew.simulate_batch` and the fits (through
+`jslew.internal.lockstep`) both run it.
 
 **Lockstep.** `jax.vmap(jslew.simulate)` gives every member its own steps, but a
 vmapped `while` loop masks its whole carry (the saved states and, under `jax.jacfwd`,
 their tangents) at every step and every save. Here the members' states are stacked
 into one system, the step size is controlled by the max norm over all of them (each
-meets its tolerance; the group takes the steps its hardest member needs), and the loop
-is unbatched. This is `jslew.simulate_batch`'s scheme; the fits need the members on one
-time grid `ts` (the layout groups experiments by it) and their sensitivities.
+meets its tolerance; the batch takes the steps its hardest member needs, which is
+what a vmapped solve costs anyway), and the loop is unbatched.
 
 **Forward sensitivities.** With `sensitivities=True` the tangent equations of the
 vector field $f(t, y, \text{args}(u))$,
@@ -38,18 +38,18 @@ of the discrete solution need not converge to the solution's: at the backlash nu
 a compliant mesh (gap 0, its dead zone smoothed over 1e-5 rad) the gap's column is far
 from finite differences in size and direction. Controlling the tangents' error too
 would resolve it, at the cost of steps everywhere and of the stiff mesh probe's
-Jacobian. So the fits use these sensitivities (their Jacobian only steers the solver;
-the estimate is where the residuals stop falling), and the close-the-loop score tests
-take a one-sided secant of the residuals at each non-smooth null instead
-(`fitting._loop._score_all`).
+Jacobian. So the fits use these sensitivities only to steer their solver (the estimate
+is where the residuals stop falling), and the close-the-loop score tests take a
+one-sided secant of the residuals at each non-smooth null instead.
 
-A member whose state leaves `divergence_bound` or turns non-finite is frozen (states
-and tangents) and gets status `diverged` / `nonfinite`; `max_steps_reached` fails the
-whole group, as in `jslew.simulate_batch`. A member whose parameters break a physical
-rule (`jslew._parameters.parameter_checks`: a few comparisons once per solve; a fit's
-signed coordinates keep only their finiteness) is frozen from the start with status
-`invalid_parameter`, so the fit sees a failed trial point. Status codes are
-`jslew.STATUS`'s.
+**Statuses** (`jslew.Status`). A member whose state leaves `divergence_bound`, or whose
+states, tangents or vector field turn non-finite, is frozen (states and tangents held
+still, so it cannot stall the others) and gets `diverged` / `nonfinite`;
+`max_steps_reached` (and any other failure of the solve) fails the whole batch. A
+member whose parameters break a physical rule (`parameter_checks`: a few comparisons
+once per solve; `signed` parameters keep only their finiteness) or whose slew is not
+finite is frozen from the start as `invalid_parameter`. A failed member's outputs,
+states and tangents are NaN.
 """
 
 from __future__ import annotations
@@ -63,11 +63,33 @@ import jax.numpy as jnp
 import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
 from jax.flatten_util import ravel_pytree
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Float, Int, PyTree
 
-import jslew
-from jslew._parameters import parameter_checks
-from jslew._solve import INVALID, _status
+from ._model import SlewModel, assemble
+from ._options import SolveOptions
+from ._parameters import parameter_checks
+from ._status import DIVERGED, INVALID, NONFINITE, OK, solve_status
+from ._vector_field import initial_state, recorded_outputs, vector_field
+
+
+class Lockstep(eqx.Module):
+    """The result of `lockstep`, every field with a leading member axis `E`.
+
+    **Fields:**
+
+    - `outputs`: recorded channel -> `(E, T)`, V.
+    - `states`: the state pytree at the save times, each leaf `(E, T, ...)`.
+    - `status`: `(E,)` integer codes of `jslew.Status` (0: ok).
+    - `num_steps`: the batch's accepted steps, `()` (one solve for all members).
+    - `tangents`: with sensitivities, channel -> `(E, T, p)`:
+      $\\partial\\,\\text{output}/\\partial u$; else `None`.
+    """
+
+    outputs: dict[str, Float[Array, "E T"]]
+    states: PyTree
+    status: Int[Array, " E"]
+    num_steps: Int[Array, ""]
+    tangents: dict[str, Float[Array, "E T p"]] | None
 
 
 def linearise_leaves(fn: Callable, u: Float[Array, " p"]):
@@ -95,31 +117,38 @@ def linearise_leaves(fn: Callable, u: Float[Array, " p"]):
     return out, tangents, found["mask"]
 
 
-def simulate_lockstep(
-    setup: Callable[[Float[Array, " p"]], jslew.SlewModel],
+def lockstep(
+    setup: Callable[[Float[Array, " p"]], SlewModel],
     u: Float[Array, " p"],
     ts: Float[Array, " T"],
     slew: Float[Array, " E"],
+    options: SolveOptions,
     *,
-    rtol: float,
-    atol: float,
-    solver: diffrax.AbstractSolver | None = None,
-    max_steps: int = 16_384,
-    divergence_bound: float = 1e6,
     sensitivities: bool = False,
     signed: Collection[str] = (),
-) -> tuple[dict[str, Array], Int[Array, " E"], dict[str, Array] | None]:
+    adjoint: diffrax.AbstractAdjoint | None = None,
+) -> Lockstep:
     """Simulate the members `setup(u)` (a `SlewModel` whose array leaves carry a leading
-    member axis `E`) from the slews `slew` `(E,)`, saving at `ts` `(T,)`. `signed`:
-    parameters whose sign rule is waived (the fit's identity coordinates), only their
-    finiteness checked.
+    member axis `E`) from the slews `slew` `(E,)`, degrees, saving at `ts` `(T,)`, s.
 
-    **Returns:** `(outputs, status, tangents)`: a dict channel -> `(E, T)`, the `(E,)`
-    status codes (0 ok), and with `sensitivities` a dict channel -> `(E, T, p)` of
-    $\\partial\\,\\text{output}/\\partial u$ (else `None`). A failed member's outputs
-    and tangents are NaN.
+    **Arguments:**
+
+    - `setup`: the members' models from the coordinates `u` (traced).
+    - `u`: the coordinates, `(p,)`; `(0,)` when nothing is differentiated.
+    - `ts`: the save times, increasing, the first >= 0 (the host checks them).
+    - `slew`: one slew per member.
+    - `options`: the solver settings, every field but `solver` and `dt0` set.
+    - `sensitivities`: also integrate $\\partial y/\\partial u$ (`Lockstep.tangents`).
+    - `signed`: parameter names whose sign rule is waived, only their finiteness
+      checked (a fit's identity coordinates).
+    - `adjoint`: diffrax's adjoint; default `RecursiveCheckpointAdjoint` (reverse mode
+      through the solve); `diffrax.ForwardMode()` for forward mode (the fits: their
+      Jacobian is `sensitivities`).
+
+    **Returns:** a `Lockstep`.
     """
     batch = jnp.shape(slew)[0]
+    bound = options.divergence_bound
     structure: dict = {}
     signed = tuple(signed)
     invalid = jax.vmap(lambda m: jnp.any(parameter_checks(m, signed=signed)))(setup(u))
@@ -127,11 +156,11 @@ def simulate_lockstep(
 
     def prepared(v):  # the members' assembled-model leaves and flat initial states (E, N)
         models = setup(v)
-        sys = jax.vmap(jslew.assemble)(models)
-        y0 = jax.vmap(jslew.initial_state)(models, slew)
+        sys = jax.vmap(assemble)(models)
+        y0 = jax.vmap(initial_state)(models, slew)
         arrays, static = eqx.partition(sys, eqx.is_inexact_array)
-        if jax.tree.leaves(static):
-            raise TypeError("simulate_lockstep: the assembled model has non-float array leaves")
+        if sensitivities and jax.tree.leaves(static):
+            raise TypeError("lockstep: the assembled model has non-float array leaves")
         leaves, structure["treedef"] = jax.tree.flatten(arrays)
         structure["static"] = static
         structure["unravel"] = ravel_pytree(jax.tree.map(lambda x: x[0], y0))[1]
@@ -141,93 +170,101 @@ def simulate_lockstep(
         out, out_t, mask = linearise_leaves(prepared, u)
         *leaves, y_flat = out
         mask, y_t = mask[:-1], out_t[-1]
-        dyn = [x for x, m in zip(leaves, mask, strict=True) if m]
         dyn_t = [x for x, m in zip(out_t[:-1], mask, strict=True) if m]
         Y0 = jnp.concatenate([y_flat[None], y_t])
     else:
         leaves, y_flat = prepared(u)
         mask = [False] * len(leaves)
-        dyn, dyn_t = [], None
+        dyn_t = None
         Y0 = y_flat[None]
+    const = [x for x, m in zip(leaves, mask, strict=True) if not m]
+    dyn = [x for x, m in zip(leaves, mask, strict=True) if m]
     treedef, static, unravel = structure["treedef"], structure["static"], structure["unravel"]
 
-    def assembled(d):
-        it = iter(d)
-        full = [next(it) if m else x for x, m in zip(leaves, mask, strict=True)]
+    def assembled(c, d):
+        ci, di = iter(c), iter(d)
+        full = [next(di) if m else next(ci) for m in mask]
         return eqx.combine(jax.tree.unflatten(treedef, full), static)
 
-    one = jax.vmap(jslew.vector_field, in_axes=(None, 0, 0))
+    one = jax.vmap(vector_field, in_axes=(None, 0, 0))
 
-    def rhs(t, y, d):
-        dy = one(t, jax.vmap(unravel)(y), assembled(d))
+    def rhs(t, y, c, d):
+        dy = one(t, jax.vmap(unravel)(y), assembled(c, d))
         return jax.vmap(lambda z: ravel_pytree(z)[0])(dy)
 
     def member_max(x):  # (E, N) -> (E,)
         return jnp.max(jnp.abs(x), axis=-1)
 
     def derivative(t, Y, args):
+        c, d, d_t = args
         y = Y[0]
         if sensitivities:
-            d, d_t = args
             dy, dS = jax.vmap(
-                lambda s, ds: jax.jvp(lambda yy, dd: rhs(t, yy, dd), (y, d), (s, ds)),
+                lambda s, ds: jax.jvp(lambda yy, dd: rhs(t, yy, c, dd), (y, d), (s, ds)),
                 out_axes=(None, 0),
             )(Y[1:], d_t)
             dY = jnp.concatenate([dy[None], dS])
         else:
-            dy = rhs(t, y, args)
-            dY = dy[None]
+            dY = rhs(t, y, c, d)[None]
         rates = jnp.max(jnp.abs(dY), axis=(0, 2))  # states' and tangents' per member
-        bad = ~(member_max(y) <= divergence_bound) | ~jnp.isfinite(rates)
+        bad = ~(member_max(y) <= bound) | ~jnp.isfinite(rates)
         return dY, bad
 
     def field(t, Y, args):
         dY, bad = derivative(t, Y, args)
         return jnp.where((bad | invalid)[None, :, None], 0.0, dY)
 
+    args = (const, dyn, dyn_t)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field),
-        diffrax.Dopri8() if solver is None else solver,
+        diffrax.Dopri8() if options.solver is None else options.solver,
         t0=0.0,
         t1=ts[-1],
-        dt0=None,
+        dt0=options.dt0,
         y0=Y0,
-        args=(dyn, dyn_t) if sensitivities else dyn,
+        args=args,
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=diffrax.PIDController(
-            rtol=rtol, atol=atol, norm=lambda e: optx.max_norm(e[0])
+            rtol=options.rtol, atol=options.atol, norm=lambda e: optx.max_norm(e[0])
         ),
-        max_steps=max_steps,
-        adjoint=diffrax.ForwardMode(),
+        max_steps=options.max_steps,
+        adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         throw=False,
     )
     ys = sol.ys[:, 0]  # (T, E, N)
-    group = _status(sol.result, 0.0)  # the solve's code; the members' come below
     peak = jnp.max(jnp.abs(ys), axis=(0, 2))
     finite = jnp.all(jnp.isfinite(sol.ys), axis=(0, 1, 3))
     # A member frozen where its field is non-finite keeps finite states: ask the field.
-    stuck = derivative(ts[-1], sol.ys[-1], (dyn, dyn_t) if sensitivities else dyn)[1]
-    status = jnp.broadcast_to(group, (batch,))
-    status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
-    status = jnp.where((status == 0) & (~finite | stuck), 4, status)
+    stuck = derivative(ts[-1], sol.ys[-1], args)[1]
+    status = jnp.broadcast_to(solve_status(sol.result), (batch,))  # the solve's, then each's
+    status = jnp.where((status == OK) & ~(peak <= bound), DIVERGED, status)
+    status = jnp.where((status == OK) & (~finite | stuck), NONFINITE, status)
     status = jnp.where(invalid, INVALID, status)
-    ok = status == 0
+    ok = status == OK
 
     def recorded(d, y):  # (T, E, N) -> channel -> (E, T)
-        s = assembled(d)
-        out = jax.vmap(lambda yt: jax.vmap(jslew.recorded_outputs)(s, jax.vmap(unravel)(yt)))(y)
-        return {c: jnp.swapaxes(x, 0, 1) for c, x in out.items()}
+        s = assembled(const, d)
+        out = jax.vmap(lambda yt: jax.vmap(recorded_outputs)(s, jax.vmap(unravel)(yt)))(y)
+        return {k: jnp.swapaxes(x, 0, 1) for k, x in out.items()}
 
     def failed_nan(x):  # leading axis E
         return jnp.where(ok.reshape((batch,) + (1,) * (x.ndim - 1)), x, jnp.nan)
 
+    flat = jnp.swapaxes(ys, 0, 1)  # (E, T, N)
+    states = jax.tree.map(failed_nan, jax.vmap(jax.vmap(unravel))(flat))
+    steps = sol.stats["num_accepted_steps"]
     if not sensitivities:
-        return {c: failed_nan(x) for c, x in recorded(dyn, ys).items()}, status, None
+        outputs = {k: failed_nan(x) for k, x in recorded(dyn, ys).items()}
+        return Lockstep(
+            outputs=outputs, states=states, status=status, num_steps=steps, tangents=None
+        )
     S = jnp.moveaxis(sol.ys[:, 1:], 1, 0)  # (p, T, E, N)
     outputs, tangents = jax.vmap(
         lambda ds, s: jax.jvp(lambda d, y: recorded(d, y), (dyn, ys), (ds, s)),
         out_axes=(None, 0),
     )(dyn_t, S)
-    outputs = {c: failed_nan(x) for c, x in outputs.items()}
-    tangents = {c: failed_nan(jnp.moveaxis(x, 0, -1)) for c, x in tangents.items()}
-    return outputs, status, tangents
+    outputs = {k: failed_nan(x) for k, x in outputs.items()}
+    tangents = {k: failed_nan(jnp.moveaxis(x, 0, -1)) for k, x in tangents.items()}
+    return Lockstep(
+        outputs=outputs, states=states, status=status, num_steps=steps, tangents=tangents
+    )

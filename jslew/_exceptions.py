@@ -1,0 +1,28 @@
+"""jslew's refusals: one root class, as python-control's `control/exception.py`.
+
+Every error that a user can cause (a bad argument, file, option or setting; a solve
+that failed; a file that cannot be written) is a `JslewError`, so that a caller (the
+`jslew` command line first) catches what jslew means to refuse and nothing else: a
+bug stays a traceback. Each subclass keeps the built-in class it has always been, so
+`except ValueError` and `except OSError` still catch what they did.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+
+
+class JslewError(Exception):
+    """The root of jslew's (and fitting's) refusals. Its message is one line naming
+    what was refused and the rule it breaks."""
+
+
+class InvalidInput(JslewError, ValueError):
+    """An argument, a file's field, an option or a setting breaks its rule."""
+
+
+class SolveError(JslewError, eqx.EquinoxRuntimeError):
+    """A simulation that failed, raised on the host by `jslew.simulate(...,
+    throw=True)` with its status's message (`jslew.Status`). An
+    `equinox.EquinoxRuntimeError`, as the same failure raised inside a caller's `jit`
+    is."""
