@@ -11,6 +11,7 @@ import sys
 import time
 from collections.abc import Callable
 
+from jslew import InvalidInput
 from jslew.internal import add_mapping_options, check_outputs, finite_float, read_input
 
 
@@ -80,14 +81,14 @@ def run(args: argparse.Namespace) -> int:
 
     if args.example:
         if args.air or args.vacuum:
-            raise ValueError("--example uses the bundled traces: give no --air/--vacuum")
+            raise InvalidInput("--example uses the bundled traces: give no --air/--vacuum")
         args.air, args.vacuum = example_paths()
     if not (args.air or args.vacuum):
-        raise ValueError("give --air and/or --vacuum trace files, or --example")
+        raise InvalidInput("give --air and/or --vacuum trace files, or --example")
     if args.modes < 1:
-        raise ValueError(f"--modes = {args.modes}: must be >= 1")
+        raise InvalidInput(f"--modes = {args.modes}: must be >= 1")
     if not 0 < args.alpha < 1:
-        raise ValueError(f"--alpha = {args.alpha}: must be in (0, 1)")
+        raise InvalidInput(f"--alpha = {args.alpha}: must be in (0, 1)")
     traces = []
     for atm, path in (("air", args.air), ("vacuum", args.vacuum)):
         if path:

@@ -13,6 +13,7 @@ import math
 import os
 import sys
 
+from jslew import InvalidInput
 from jslew.internal import (
     add_mapping_options,
     atomic_paths,
@@ -77,13 +78,13 @@ def _pairs(text: str | None, option: str) -> dict[str, float]:
         name, eq, value = item.partition("=")
         name = name.strip()
         if not eq or not name:
-            raise ValueError(f"--{option}: {item!r} is not NAME=VALUE")
+            raise InvalidInput(f"--{option}: {item!r} is not NAME=VALUE")
         try:
             number = float(value)
         except ValueError:
-            raise ValueError(f"--{option}: {name} = {value!r} is not a number") from None
+            raise InvalidInput(f"--{option}: {name} = {value!r} is not a number") from None
         if not math.isfinite(number):
-            raise ValueError(f"--{option}: {name} = {value!r} must be finite")
+            raise InvalidInput(f"--{option}: {name} = {value!r} must be finite")
         out[name] = number
     return out
 
@@ -93,7 +94,7 @@ def _names(text: str | None, option: str) -> list[str] | None:
         return None
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise ValueError(f"--{option}: give at least one name")
+        raise InvalidInput(f"--{option}: give at least one name")
     return names
 
 
@@ -105,15 +106,15 @@ def run(args: argparse.Namespace) -> int:
     from ._report import plot_fit, plot_profile, write_report
 
     if not args.air and not args.vacuum:
-        raise ValueError("give --air A.csv, --vacuum V.csv, or both")
+        raise InvalidInput("give --air A.csv, --vacuum V.csv, or both")
     outputs = {"--json": args.json, "--plot": args.plot}
     for name in args.profile:
         outputs[f"--plot (profile of {name})"] = _profile_plot(args.plot, name)
     check_outputs(outputs)
     if args.modes < 1:
-        raise ValueError(f"--modes = {args.modes}: must be >= 1")
+        raise InvalidInput(f"--modes = {args.modes}: must be >= 1")
     if args.starts < 1:
-        raise ValueError(f"--starts = {args.starts}: must be >= 1")
+        raise InvalidInput(f"--starts = {args.starts}: must be >= 1")
     notes: list[str] = []
     experiments = []
     controllers = {}
@@ -122,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
             continue
         trace = read_input(path, args, controller=args.controller, slew_deg=args.slew_deg)
         if trace.atmosphere not in (None, atm):
-            raise ValueError(
+            raise InvalidInput(
                 f"{path}: its header says atmosphere: {trace.atmosphere}, but it is given as "
                 f"--{atm}; pass it as --{trace.atmosphere} (or correct its header)"
             )
@@ -146,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     initial = _pairs(args.initial, "initial")
     unknown = [n for n in initial if n not in free]
     if unknown:
-        raise ValueError(f"--initial: {', '.join(unknown)} not among the free parameters")
+        raise InvalidInput(f"--initial: {', '.join(unknown)} not among the free parameters")
     free_params = [_free_parameter(n, initial.get(n), args.drag) for n in free]
     effects = tuple(jslew.make_effect(name) for name in args.effect)
     problem = fitting.Problem(
@@ -163,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     )
     for name in args.profile:
         if name not in problem.names:
-            raise ValueError(f"--profile {name}: not among the free parameters")
+            raise InvalidInput(f"--profile {name}: not among the free parameters")
     kwargs = dict(solver=args.solver, starts=args.starts, max_steps=args.max_steps, throw=False)
 
     result = fitting.fit(problem, **kwargs)
@@ -202,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
             for prof in profiles.values():
                 plot_profile(prof, tmp.pop(0))
     if failures:
-        raise ValueError("; ".join(failures) + (f" (report: {args.json})" if args.json else ""))
+        raise InvalidInput("; ".join(failures) + (f" (report: {args.json})" if args.json else ""))
     return 0
 
 

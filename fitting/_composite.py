@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jslew
+from jslew import InvalidInput
 
 from ._fit import build_result, starts_for
 from ._layout import Selection, row_scale, score_residuals
@@ -65,7 +66,7 @@ class Composite:
         slot_step: int = 4,
     ):
         if slot_step < 1:
-            raise ValueError(f"slot_step = {slot_step!r}: must be >= 1")
+            raise InvalidInput(f"slot_step = {slot_step!r}: must be >= 1")
         self.base = base
         self.slot_step = int(slot_step)
         self.problem = base.replace(free=tuple(parameters), effects=tuple(effects))
@@ -136,13 +137,13 @@ class Composite:
         index = {n: j for j, n in enumerate(self.names)}
         unknown = [n for n in names if n not in index]
         if unknown:
-            raise ValueError(
+            raise InvalidInput(
                 f"free parameter(s) {', '.join(unknown)} are not in the composite model "
                 f"({', '.join(self.names)})"
             )
         for n, t in zip(names, view.transforms, strict=True):
             if t.kind != self.kinds[n]:
-                raise ValueError(
+                raise InvalidInput(
                     f"free parameter {n!r}: transform {t.kind!r}, but the composite model "
                     f"fits it as {self.kinds[n]!r} (the kind is part of the compiled program)"
                 )

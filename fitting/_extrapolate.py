@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 import jslew
+from jslew import InvalidInput
 
 from ._fit import experiment_rows, fit
 from ._problem import Problem
@@ -95,7 +96,7 @@ def air_to_vacuum(problem: Problem, *, preset: bool = True, **fit_kwargs) -> Ext
     """
     atms = {e.atmosphere for e in problem.experiments}
     if atms != {"air", "vacuum"}:
-        raise ValueError(
+        raise InvalidInput(
             "air_to_vacuum: the problem needs both air and vacuum experiments, has "
             + ", ".join(sorted(atms))
         )

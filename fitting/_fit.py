@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 import jslew
+from jslew import InvalidInput
 
 from ._layout import (
     Layout,
@@ -54,7 +55,7 @@ def starts_for(problem: Problem, starts, spread: float = 1.0) -> np.ndarray:
         return spread_starts(u0, problem.transforms, int(starts), spread)
     rows_ = list(starts)
     if not rows_:
-        raise ValueError("starts: need at least one start")
+        raise InvalidInput("starts: need at least one start")
     return np.stack([problem.coordinates(r) for r in rows_])
 
 
@@ -88,7 +89,7 @@ def fit(
     **Returns:** a `FitResult`.
     """
     if not isinstance(problem, Problem):
-        raise ValueError(f"fit: problem must be a fitting.Problem, got {type(problem).__name__}")
+        raise InvalidInput(f"fit: problem must be a fitting.Problem, got {type(problem).__name__}")
     layout = problem.layout()
     optimiser = make_solver(solver, rtol, atol)
     u0s = starts_for(problem, starts, spread)

@@ -46,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jslew
+from jslew import InvalidInput
 
 from . import _diagnostics as diag
 from ._composite import Composite
@@ -313,7 +314,7 @@ def _era_shift(ef, dt: float) -> list[str]:
     sel = (t >= t0) & (t <= t1)
     step = max(1, int(round(0.04 / dt)))
     if np.count_nonzero(sel) // step < 60:
-        raise ValueError("free decay too short")
+        raise InvalidInput("free decay too short")
     d = jslew.era(y[sel][::step], dt * step, order=6)
     mm = jslew.era(m[sel][::step], dt * step, order=6)
     comp = diag.modal_shift(
@@ -440,7 +441,7 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
                 jac[:, column[n]] = (r_h - r_at) / h
         jacobians[key] = jac
     if () not in jacobians:
-        raise ValueError(f"score tests: the current model's simulation failed ({failed})")
+        raise InvalidInput(f"score tests: the current model's simulation failed ({failed})")
     nuisance = [column[n] for n in current.names if n in column]
     jb = jacobians[()][:, nuisance]
     sigma2 = float(r @ r) / max(1, r.size - len(nuisance))
@@ -585,7 +586,7 @@ def close_loop(
     current = comp.fit(base.free, starts=starts, throw=False, **fit_kw)
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
-        raise ValueError(f"the baseline fit did not converge ({current.status}): no loop")
+        raise InvalidInput(f"the baseline fit did not converge ({current.status}): no loop")
     baseline = current
     selected: list[str] = []
     selected_values: dict[str, dict[str, float]] = {}

@@ -31,6 +31,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 import jslew
+from jslew import InvalidInput
 
 from ._fit import FitContext, _values
 from ._problem import AIR_PARAMETERS, DEFAULT_INITIAL, FreeParameter
@@ -76,18 +77,18 @@ class ModalTarget:
 
     def __post_init__(self):
         if self.controller not in jslew.CONTROLLERS:
-            raise ValueError(f"ModalTarget.controller = {self.controller!r}: unknown")
+            raise InvalidInput(f"ModalTarget.controller = {self.controller!r}: unknown")
         if self.atmosphere not in jslew.ATMOSPHERES:
-            raise ValueError(f"ModalTarget.atmosphere = {self.atmosphere!r}: unknown")
+            raise InvalidInput(f"ModalTarget.atmosphere = {self.atmosphere!r}: unknown")
         if not (isinstance(self.mode, int) and self.mode >= 1):
-            raise ValueError(f"ModalTarget.mode = {self.mode!r}: must be an integer >= 1")
+            raise InvalidInput(f"ModalTarget.mode = {self.mode!r}: must be an integer >= 1")
         values = [self.frequency_hz, self.sigma_frequency, self.sigma_damping]
         if self.damping_pct is not None:
             values.append(self.damping_pct)
         if not all(math.isfinite(float(v)) for v in values):
-            raise ValueError(f"ModalTarget {self}: values must be finite")
+            raise InvalidInput(f"ModalTarget {self}: values must be finite")
         if self.frequency_hz <= 0 or self.sigma_frequency <= 0 or self.sigma_damping <= 0:
-            raise ValueError(f"ModalTarget {self}: frequency and uncertainties must be > 0")
+            raise InvalidInput(f"ModalTarget {self}: frequency and uncertainties must be > 0")
 
 
 def table3_targets(
@@ -102,7 +103,7 @@ def table3_targets(
             if modes is None or i + 1 in modes:
                 out.append(ModalTarget(ctrl, atm, i + 1, f, d, **kw))
     if not out:
-        raise ValueError(f"Table 3 has no {rows!r} rows in {atmosphere!r} for modes {modes}")
+        raise InvalidInput(f"Table 3 has no {rows!r} rows in {atmosphere!r} for modes {modes}")
     return out
 
 
@@ -182,7 +183,7 @@ class ModalProblem:
     ):
         self.targets = tuple(targets)
         if not self.targets:
-            raise ValueError("ModalProblem: need at least one target")
+            raise InvalidInput("ModalProblem: need at least one target")
         self.n_modes, self.effects, self.fixed = int(n_modes), tuple(effects), dict(fixed or {})
         keys = []
         for t in self.targets:
@@ -195,7 +196,7 @@ class ModalProblem:
             known = jslew.parameter_names(m)
             bad = [n for n in self.fixed if n not in known]
             if bad:
-                raise ValueError(
+                raise InvalidInput(
                     f"fixed parameter(s) {bad} do not exist; known: {', '.join(known)}"
                 )
             vals = {
@@ -208,17 +209,17 @@ class ModalProblem:
             p if isinstance(p, FreeParameter) else FreeParameter(str(p)) for p in free
         )
         if not self.free:
-            raise ValueError("free: need at least one free parameter")
+            raise InvalidInput("free: need at least one free parameter")
         known = jslew.parameter_names(self.models[0])
         for p in self.free:
             if p.name not in known:
-                raise ValueError(
+                raise InvalidInput(
                     f"free parameter {p.name!r} does not exist in this model; known: "
                     + ", ".join(known)
                 )
         names = [p.name for p in self.free]
         if len(set(names)) != len(names):
-            raise ValueError(f"free parameters {names}: each at most once")
+            raise InvalidInput(f"free parameters {names}: each at most once")
         self.names = tuple(names)
         self.transforms = tuple(p.resolved_transform() for p in self.free)
         self.owners = tuple(p.owner() for p in self.free)
@@ -230,13 +231,13 @@ class ModalProblem:
                 if not t.admits(value):
                     value = DEFAULT_INITIAL.get(p.name, value)
             if not t.admits(value):
-                raise ValueError(f"free parameter {p.name!r}: initial {value!r} {t.rule()}")
+                raise InvalidInput(f"free parameter {p.name!r}: initial {value!r} {t.rule()}")
             init.append(float(value))
         self.initial = np.array(init)
         n = sum(1 + (t.damping_pct is not None) for t in self.targets)
         self.n_obs = n
         if n < len(self.names):
-            raise ValueError(
+            raise InvalidInput(
                 f"{n} modal figures cannot determine {len(self.names)} free parameters"
             )
         measured, weights, modes, applies = [], [], [], []
@@ -275,7 +276,7 @@ class ModalProblem:
         out = []
         for n, t, v in zip(self.names, self.transforms, values, strict=True):
             if not t.admits(v):
-                raise ValueError(f"free parameter {n!r} = {v!r}: {t.rule()}")
+                raise InvalidInput(f"free parameter {n!r} = {v!r}: {t.rule()}")
             out.append(t.coordinate(v))
         return np.array(out)
 

@@ -7,6 +7,8 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
+from jslew import InvalidInput
+
 
 @dataclasses.dataclass(frozen=True)
 class ModeShift:
@@ -44,7 +46,7 @@ def _as_modes(name: str, modes) -> list[tuple[float, float]]:
     for m in modes:
         f, z = (float(v) for v in m)
         if not (math.isfinite(f) and f > 0 and math.isfinite(z)):
-            raise ValueError(f"{name}: mode {m!r} needs a frequency > 0 and a finite damping")
+            raise InvalidInput(f"{name}: mode {m!r} needs a frequency > 0 and a finite damping")
         out.append((f, z))
     return sorted(out)
 
@@ -71,7 +73,7 @@ def modal_shift(
     **Returns:** a `ModalComparison`.
     """
     if not max_relative_gap > 0:
-        raise ValueError(f"max_relative_gap = {max_relative_gap!r} must be > 0")
+        raise InvalidInput(f"max_relative_gap = {max_relative_gap!r} must be > 0")
     mm = _as_modes("model_modes", model_modes)
     dm = _as_modes("data_modes", data_modes)
     cands = sorted(

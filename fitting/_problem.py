@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 import jslew
+from jslew import InvalidInput
 from jslew.internal import solve_options
 
 from ._transform import TRANSFORMS, Transform, make_transform
@@ -90,23 +91,23 @@ class Experiment:
 
     def __post_init__(self):
         if not isinstance(self.trace, jslew.Trace):
-            raise ValueError(f"Experiment.trace must be a jslew.Trace, got {type(self.trace)}")
+            raise InvalidInput(f"Experiment.trace must be a jslew.Trace, got {type(self.trace)}")
         where = self.label
         atm = self.atmosphere if self.atmosphere is not None else self.trace.atmosphere
         ctrl = self.controller if self.controller is not None else self.trace.controller
         slew = self.slew_deg if self.slew_deg is not None else self.trace.slew_deg
         if atm not in jslew.ATMOSPHERES:
-            raise ValueError(
+            raise InvalidInput(
                 f"{where}: atmosphere {atm!r} unknown; the trace must say 'air' or 'vacuum' "
                 "(metadata '# atmosphere:') or it must be given"
             )
         if ctrl not in jslew.CONTROLLERS:
-            raise ValueError(
+            raise InvalidInput(
                 f"{where}: controller {ctrl!r} unknown; the trace must name one of "
                 f"{', '.join(jslew.CONTROLLERS)} (metadata '# controller:') or it must be given"
             )
         if slew is None or not math.isfinite(float(slew)):
-            raise ValueError(
+            raise InvalidInput(
                 f"{where}: slew_deg is {slew!r}; the trace must give it (metadata "
                 "'# slew_deg:') or it must be given, finite"
             )
@@ -116,18 +117,18 @@ class Experiment:
         for key in ("t_min", "t_max"):
             value = getattr(self, key)
             if value is not None and not math.isfinite(float(value)):
-                raise ValueError(f"{where}: {key} = {value!r} must be finite")
+                raise InvalidInput(f"{where}: {key} = {value!r} must be finite")
         t = np.asarray(self.trace.t, float)
         bad = [c for c, y in self.trace.channels.items() if not np.all(np.isfinite(y))]
         if not np.all(np.isfinite(t)) or bad:
-            raise ValueError(f"{where}: NaN or inf in {', '.join(bad) or 't'}")
+            raise InvalidInput(f"{where}: NaN or inf in {', '.join(bad) or 't'}")
         lo = 0.0 if self.t_min is None else max(0.0, float(self.t_min))
         hi = math.inf if self.t_max is None else float(self.t_max)
         keep = (t >= lo) & (t <= hi)
         if np.count_nonzero(keep) < 2:
             span = f"{t[0]:g}..{t[-1]:g} s"
             window = f"[{lo:g}, {hi:g}] s"
-            raise ValueError(
+            raise InvalidInput(
                 f"{where}: no overlapping time: {np.count_nonzero(keep)} sample(s) of the "
                 f"trace (which spans {span}) fall in the fitted window {window}; the "
                 "simulation starts at t = 0, so a trace must have samples at t >= 0"
@@ -184,21 +185,21 @@ class FreeParameter:
             else:
                 kind = "identity"
         if kind not in TRANSFORMS:
-            raise ValueError(
+            raise InvalidInput(
                 f"free parameter {self.name!r}: transform {kind!r} must be one of "
                 f"{', '.join(TRANSFORMS)}"
             )
         try:
             return make_transform(kind, self.lower, self.upper)
         except ValueError as e:
-            raise ValueError(f"free parameter {self.name!r}: {e}") from None
+            raise InvalidInput(f"free parameter {self.name!r}: {e}") from None
 
     def owner(self) -> str:
         owner = self.belongs_to
         if owner is None:
             owner = "air" if self.name in AIR_PARAMETERS else "shared"
         if owner not in OWNERS:
-            raise ValueError(
+            raise InvalidInput(
                 f"free parameter {self.name!r}: belongs_to = {owner!r} must be one of "
                 f"{', '.join(OWNERS)}"
             )
@@ -252,9 +253,9 @@ class Problem:
     ):
         experiments = tuple(e if isinstance(e, Experiment) else Experiment(e) for e in experiments)
         if not experiments:
-            raise ValueError("a Problem needs at least one experiment")
+            raise InvalidInput("a Problem needs at least one experiment")
         if not any(not e.held_out for e in experiments):
-            raise ValueError("every experiment is held out: nothing to fit")
+            raise InvalidInput("every experiment is held out: nothing to fit")
         self.experiments = experiments
         self.n_modes = int(n_modes)
         self.drag = drag
@@ -272,14 +273,14 @@ class Problem:
         )
         for key, value in (("rtol", options.rtol), ("atol", options.atol)):
             if not (math.isfinite(float(value)) and float(value) > 0):
-                raise ValueError(f"{key} = {value!r}: must be > 0")
+                raise InvalidInput(f"{key} = {value!r}: must be > 0")
         if int(options.max_steps) < 16:
-            raise ValueError(f"max_ode_steps = {options.max_steps!r}: must be >= 16")
+            raise InvalidInput(f"max_ode_steps = {options.max_steps!r}: must be >= 16")
         bound, dt0 = options.divergence_bound, options.dt0
         if not (math.isfinite(float(bound)) and float(bound) > 0):
-            raise ValueError(f"divergence_bound = {bound!r}: must be > 0")
+            raise InvalidInput(f"divergence_bound = {bound!r}: must be > 0")
         if dt0 is not None and not (math.isfinite(float(dt0)) and float(dt0) > 0):
-            raise ValueError(f"dt0 = {dt0!r}: must be > 0")
+            raise InvalidInput(f"dt0 = {dt0!r}: must be > 0")
         # Python numbers: the options are static in the compiled residuals.
         self.options = jslew.SolveOptions(
             rtol=float(options.rtol),
@@ -314,13 +315,13 @@ class Problem:
         known = jslew.parameter_names(model)
         for name, value in self.fixed.items():
             if name not in known:
-                raise ValueError(
+                raise InvalidInput(
                     f"fixed parameter {name!r} does not exist in this model; known: "
                     + ", ".join(known)
                 )
             value = float(value)
             if not math.isfinite(value):
-                raise ValueError(f"fixed parameter {name!r} = {value!r}: must be finite")
+                raise InvalidInput(f"fixed parameter {name!r} = {value!r}: must be finite")
             if name in AIR_PARAMETERS and e.atmosphere != "air":
                 continue
             values[name] = value
@@ -335,16 +336,16 @@ class Problem:
             channels = tuple(channels)
             origin = "the fitted channels"
             if not channels:
-                raise ValueError("channels: need at least one channel")
+                raise InvalidInput("channels: need at least one channel")
         unknown = [c for c in channels if c not in jslew.CHANNELS]
         if unknown:
-            raise ValueError(f"channels {unknown}: unknown; known: {', '.join(jslew.CHANNELS)}")
+            raise InvalidInput(f"channels {unknown}: unknown; known: {', '.join(jslew.CHANNELS)}")
         if len(set(channels)) != len(channels):
-            raise ValueError(f"channels {list(channels)}: each at most once")
+            raise InvalidInput(f"channels {list(channels)}: each at most once")
         for e in self.experiments:
             missing = [c for c in channels if c not in e.trace.channels]
             if missing:
-                raise ValueError(
+                raise InvalidInput(
                     f"{e.label} lacks channel(s) {', '.join(missing)} of {origin} "
                     f"({', '.join(channels)}); it has {', '.join(e.trace.channel_names)}. "
                     "Fit a set every trace has (channels=...)"
@@ -353,7 +354,7 @@ class Problem:
             for c in channels:
                 y = np.asarray(e.trace.channels[c])[window]
                 if np.ptp(y) == 0:
-                    raise ValueError(
+                    raise InvalidInput(
                         f"{e.label}: channel {c} is constant in the fitted window, so its "
                         "scale rms(y - mean y) is 0 and it cannot be weighted (section 9)"
                     )
@@ -362,26 +363,26 @@ class Problem:
     def _free(self, free) -> tuple[FreeParameter, ...]:
         out = tuple(p if isinstance(p, FreeParameter) else FreeParameter(str(p)) for p in free)
         if not out:
-            raise ValueError("free: need at least one free parameter")
+            raise InvalidInput("free: need at least one free parameter")
         names = [p.name for p in out]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
-            raise ValueError(f"free parameter(s) {', '.join(dup)} given twice")
+            raise InvalidInput(f"free parameter(s) {', '.join(dup)} given twice")
         for p in out:
             for e, model in zip(self.experiments, self.models, strict=True):
                 known = jslew.parameter_names(model)
                 if p.name not in known:
-                    raise ValueError(
+                    raise InvalidInput(
                         f"free parameter {p.name!r} does not exist in the model of {e.label} "
                         f"({e.controller}); known: " + ", ".join(known)
                     )
             if p.name in self.fixed:
-                raise ValueError(f"parameter {p.name!r} is both free and fixed")
+                raise InvalidInput(f"parameter {p.name!r} is both free and fixed")
             owner = p.owner()
             if owner != "shared" and not any(
                 e.atmosphere == owner and not e.held_out for e in self.experiments
             ):
-                raise ValueError(
+                raise InvalidInput(
                     f"free parameter {p.name!r} belongs to the {owner}, but no {owner} "
                     "experiment is fitted: the data cannot determine it"
                 )
@@ -403,7 +404,7 @@ class Problem:
                 value = DEFAULT_INITIAL[p.name]
                 origin = "default initial value"
         if not transform.admits(value):
-            raise ValueError(
+            raise InvalidInput(
                 f"free parameter {p.name!r}: {origin} {value!r} {transform.rule()}; "
                 "give an initial value"
             )
@@ -431,15 +432,15 @@ class Problem:
         if isinstance(values, Mapping):
             missing = [n for n in self.names if n not in values]
             if missing:
-                raise ValueError(f"values lack free parameter(s) {', '.join(missing)}")
+                raise InvalidInput(f"values lack free parameter(s) {', '.join(missing)}")
             values = [values[n] for n in self.names]
         values = list(values)
         if len(values) != len(self.names):
-            raise ValueError(f"{len(values)} values for {len(self.names)} free parameters")
+            raise InvalidInput(f"{len(values)} values for {len(self.names)} free parameters")
         out = []
         for name, t, v in zip(self.names, self.transforms, values, strict=True):
             if not t.admits(v):
-                raise ValueError(f"free parameter {name!r} = {v!r}: {t.rule()}")
+                raise InvalidInput(f"free parameter {name!r} = {v!r}: {t.rule()}")
             out.append(t.coordinate(v))
         return np.array(out)
 
@@ -447,7 +448,7 @@ class Problem:
         """The same problem with the experiments in `atmosphere` held out: simulated and
         scored at every point but not fitted."""
         if atmosphere not in jslew.ATMOSPHERES:
-            raise ValueError(f"atmosphere {atmosphere!r}: must be 'air' or 'vacuum'")
+            raise InvalidInput(f"atmosphere {atmosphere!r}: must be 'air' or 'vacuum'")
         experiments = [
             dataclasses.replace(e, held_out=e.held_out or e.atmosphere == atmosphere)
             for e in self.experiments

@@ -18,6 +18,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
+from jslew import InvalidInput
+
 from ._solve import Pin, run_starts
 
 CHI2_95 = 3.841458820694124
@@ -79,11 +81,11 @@ def profile(result, name: str, *, points: int | None = None, width: float = 3.0,
     """
     ctx = result.context
     if ctx is None:
-        raise ValueError("profile: this FitResult keeps no solver context")
+        raise InvalidInput("profile: this FitResult keeps no solver context")
     if name not in result.names:
-        raise ValueError(f"profile: {name!r} is not a free parameter ({', '.join(result.names)})")
+        raise InvalidInput(f"profile: {name!r} is not a free parameter ({', '.join(result.names)})")
     if not result.converged:
-        raise ValueError("profile: the fit did not converge; there is no minimum to profile")
+        raise InvalidInput("profile: the fit did not converge; there is no minimum to profile")
     k = result.names.index(name)
     problem = ctx.problem
     transform = problem.transforms[k]
@@ -98,7 +100,7 @@ def profile(result, name: str, *, points: int | None = None, width: float = 3.0,
     else:
         n = 2 * ctx.batch if points is None else int(points)
         if n < 2:
-            raise ValueError(f"profile: points = {n}: need at least 2")
+            raise InvalidInput(f"profile: points = {n}: need at least 2")
         half = width * se if math.isfinite(se) else math.log(10)
         if not half > 1e-6 * max(1.0, abs(u_hat[k])):  # noise-free data: s^2 ~ 0
             half = 0.05 * max(1.0, abs(u_hat[k])) if transform.kind == "identity" else 0.05

@@ -16,6 +16,8 @@ from collections.abc import Mapping
 import numpy as np
 import scipy.special
 
+from jslew import InvalidInput
+
 from ._signal import _as_signal
 
 
@@ -136,7 +138,7 @@ def regressor_correlations(
     for name, sig in regressors.items():
         s = _as_signal(f"regressor {name!r}", sig)
         if s.size != n:
-            raise ValueError(f"regressor {name!r} has {s.size} samples, the residual {n}")
+            raise InvalidInput(f"regressor {name!r} has {s.size} samples, the residual {n}")
         sc = s - s.mean()
         scale = max(float(np.max(np.abs(s))), 1e-300)
         centered = bool(np.max(np.abs(sc)) > 1e-12 * scale)
@@ -173,7 +175,7 @@ def candidate_regressors(
     td = _as_signal("theta_dot", theta_dot)
     ea = _as_signal("e_a", e_a)
     if td.size != ea.size:
-        raise ValueError(f"theta_dot and e_a must have the same length: {td.size}, {ea.size}")
+        raise InvalidInput(f"theta_dot and e_a must have the same length: {td.size}, {ea.size}")
     if e_0 is None:
         e_0 = 0.02 * float(np.max(np.abs(ea)))
     out = {

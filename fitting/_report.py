@@ -10,6 +10,7 @@ import textwrap
 
 import numpy as np
 
+from jslew import InvalidInput
 from jslew.internal import atomic_path, save_figure as _save_figure
 
 from ._result import FitResult, _clean
@@ -42,7 +43,7 @@ def plot_fit(result: FitResult, path: str | os.PathLike, *, extrapolation=None) 
 
     exps = [e for e in result.experiments if e.measured is not None]
     if not exps:
-        raise ValueError("plot_fit: the result has no experiments to plot")
+        raise InvalidInput("plot_fit: the result has no experiments to plot")
     channels = list(exps[0].measured.channel_names)
     predicted = {}
     if extrapolation is not None:

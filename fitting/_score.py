@@ -42,6 +42,8 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.special
 
+from jslew import InvalidInput
+
 __all__ = [
     "KeepDecision",
     "LikelihoodRatio",
@@ -85,7 +87,7 @@ def chi2_sf(x, k):
     """
     xa, ka = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(k, dtype=float))
     if np.any(ka < 0):
-        raise ValueError(f"chi2_sf: dof k = {float(ka[ka < 0].flat[0])!r} must be >= 0")
+        raise InvalidInput(f"chi2_sf: dof k = {float(ka[ka < 0].flat[0])!r} must be >= 0")
     tail = scipy.special.chdtrc(np.where(ka > 0, ka, 1.0), np.where(xa > 0, xa, 1.0))
     out = np.where(xa <= 0, 1.0, np.where(ka == 0, 0.0, tail))
     out = np.where(np.isnan(xa) | np.isnan(ka), np.nan, out)
@@ -240,9 +242,9 @@ def _as_matrix(name: str, a, n: int) -> np.ndarray:
     if a.ndim == 1:
         a = a[:, None]
     if a.ndim != 2 or a.shape[0] != n:
-        raise ValueError(f"score_test: {name} must have shape ({n}, k), got {a.shape}")
+        raise InvalidInput(f"score_test: {name} must have shape ({n}, k), got {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"score_test: {name} has NaN or inf entries")
+        raise InvalidInput(f"score_test: {name} has NaN or inf entries")
     return a
 
 
@@ -323,13 +325,13 @@ def score_test(
     r = np.asarray(r, dtype=float).reshape(-1)
     n = r.shape[0]
     if not np.all(np.isfinite(r)):
-        raise ValueError("score_test: r has NaN or inf entries")
+        raise InvalidInput("score_test: r has NaN or inf entries")
     J_b = np.asarray(J_b, dtype=float)
     J_b = np.zeros((n, 0)) if J_b.size == 0 else _as_matrix("J_b", J_b, n)
     J_e = _as_matrix("J_e", J_e, n)
     k = J_e.shape[1]
     if not (math.isfinite(sigma2) and sigma2 > 0):
-        raise ValueError(f"score_test: sigma2 = {sigma2!r} must be finite and > 0")
+        raise InvalidInput(f"score_test: sigma2 = {sigma2!r} must be finite and > 0")
     if one_sided is None:
         sided = np.zeros(k, bool)
     elif isinstance(one_sided, (bool, np.bool_)):
@@ -337,11 +339,11 @@ def score_test(
     else:
         sided = np.asarray(list(one_sided), dtype=bool)
         if sided.shape != (k,):
-            raise ValueError(
+            raise InvalidInput(
                 f"score_test: one_sided has {sided.size} entries but J_e has {k} columns"
             )
     if not 0 < rtol < 1:
-        raise ValueError(f"score_test: rtol = {rtol!r} must be in (0, 1)")
+        raise InvalidInput(f"score_test: rtol = {rtol!r} must be in (0, 1)")
 
     # Orthonormal basis of span(J_b), rank-revealing.
     if J_b.shape[1]:
@@ -492,13 +494,13 @@ def likelihood_ratio(
     **Returns:** a `LikelihoodRatio` (unpacks as `statistic, p_value`).
     """
     if not (rss_null > 0 and rss_alt > 0):
-        raise ValueError(
+        raise InvalidInput(
             f"likelihood_ratio: rss_null = {rss_null!r} and rss_alt = {rss_alt!r} must be > 0"
         )
     if n < 1 or k_extra < 1:
-        raise ValueError(f"likelihood_ratio: n = {n!r} and k_extra = {k_extra!r} must be >= 1")
+        raise InvalidInput(f"likelihood_ratio: n = {n!r} and k_extra = {k_extra!r} must be >= 1")
     if n_one_sided not in (0, 1) or n_one_sided > k_extra:
-        raise ValueError(
+        raise InvalidInput(
             f"likelihood_ratio: n_one_sided = {n_one_sided!r} must be 0 or 1 (and <= "
             "k_extra); for more one-sided parameters the chi-bar-square weights need the "
             "covariance: use score_test"
@@ -507,7 +509,7 @@ def likelihood_ratio(
         stat = n * math.log(rss_null / rss_alt)
     else:
         if not (math.isfinite(sigma2) and sigma2 > 0):
-            raise ValueError(f"likelihood_ratio: sigma2 = {sigma2!r} must be finite and > 0")
+            raise InvalidInput(f"likelihood_ratio: sigma2 = {sigma2!r} must be finite and > 0")
         stat = (rss_null - rss_alt) / sigma2
     stat = max(0.0, stat)
     if n_one_sided:
@@ -524,9 +526,9 @@ def bic(rss: float, n: int, n_params: int) -> float:
     mean anything.
     """
     if not rss > 0:
-        raise ValueError(f"bic: rss = {rss!r} must be > 0")
+        raise InvalidInput(f"bic: rss = {rss!r} must be > 0")
     if n < 1 or n_params < 0:
-        raise ValueError(f"bic: n = {n!r} must be >= 1 and n_params = {n_params!r} >= 0")
+        raise InvalidInput(f"bic: n = {n!r} must be >= 1 and n_params = {n_params!r} >= 0")
     return n * math.log(rss / n) + n_params * math.log(n)
 
 
@@ -611,9 +613,9 @@ def keep_effect(
     candidates), and BIC falls by 37.1".
     """
     if n_candidates < 1:
-        raise ValueError(f"keep_effect: n_candidates = {n_candidates!r} must be >= 1")
+        raise InvalidInput(f"keep_effect: n_candidates = {n_candidates!r} must be >= 1")
     if not 0 < alpha < 1:
-        raise ValueError(f"keep_effect: alpha = {alpha!r} must be in (0, 1)")
+        raise InvalidInput(f"keep_effect: alpha = {alpha!r} must be in (0, 1)")
     lr = likelihood_ratio(rss_null, rss_alt, n, k_extra, sigma2, n_one_sided)
     a_corr = alpha / n_candidates
     b0 = bic(rss_null, n, n_params_null)

@@ -36,6 +36,7 @@ from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, Float, PyTree, Scalar
 
 import jslew
+from jslew import InvalidInput
 from jslew.internal import filter_jit
 
 
@@ -96,12 +97,12 @@ def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
     `StepStopped`; an optimistix instance is returned as it is."""
     if isinstance(solver, str):
         if solver not in SOLVERS:
-            raise ValueError(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
+            raise InvalidInput(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
         made = SOLVERS[solver](rtol=rtol, atol=atol)
         return StepStopped(made) if isinstance(made, optx.AbstractGaussNewton) else made
     if isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
         return solver
-    raise ValueError(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
+    raise InvalidInput(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
 
 
 def solver_name(solver) -> str:
@@ -400,7 +401,7 @@ def spread_starts(u0: np.ndarray, transforms, n: int, spread: float = 1.0) -> np
     ones anywhere in their central range (`|u| <= 3 spread`)."""
     u0 = np.asarray(u0, float)
     if n < 1:
-        raise ValueError(f"starts = {n}: need at least 1")
+        raise InvalidInput(f"starts = {n}: need at least 1")
     rows = [u0]
     if n > 1:
         z = 2 * _halton(n - 1, u0.size) - 1

@@ -12,6 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jslew import InvalidInput
+
 from ._signal import _as_signal
 
 
@@ -42,12 +44,12 @@ def power_spectrum(r, dt: float, nperseg: int | None = None) -> tuple[np.ndarray
     """
     x = _as_signal("r", r, min_len=4)
     if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt = {dt!r} must be finite and > 0")
+        raise InvalidInput(f"dt = {dt!r} must be finite and > 0")
     n = x.size
     if nperseg is None:
         nperseg = n // 2 if n >= 128 else n
     if int(nperseg) != nperseg or not 4 <= nperseg <= n:
-        raise ValueError(f"nperseg = {nperseg!r} must be an integer in [4, {n}]")
+        raise InvalidInput(f"nperseg = {nperseg!r} must be an integer in [4, {n}]")
     nperseg = int(nperseg)
     step = max(1, nperseg // 2)
     starts = range(0, n - nperseg + 1, step)
@@ -96,7 +98,7 @@ def spectrum_peaks(
     powerful first.
     """
     if n_peaks < 1 or half_width < 0:
-        raise ValueError(f"n_peaks = {n_peaks!r} must be >= 1 and half_width >= 0")
+        raise InvalidInput(f"n_peaks = {n_peaks!r} must be >= 1 and half_width >= 0")
     f, p = power_spectrum(r, dt, nperseg)
     total = float(p.sum())
     if total <= 0.0:

@@ -17,6 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from jslew import InvalidInput
+
 TransformKind = Literal["log", "bounded", "identity"]
 TRANSFORMS: tuple[str, ...] = ("log", "bounded", "identity")
 
@@ -36,7 +38,7 @@ class Transform(eqx.Module):
 
     def __check_init__(self):
         if self.kind not in TRANSFORMS:
-            raise ValueError(f"transform = {self.kind!r}: must be one of {', '.join(TRANSFORMS)}")
+            raise InvalidInput(f"transform = {self.kind!r}: must be one of {', '.join(TRANSFORMS)}")
 
     def value(self, u):
         """$v(u)$."""
@@ -100,11 +102,11 @@ def make_transform(
     """A `Transform`; `bounded` needs finite `lower < upper`."""
     if kind == "bounded":
         if lower is None or upper is None:
-            raise ValueError("transform 'bounded' needs both lower and upper bounds")
+            raise InvalidInput("transform 'bounded' needs both lower and upper bounds")
         if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
-            raise ValueError(f"bounds ({lower!r}, {upper!r}): need finite lower < upper")
+            raise InvalidInput(f"bounds ({lower!r}, {upper!r}): need finite lower < upper")
     elif lower is not None or upper is not None:
-        raise ValueError(
+        raise InvalidInput(
             f"bounds are given but transform = {kind!r}; bounds need transform 'bounded'"
         )
     lo = 0.0 if lower is None else float(lower)

@@ -17,13 +17,15 @@ from typing import NamedTuple
 import numpy as np
 import scipy.special
 
+from jslew import InvalidInput
+
 from ._score import chi2_sf
 from ._signal import _as_signal
 
 
 def _check_lag(max_lag: int, n: int) -> int:
     if int(max_lag) != max_lag or not 1 <= max_lag < n:
-        raise ValueError(f"max_lag = {max_lag!r} must be an integer in [1, {n - 1}] (N = {n})")
+        raise InvalidInput(f"max_lag = {max_lag!r} must be an integer in [1, {n - 1}] (N = {n})")
     return int(max_lag)
 
 
@@ -36,7 +38,7 @@ def _normal_quantile(confidence: float) -> float:
     answer NaN or inf).
     """
     if not 0 < confidence < 1:
-        raise ValueError(f"confidence = {confidence!r} must be in (0, 1)")
+        raise InvalidInput(f"confidence = {confidence!r} must be in (0, 1)")
     return float(-scipy.special.ndtri(0.5 * (1.0 - confidence)))
 
 
@@ -145,7 +147,7 @@ def whiteness_test(
     n = np.asarray(r).size
     h = int(lags[-1])
     if not 0 <= n_params < h:
-        raise ValueError(f"n_params = {n_params!r} must be in [0, max_lag) = [0, {h})")
+        raise InvalidInput(f"n_params = {n_params!r} must be in [0, max_lag) = [0, {h})")
     k = lags[1:]
     q = float(n * (n + 2) * np.sum(acf[1:] ** 2 / (n - k)))
     dof = h - n_params
@@ -215,9 +217,9 @@ def cross_correlation(
     x = _as_signal("r", r)
     y = _as_signal("u", u)
     if x.size != y.size:
-        raise ValueError(f"r and u must have the same length, got {x.size} and {y.size}")
+        raise InvalidInput(f"r and u must have the same length, got {x.size} and {y.size}")
     if band not in ("white", "bartlett"):
-        raise ValueError(f"band = {band!r} must be 'white' or 'bartlett'")
+        raise InvalidInput(f"band = {band!r} must be 'white' or 'bartlett'")
     n = x.size
     max_lag = _check_lag(max_lag, n)
     x = x - x.mean()

@@ -8,6 +8,7 @@ import equinox as eqx
 from jaxtyping import Array, Float
 
 from . import _validation as v
+from ._exceptions import InvalidInput
 
 AtmosphereName = Literal["air", "vacuum"]
 
@@ -35,5 +36,5 @@ class Atmosphere(eqx.Module):
 
     def __check_init__(self):
         if self.name not in ("air", "vacuum"):
-            raise ValueError(f"Atmosphere.name = {self.name!r}: must be 'air' or 'vacuum'")
+            raise InvalidInput(f"Atmosphere.name = {self.name!r}: must be 'air' or 'vacuum'")
         v.enforce(self)

@@ -18,6 +18,8 @@ import os
 import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 
+from ._exceptions import InvalidInput, JslewError
+
 __all__ = [
     "atomic_path",
     "atomic_paths",
@@ -30,7 +32,7 @@ __all__ = [
 ]
 
 
-class _WriteError(OSError):
+class _WriteError(JslewError, OSError):
     """A failed write, its message naming the target (never a temporary name)."""
 
 
@@ -151,10 +153,10 @@ def _creatable_folder(folder: str) -> None:
         probe = parent
     if not os.path.isdir(probe):
         if probe == os.path.abspath(folder):
-            raise ValueError(f"{folder} exists and is not a folder")
-        raise ValueError(f"{probe} is not a folder, so the folder {folder} cannot be made")
+            raise InvalidInput(f"{folder} exists and is not a folder")
+        raise InvalidInput(f"{probe} is not a folder, so the folder {folder} cannot be made")
     if not os.access(probe, os.W_OK | os.X_OK):
-        raise ValueError(f"folder {probe} is not writable")
+        raise InvalidInput(f"folder {probe} is not writable")
 
 
 def check_file_target(path: str | os.PathLike) -> None:
@@ -172,16 +174,16 @@ def check_file_target(path: str | os.PathLike) -> None:
     """
     path = os.fspath(path)
     if not path:
-        raise ValueError("the output file name is empty")
+        raise InvalidInput("the output file name is empty")
     target = os.path.abspath(path)
     if os.path.isdir(target):
-        raise ValueError(f"{path} is a folder; give a file name")
+        raise InvalidInput(f"{path} is a folder; give a file name")
     if os.path.lexists(target) and not os.path.isfile(target):
-        raise ValueError(f"{path} exists and is not a regular file; give another name")
+        raise InvalidInput(f"{path} exists and is not a regular file; give another name")
     try:
         _creatable_folder(os.path.dirname(path) or os.curdir)
     except ValueError as e:
-        raise ValueError(f"{path}: {e}") from None
+        raise InvalidInput(f"{path}: {e}") from None
 
 
 def check_folder_target(path: str | os.PathLike, owned: Iterable[str] = ()) -> None:
@@ -200,21 +202,21 @@ def check_folder_target(path: str | os.PathLike, owned: Iterable[str] = ()) -> N
     """
     path = os.fspath(path)
     if not path:
-        raise ValueError("the output folder name is empty")
+        raise InvalidInput("the output folder name is empty")
     if os.path.lexists(path) and not os.path.isdir(path):
-        raise ValueError(f"{path} exists and is not a folder; give a folder name")
+        raise InvalidInput(f"{path} exists and is not a folder; give a folder name")
     if not os.path.isdir(path):
         try:
             _creatable_folder(path)
         except ValueError as e:
-            raise ValueError(f"{path}: {e}") from None
+            raise InvalidInput(f"{path}: {e}") from None
         return
     if not os.access(path, os.W_OK | os.X_OK):
-        raise ValueError(f"folder {path} is not writable")
+        raise InvalidInput(f"folder {path} is not writable")
     for item in owned:
         target = os.path.join(path, item.rstrip("/"))
         if item.endswith("/"):
             if os.path.lexists(target) and not os.path.isdir(target):
-                raise ValueError(f"{target} is a file where this command makes a folder")
+                raise InvalidInput(f"{target} is a file where this command makes a folder")
         elif os.path.isdir(target) or (os.path.lexists(target) and not os.path.isfile(target)):
-            raise ValueError(f"{target} is not a regular file; this command writes a file there")
+            raise InvalidInput(f"{target} is not a regular file; this command writes a file there")

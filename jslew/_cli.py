@@ -5,9 +5,11 @@ Each command module defines `register(subparsers)`, which adds its parser and se
 on jslew add their sub-commands (fitting's `fit` and `closeloop`) through an entry
 point of the group `jslew.commands` whose object is a `register(subparsers)` function
 adding them; jslew never imports them by name. Errors that users can cause (bad
-files, bad options, failed solves) are `ValueError`s or `OSError`s: they end the
-command with one clear line on stderr and exit code 2, as do malformed options
-(`OneLineParser`). Every command checks all its output paths (`check_outputs`)
+files, bad options, failed solves: `jslew.JslewError`, the root of jslew's and
+fitting's refusals) and the operating system's refusals (`OSError`: a file that
+cannot be read or written) end the command with one clear line on stderr and exit
+code 2, as do malformed options (`OneLineParser`); anything else is a bug, and its
+traceback is kept. Every command checks all its output paths (`check_outputs`)
 before it starts any work.
 
 Compiled programs are kept between runs in a per-user folder (`jslew._compile.
@@ -21,12 +23,12 @@ import importlib
 import importlib.metadata
 import os
 import pathlib
-import re
 import sys
 from collections.abc import Callable
 
 from ._cli_common import OneLineParser
 from ._compile import cache_dir, host_checks, set_process_flags, use_persistent_cache
+from ._exceptions import JslewError
 
 # jslew's sub-command modules, in the order `jslew --help` lists them; the entry
 # points of `COMMAND_GROUP` follow, by name (one a package).
@@ -112,19 +114,10 @@ def _run(args) -> int:
             _start_cache()
         with host_checks():
             return int(args.func(args) or 0)
-    except (ValueError, OSError) as e:
+    except (JslewError, OSError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"jslew {args.command}: error: {msg}", file=sys.stderr)
         return 2
-    except Exception as e:  # equinox runtime errors from failed solves
-        text = str(e)
-        for line in text.splitlines():
-            # equinox prefixes the message: "equinox.EquinoxRuntimeError: jslew.simulate: ..."
-            found = re.search(r"\bjslew\.\w+: .*", line)
-            if found:
-                print(f"jslew {args.command}: error: {found.group(0).strip()}", file=sys.stderr)
-                return 2
-        raise
 
 
 def _start_cache() -> None:

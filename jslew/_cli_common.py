@@ -9,6 +9,7 @@ import os
 from collections.abc import Iterable, Mapping
 
 from ._atomic import check_file_target, check_folder_target
+from ._exceptions import InvalidInput
 from ._memory import DEFAULT_MAX_MEMORY, format_size, parse_size
 from ._model import SlewModel
 from ._presets import CONTROLLER_NAMES, paper
@@ -42,7 +43,7 @@ def add_model_options(p: argparse.ArgumentParser, *, atmosphere=True, controller
 
 def positive_int(name: str, value: int) -> int:
     if value < 1:
-        raise ValueError(f"--{name} = {value}: must be >= 1")
+        raise InvalidInput(f"--{name} = {value}: must be >= 1")
     return value
 
 
@@ -86,7 +87,7 @@ def check_outputs(
     def claim(option: str, path: str) -> None:
         key = os.path.realpath(path)
         if key in seen:
-            raise ValueError(f"{option} {path}: the same file as {seen[key]}")
+            raise InvalidInput(f"{option} {path}: the same file as {seen[key]}")
         seen[key] = option
 
     for option, path in (files or {}).items():
@@ -95,7 +96,7 @@ def check_outputs(
         try:
             check_file_target(path)
         except ValueError as e:
-            raise ValueError(f"{option} {path}: {_tail(e, path)}") from None
+            raise InvalidInput(f"{option} {path}: {_tail(e, path)}") from None
         if option.split(" ")[0] in IMAGE_OPTIONS:
             _check_image_format(option, path)
         claim(option, path)
@@ -106,7 +107,7 @@ def check_outputs(
         try:
             check_folder_target(path, owned)
         except ValueError as e:
-            raise ValueError(f"{option} {path}: {_tail(e, path)}") from None
+            raise InvalidInput(f"{option} {path}: {_tail(e, path)}") from None
         for name in owned:
             if not name.endswith("/"):
                 claim(option, os.path.join(path, name))
@@ -129,7 +130,7 @@ def _check_image_format(option: str, path: str) -> None:
 
     known = FigureCanvasBase.get_supported_filetypes()
     if ext not in known:
-        raise ValueError(
+        raise InvalidInput(
             f"{option} {path}: matplotlib writes no '.{ext}' images "
             f"(known: {', '.join(sorted(known))})"
         )
@@ -215,7 +216,7 @@ def mapping_from_args(args, *, always: bool = False):
         for text in getattr(args, dest):
             for k, v in split_pairs(text, option).items():
                 if k in out:
-                    raise ValueError(f"--{option}: {k} is given twice")
+                    raise InvalidInput(f"--{option}: {k} is given twice")
                 out[k] = v
         return out
 
@@ -225,7 +226,7 @@ def mapping_from_args(args, *, always: bool = False):
             try:
                 out[k] = kind(v)
             except ValueError:
-                raise ValueError(f"--{option}: {k}={v!r} is not a number") from None
+                raise InvalidInput(f"--{option}: {k}={v!r} is not a number") from None
         return out
 
     kwargs = {}
@@ -240,7 +241,7 @@ def mapping_from_args(args, *, always: bool = False):
     for item in args.meta:
         key, eq, value = item.partition("=")
         if not eq or not key.strip():
-            raise ValueError(f"--meta {item!r}: write KEY=VALUE")
+            raise InvalidInput(f"--meta {item!r}: write KEY=VALUE")
         meta[key.strip()] = value.strip()
     return TraceMapping(
         channels=pairs("map", "map"),

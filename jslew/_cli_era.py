@@ -24,6 +24,7 @@ from ._era import (
     stabilisation,
     uniform_dt,
 )
+from ._exceptions import InvalidInput
 from ._mac import mac_matrix
 from ._memory import check_memory
 from ._table3 import DEFAULT_CHANNELS, parameter_readings, slew_window, table3
@@ -132,20 +133,20 @@ def _channels(arg: str | None, present: tuple[str, ...]) -> list[str]:
         if not chosen:
             chosen = [c for c in present if c != "e_a"]
         if not chosen:
-            raise ValueError("the trace has no strain or angle channel to identify from")
+            raise InvalidInput("the trace has no strain or angle channel to identify from")
         return chosen
     chosen = [c.strip() for c in arg.split(",") if c.strip()]
     if not chosen:
-        raise ValueError(f"--channels = {arg!r}: name at least one channel")
+        raise InvalidInput(f"--channels = {arg!r}: name at least one channel")
     for c in chosen:
         if c not in CHANNELS:
-            raise ValueError(f"--channels: unknown channel {c!r} (known: {', '.join(CHANNELS)})")
+            raise InvalidInput(f"--channels: unknown channel {c!r} (known: {', '.join(CHANNELS)})")
         if c not in present:
-            raise ValueError(
+            raise InvalidInput(
                 f"--channels: channel {c!r} is not in the trace (it has {', '.join(present)})"
             )
     if len(set(chosen)) != len(chosen):
-        raise ValueError(f"--channels = {arg!r}: a channel is named twice")
+        raise InvalidInput(f"--channels = {arg!r}: a channel is named twice")
     return chosen
 
 
@@ -166,7 +167,7 @@ def _hankel(args, T: int, m: int) -> tuple[int, int, str]:
     for name in ("rows", "cols"):
         value = getattr(args, name)
         if value is not None and value < 1:
-            raise ValueError(f"--{name} = {value}: must be >= 1")
+            raise InvalidInput(f"--{name} = {value}: must be >= 1")
     if args.rows is not None and args.cols is not None:
         return args.rows, args.cols, "given"
     if args.rows is not None:
@@ -202,7 +203,7 @@ def _model_modes(args, tr, chans):
             "the trace's atmosphere or controller is unknown (give --atmosphere, --controller)",
         )
     if args.modes < 1:
-        raise ValueError(f"--modes = {args.modes}: must be >= 1")
+        raise InvalidInput(f"--modes = {args.modes}: must be >= 1")
     from ._linear import modal_table
     from ._presets import paper
 
@@ -216,11 +217,11 @@ def run_era(args: argparse.Namespace) -> int:
     tr = read_input(path, args)
     chans = _channels(args.channels, tr.channel_names)
     if args.order is not None and args.order < 2:
-        raise ValueError(f"--order = {args.order}: must be >= 2 (a mode needs two states)")
+        raise InvalidInput(f"--order = {args.order}: must be >= 2 (a mode needs two states)")
     if args.max_order < 2:
-        raise ValueError(f"--max-order = {args.max_order}: must be >= 2")
+        raise InvalidInput(f"--max-order = {args.max_order}: must be >= 2")
     if not (np.isfinite(args.max_hankel) and args.max_hankel >= 0):
-        raise ValueError(f"--max-hankel = {args.max_hankel}: must be >= 0 (0: no cap)")
+        raise InvalidInput(f"--max-hankel = {args.max_hankel}: must be >= 0 (0: no cap)")
     strain = [c for c in chans if c.startswith("e_o")] or chans
     t0, t1, reason = slew_window(
         tr.t,
@@ -231,7 +232,7 @@ def run_era(args: argparse.Namespace) -> int:
     )
     win = tr.window(t0, t1)
     if win.t.size < 4:
-        raise ValueError(f"{path}: window [{t0:g}, {t1:g}] s holds {win.t.size} samples")
+        raise InvalidInput(f"{path}: window [{t0:g}, {t1:g}] s holds {win.t.size} samples")
     dt = uniform_dt(win.t, path, steps="the time steps in the window")
     y = win.as_array(chans)
     rows, cols, hankel_rule = _hankel(args, *y.shape)
@@ -248,7 +249,7 @@ def run_era(args: argparse.Namespace) -> int:
     try:
         res = era(y, dt, order=args.order, max_order=args.max_order, rows=rows, cols=cols)
     except ValueError as e:
-        raise ValueError(
+        raise InvalidInput(
             f"{path}, window [{win.t[0]:g}, {win.t[-1]:g}] s ({win.t.size} samples), "
             f"channels {','.join(chans)}: {e}"
         ) from None
@@ -383,20 +384,20 @@ def _parse_set(items: list[str]) -> dict[str, float]:
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
-            raise ValueError(f"--set {item!r}: write NAME=VALUE, e.g. c_s=0.00858")
+            raise InvalidInput(f"--set {item!r}: write NAME=VALUE, e.g. c_s=0.00858")
         try:
             out[name.strip()] = float(value)
         except ValueError:
-            raise ValueError(f"--set {item!r}: {value!r} is not a number") from None
+            raise InvalidInput(f"--set {item!r}: {value!r} is not a number") from None
     return out
 
 
 def run_table3(args: argparse.Namespace) -> int:
     check_outputs({"--json": args.json, "--md": args.md})
     if not args.t_end > 0:
-        raise ValueError(f"--t-end = {args.t_end}: must be > 0")
+        raise InvalidInput(f"--t-end = {args.t_end}: must be > 0")
     if not args.rate > 0:
-        raise ValueError(f"--rate = {args.rate}: must be > 0")
+        raise InvalidInput(f"--rate = {args.rate}: must be > 0")
     tab = table3(
         drag=args.drag,
         t_end=args.t_end,

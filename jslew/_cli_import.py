@@ -7,6 +7,7 @@ import argparse
 import os
 
 from ._cli_common import add_mapping_options, check_outputs, finite_float, mapping_from_args
+from ._exceptions import InvalidInput
 
 
 def register(sub) -> None:
@@ -39,14 +40,14 @@ def run(args: argparse.Namespace) -> int:
 
     out, side = args.out, sidecar_path(args.out)
     if not os.path.exists(args.source):
-        raise ValueError(f"{args.source}: cannot read: no such file")
+        raise InvalidInput(f"{args.source}: cannot read: no such file")
     for target in (out, side):
         if os.path.exists(target) and os.path.samefile(target, args.source):
-            raise ValueError(f"{target}: is the input file; write the trace elsewhere")
+            raise InvalidInput(f"{target}: is the input file; write the trace elsewhere")
     if not args.force:
         for target in (out, side):
             if os.path.exists(target):
-                raise ValueError(f"{target}: exists; give --force to replace it")
+                raise InvalidInput(f"{target}: exists; give --force to replace it")
     check_outputs({"--out": out, "--out (its record)": side})
     mapping = mapping_from_args(args, always=True)
     imported = import_trace(

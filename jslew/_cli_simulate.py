@@ -17,6 +17,7 @@ from ._cli_common import (
     model_from_args,
     positive_int,
 )
+from ._exceptions import InvalidInput
 from ._linear import modal_table
 from ._memory import check_memory
 from ._plots import plot_slew
@@ -73,14 +74,14 @@ def sample_times(t_end: float, rate: float, models=(), limit: int | None = None)
     """The sample times `0, 1/rate, .., t_end`; with `models`, the memory of simulating
     each of them is checked against `limit` first (before anything is allocated)."""
     if not t_end > 0:
-        raise ValueError(f"--t-end = {t_end}: must be > 0")
+        raise InvalidInput(f"--t-end = {t_end}: must be > 0")
     if not rate > 0:
-        raise ValueError(f"--rate = {rate}: must be > 0")
+        raise InvalidInput(f"--rate = {rate}: must be > 0")
     if not np.isfinite(t_end * rate):
-        raise ValueError(f"--t-end * --rate = {t_end * rate}: must be finite")
+        raise InvalidInput(f"--t-end * --rate = {t_end * rate}: must be finite")
     n = int(round(t_end * rate))
     if n < 1:
-        raise ValueError(f"--t-end * --rate = {t_end * rate}: need at least 2 samples")
+        raise InvalidInput(f"--t-end * --rate = {t_end * rate}: need at least 2 samples")
     for model in models:
         check_memory(
             f"{n + 1} samples (--t-end {t_end:g} s at --rate {rate:g} Hz)",

@@ -7,6 +7,7 @@ import argparse
 import sys
 
 from ._cli_common import add_memory_option, max_memory
+from ._exceptions import InvalidInput
 
 
 def register(subparsers) -> None:
@@ -54,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs(folders={"--out": (args.out, SWEEP_FILES)})
     if args.max_chunks is not None and args.max_chunks < 1:
-        raise ValueError(f"--max-chunks = {args.max_chunks}: must be >= 1")
+        raise InvalidInput(f"--max-chunks = {args.max_chunks}: must be >= 1")
     config = SweepConfig.from_toml(args.config)
 
     def log(msg: str) -> None:

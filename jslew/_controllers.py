@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from . import _validation as v
+from ._exceptions import InvalidInput
 
 
 class AbstractController(eqx.Module):
@@ -101,4 +102,4 @@ def controller_name(controller: AbstractController) -> str:
         return "torque_shaping"
     if isinstance(controller, OutputFeedback):
         return "output_feedback"
-    raise ValueError(f"controller {type(controller).__name__} has no trace-file name")
+    raise InvalidInput(f"controller {type(controller).__name__} has no trace-file name")

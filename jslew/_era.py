@@ -48,6 +48,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ._atomic import atomic_path
+from ._exceptions import InvalidInput
 from ._traces import MAX_ABS_VALUE
 
 __all__ = [
@@ -273,19 +274,19 @@ class StabilisationOrder:
 
 def _check_int(name: str, value, minimum: int, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an integer ({what}); got {value!r}")
+        raise InvalidInput(f"{name} must be an integer ({what}); got {value!r}")
     value = int(value)
     if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum} ({what}); got {value}")
+        raise InvalidInput(f"{name} must be >= {minimum} ({what}); got {value}")
     return value
 
 
 def _check_dt(dt) -> float:
     if isinstance(dt, bool) or not isinstance(dt, numbers.Real):
-        raise ValueError(f"dt must be a real number (the sampling interval); got {dt!r}")
+        raise InvalidInput(f"dt must be a real number (the sampling interval); got {dt!r}")
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be finite and > 0 (the sampling interval); got {dt}")
+        raise InvalidInput(f"dt must be finite and > 0 (the sampling interval); got {dt}")
     return dt
 
 
@@ -296,7 +297,7 @@ def uniform_dt(t: np.ndarray, what: str, *, steps: str = "the time steps") -> fl
     diffs = np.diff(t)
     dt = float(np.median(diffs))
     if not np.all(np.abs(diffs - dt) <= 1e-6 * max(dt, 1e-300)):
-        raise ValueError(
+        raise InvalidInput(
             f"{what}: ERA needs uniformly sampled data; {steps} range from "
             f"{diffs.min():.6g} to {diffs.max():.6g} s"
         )
@@ -306,35 +307,35 @@ def uniform_dt(t: np.ndarray, what: str, *, steps: str = "the time steps") -> fl
 def _check_outputs(y) -> np.ndarray:
     arr = np.asarray(y)
     if np.iscomplexobj(arr):
-        raise ValueError("y must be real-valued (measured outputs); got complex data")
+        raise InvalidInput("y must be real-valued (measured outputs); got complex data")
     try:
         arr = arr.astype(float)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"y must be a numeric array of shape (T, m); {err}") from None
+        raise InvalidInput(f"y must be a numeric array of shape (T, m); {err}") from None
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2:
-        raise ValueError(
+        raise InvalidInput(
             f"y must have shape (T, m) (samples by outputs) or (T,); got shape {arr.shape}"
         )
     if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise ValueError(f"y must have at least one sample and one output; got shape {arr.shape}")
+        raise InvalidInput(f"y must have at least one sample and one output; got shape {arr.shape}")
     bad = ~np.isfinite(arr)
     if bad.any():
         first = int(np.argwhere(bad)[0, 0])
-        raise ValueError(
+        raise InvalidInput(
             f"y contains NaN or inf ({int(bad.sum())} entries, first at sample "
             f"{first}); ERA needs finite samples: cut the window or fill the gaps"
         )
     big = np.abs(arr) >= MAX_ABS_VALUE
     if big.any():
         first = int(np.argwhere(big)[0, 0])
-        raise ValueError(
+        raise InvalidInput(
             f"y must be finite and below {MAX_ABS_VALUE:g} in magnitude; sample {first} "
             f"holds {arr[first][big[first]][0]!r}"
         )
     if np.all(np.ptp(arr, axis=0) == 0):
-        raise ValueError(
+        raise InvalidInput(
             "y is constant in every output: a constant signal has no dynamics to "
             "identify (remove the offset only if something decays)"
         )
@@ -370,27 +371,27 @@ def _hankel_sizes(
     if cols is None:
         cols = max(T - rows, 1)
     if rows + cols > T:
-        raise ValueError(
+        raise InvalidInput(
             f"window too short: need rows + cols <= T (H1 uses samples up to index "
             f"rows + cols - 1); got rows={rows}, cols={cols}, T={T}"
         )
     if clip:
         n_max = min(n_req, rows * m, cols)
         if n_max < 2:
-            raise ValueError(
+            raise InvalidInput(
                 f"window too short: the largest usable order min(max_order, rows*m, "
                 f"cols) = {n_max} is < 2 (T={T}, m={m}, rows={rows}, cols={cols})"
             )
         return rows, cols, n_max
     need = math.ceil(n_req / m) + n_req
     if rows * m < n_req:
-        raise ValueError(
+        raise InvalidInput(
             f"window too short for order={n_req}: need rows*m >= order (H0 has "
             f"rows*m = {rows}*{m} = {rows * m} rows); with T={T} samples at least "
             f"ceil(order/m) + order = {need} are needed"
         )
     if cols < n_req:
-        raise ValueError(
+        raise InvalidInput(
             f"window too short for order={n_req}: need cols >= order (H0 has "
             f"cols={cols} columns); with T={T} samples at least ceil(order/m) + "
             f"order = {need} are needed"
@@ -466,7 +467,7 @@ class _Realiser:
     def realise(self, n: int, cmi_threshold: float):
         s_n = self.s[:n]
         if not s_n[-1] > 0:
-            raise ValueError(
+            raise InvalidInput(
                 f"order={n} exceeds the numerical rank of H0 ({int(np.sum(self.s > 0))}"
                 f" non-zero singular values)"
             )
@@ -621,13 +622,13 @@ def _run_orders(
 def _check_tols(freq_tol, damp_tol, cmi_threshold, noise_factor=None) -> None:
     for name, val in (("freq_tol", freq_tol), ("damp_tol", damp_tol)):
         if not (isinstance(val, numbers.Real) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a finite relative tolerance > 0; got {val!r}")
+            raise InvalidInput(f"{name} must be a finite relative tolerance > 0; got {val!r}")
     if not (isinstance(cmi_threshold, numbers.Real) and 0 <= cmi_threshold <= 100):
-        raise ValueError(f"cmi_threshold must be a percentage in [0, 100]; got {cmi_threshold!r}")
+        raise InvalidInput(f"cmi_threshold must be a percentage in [0, 100]; got {cmi_threshold!r}")
     if noise_factor is not None and not (
         isinstance(noise_factor, numbers.Real) and math.isfinite(noise_factor) and noise_factor >= 1
     ):
-        raise ValueError(f"noise_factor must be a finite number >= 1; got {noise_factor!r}")
+        raise InvalidInput(f"noise_factor must be a finite number >= 1; got {noise_factor!r}")
 
 
 def _choose(
@@ -928,7 +929,7 @@ def stabilisation(
         for n in orders
     ]
     if not orders:
-        raise ValueError("orders must contain at least one order")
+        raise InvalidInput("orders must contain at least one order")
     T, m = arr.shape
     rows, cols, n_max = _hankel_sizes(T, m, max(orders), rows, cols, clip=False)
     real = _Realiser(arr, dt, rows, cols, n_max)
@@ -975,25 +976,29 @@ def free_decay_window(
     """
     tt = np.asarray(t, dtype=float)
     if tt.ndim != 1 or tt.size < 4:
-        raise ValueError(f"t must be a 1-D array of at least 4 sample times; got shape {tt.shape}")
+        raise InvalidInput(
+            f"t must be a 1-D array of at least 4 sample times; got shape {tt.shape}"
+        )
     if not np.all(np.isfinite(tt)) or not np.all(np.diff(tt) > 0):
-        raise ValueError("t must be finite and strictly increasing")
+        raise InvalidInput("t must be finite and strictly increasing")
     sig = np.asarray(signal, dtype=float)
     if sig.ndim == 1:
         sig = sig[:, None]
     if sig.ndim != 2 or sig.shape[0] != tt.size:
-        raise ValueError(
+        raise InvalidInput(
             f"signal must have shape (T,) or (T, k) with T = len(t) = "
             f"{tt.size}; got shape {np.shape(signal)}"
         )
     if not np.all(np.isfinite(sig)):
-        raise ValueError("signal contains NaN or inf")
+        raise InvalidInput("signal contains NaN or inf")
     if not (isinstance(threshold, numbers.Real) and 0 < threshold < 1):
-        raise ValueError(f"threshold must be a fraction in (0, 1); got {threshold!r}")
+        raise InvalidInput(f"threshold must be a fraction in (0, 1); got {threshold!r}")
     if end_fraction is not None and not (
         isinstance(end_fraction, numbers.Real) and 0 < end_fraction < 1
     ):
-        raise ValueError(f"end_fraction must be a fraction in (0, 1) or None; got {end_fraction!r}")
+        raise InvalidInput(
+            f"end_fraction must be a fraction in (0, 1) or None; got {end_fraction!r}"
+        )
     T = tt.size
     tail = sig[-max(1, T // 10) :]
     dev = np.abs(sig - np.median(tail, axis=0))
@@ -1006,16 +1011,16 @@ def free_decay_window(
     if command is not None:
         cmd = np.asarray(command, dtype=float)
         if cmd.shape != (T,):
-            raise ValueError(f"command must have shape (T,) = ({T},); got shape {cmd.shape}")
+            raise InvalidInput(f"command must have shape (T,) = ({T},); got shape {cmd.shape}")
         if not np.all(np.isfinite(cmd)):
-            raise ValueError("command contains NaN or inf")
+            raise InvalidInput("command contains NaN or inf")
         mag = np.abs(cmd)
         peak = float(mag.max())
         if peak > 0:
             above = np.flatnonzero(mag > threshold * peak)
             last = int(above[-1])
             if last >= T - 2:
-                raise ValueError(
+                raise InvalidInput(
                     f"no free decay: the command |e| is above {threshold:g} x its "
                     f"peak ({peak:.3g}) until the end of the record (t={tt[last]:.6g})"
                 )
@@ -1028,10 +1033,10 @@ def free_decay_window(
             reason = "command is identically zero; "
     if i0 is None:
         if not np.any(env > 0):
-            raise ValueError("signal is constant: there is no decay to find")
+            raise InvalidInput("signal is constant: there is no decay to find")
         i0 = int(np.argmax(env))
         if i0 >= T - 2:
-            raise ValueError("no free decay: the signal envelope peaks at the end of the record")
+            raise InvalidInput("no free decay: the signal envelope peaks at the end of the record")
         reason += (
             f"no command used: started at the peak of the signal envelope "
             f"(largest |signal - settled value|) at t={tt[i0]:.6g}"
@@ -1082,7 +1087,7 @@ def plot_stabilisation(
     path = os.fspath(path)
     entries = list(result_list)
     if not entries:
-        raise ValueError("result_list is empty: run stabilisation() first")
+        raise InvalidInput("result_list is empty: run stabilisation() first")
     fig = Figure(figsize=(8, 5.5))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._exceptions import InvalidInput
 from ._traces import Trace
 
 __all__ = ["channel_errors", "error_figure", "nrmse"]
@@ -68,26 +69,26 @@ def nrmse(measured: ArrayLike, model: ArrayLike, *, channel: str = "") -> float:
     y = np.asarray(measured, dtype=np.float64)
     yhat = np.asarray(model, dtype=np.float64)
     if y.ndim != 1 or y.size == 0:
-        raise ValueError(
+        raise InvalidInput(
             f"{label}: measured samples must have shape (T,) with T >= 1, got shape {y.shape}"
         )
     if yhat.shape != y.shape:
-        raise ValueError(f"{label}: model samples have shape {yhat.shape}, measured {y.shape}")
+        raise InvalidInput(f"{label}: model samples have shape {yhat.shape}, measured {y.shape}")
     if not np.all(np.isfinite(y)):
-        raise ValueError(f"{label}: measured samples must be finite")
+        raise InvalidInput(f"{label}: measured samples must be finite")
     if not np.all(np.isfinite(yhat)):
-        raise ValueError(f"{label}: model samples must be finite")
+        raise InvalidInput(f"{label}: model samples must be finite")
     with np.errstate(over="ignore", invalid="ignore"):
         scale = _rms(y - np.mean(y))
         miss = _rms(yhat - y)
     if not (math.isfinite(scale) and math.isfinite(miss)):
-        raise ValueError(
+        raise InvalidInput(
             f"{label}: rms(y - mean(y)) or rms(model - y) overflows a float64 (largest "
             f"|y| = {np.max(np.abs(y)):.3g}, |model| = {np.max(np.abs(yhat)):.3g}); "
             "the channel cannot be scored"
         )
     if np.ptp(y) == 0 or scale == 0:
-        raise ValueError(
+        raise InvalidInput(
             f"{label}: measured samples are constant ({y[0]!r}), so "
             "rms(y - mean(y)) = 0 and the nrmse is undefined; leave the channel "
             "out of the measured trace"
@@ -123,19 +124,19 @@ def channel_errors(measured: Trace, model: Trace) -> dict[str, float]:
     differ, or if a measured channel is constant.
     """
     if not isinstance(measured, Trace) or not isinstance(model, Trace):
-        raise ValueError(
+        raise InvalidInput(
             "measured and model must be Traces, got "
             f"{type(measured).__name__} and {type(model).__name__}"
         )
     missing = [c for c in measured.channel_names if c not in model.channels]
     if missing:
-        raise ValueError(
+        raise InvalidInput(
             f"model {_name(model)} lacks measured channel(s) "
             f"{', '.join(map(repr, missing))} of {_name(measured)} (model has "
             f"{', '.join(model.channel_names)})"
         )
     if model.t.shape != measured.t.shape:
-        raise ValueError(
+        raise InvalidInput(
             f"model {_name(model)} has {model.t.size} samples, measured "
             f"{_name(measured)} has {measured.t.size}; sample the model at the "
             "measured times"
@@ -144,7 +145,7 @@ def channel_errors(measured: Trace, model: Trace) -> dict[str, float]:
     gap = np.abs(model.t - measured.t)
     if np.any(gap > tol):
         i = int(np.argmax(gap > tol))
-        raise ValueError(
+        raise InvalidInput(
             f"model {_name(model)} is not sampled at the times of measured "
             f"{_name(measured)}: sample {i} is at t = {model.t[i]!r} s, measured "
             f"at t = {measured.t[i]!r} s"
@@ -179,7 +180,7 @@ def error_figure(measured: Trace | Sequence[Trace], model: Trace | Sequence[Trac
     [`channel_errors`][].
     """
     if isinstance(measured, Trace) != isinstance(model, Trace):
-        raise ValueError(
+        raise InvalidInput(
             "measured and model must both be a Trace or both a sequence of "
             f"Traces, got {type(measured).__name__} and {type(model).__name__}"
         )
@@ -188,9 +189,9 @@ def error_figure(measured: Trace | Sequence[Trace], model: Trace | Sequence[Trac
     else:
         measured, model = list(measured), list(model)  # type: ignore[arg-type]
         if not measured:
-            raise ValueError("measured holds no traces")
+            raise InvalidInput("measured holds no traces")
         if len(model) != len(measured):
-            raise ValueError(f"{len(measured)} measured traces but {len(model)} model traces")
+            raise InvalidInput(f"{len(measured)} measured traces but {len(model)} model traces")
         pairs = list(zip(measured, model, strict=True))
     squares: list[float] = []
     for k, (y, yhat) in enumerate(pairs):
@@ -199,6 +200,6 @@ def error_figure(measured: Trace | Sequence[Trace], model: Trace | Sequence[Trac
         except ValueError as e:
             if len(pairs) == 1:
                 raise
-            raise ValueError(f"trace pair {k}: {e}") from e
+            raise InvalidInput(f"trace pair {k}: {e}") from e
         squares.extend(v * v for v in errors.values())
     return math.sqrt(math.fsum(squares) / len(squares))

@@ -38,6 +38,7 @@ from ._atmosphere import AtmosphereName
 from ._atomic import write_text
 from ._effects._base import AbstractEffect
 from ._effects._registry import describe_effect, make_effect
+from ._exceptions import InvalidInput
 from ._model import SlewModel
 from ._parameters import get_parameter, parameter_names, set_parameters
 from ._presets import CONTROLLER_NAMES, paper
@@ -53,9 +54,9 @@ def _number(owner: str, name: str, value, *, minimum: float = 0.0) -> float:
     try:
         out = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} = {value!r}: must be a number") from None
+        raise InvalidInput(f"{owner}.{name} = {value!r}: must be a number") from None
     if not math.isfinite(out) or out < minimum:
-        raise ValueError(f"{owner}.{name} = {value!r}: must be finite and >= {minimum}")
+        raise InvalidInput(f"{owner}.{name} = {value!r}: must be finite and >= {minimum}")
     return out
 
 
@@ -128,12 +129,12 @@ class LabExperiment:
 
     def __post_init__(self):
         if self.atmosphere not in ATMOSPHERES:
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.atmosphere = {self.atmosphere!r}: must be one of "
                 f"{', '.join(ATMOSPHERES)}"
             )
         if self.controller not in CONTROLLER_NAMES:
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.controller = {self.controller!r}: must be one of "
                 f"{', '.join(CONTROLLER_NAMES)}"
             )
@@ -143,13 +144,13 @@ class LabExperiment:
         for name in ("duration", "rate"):
             value = _number("LabExperiment", name, getattr(self, name))
             if value <= 0:
-                raise ValueError(f"LabExperiment.{name} = {value!r}: must be > 0")
+                raise InvalidInput(f"LabExperiment.{name} = {value!r}: must be > 0")
             object.__setattr__(self, name, value)
         channels = (self.channels,) if isinstance(self.channels, str) else self.channels
         channels = tuple(channels)
         bad = [c for c in channels if c not in CHANNELS]
         if not channels or bad or len(set(channels)) != len(channels):
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.channels = {channels!r}: must be distinct names "
                 f"from {', '.join(CHANNELS)}"
             )
@@ -160,7 +161,7 @@ class LabExperiment:
                 name = f"{name}_{self.controller}"
             object.__setattr__(self, "name", name)
         elif not self.name or not all(ch.isalnum() or ch in "_-." for ch in self.name):
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.name = {self.name!r}: must be non-empty letters, "
                 "digits, '_', '-' or '.' (it names a file)"
             )
@@ -306,12 +307,12 @@ def lab_traces(
     noise = LabNoise() if noise is None else noise
     experiments = tuple(experiments)
     if not experiments:
-        raise ValueError("lab_traces: experiments is empty")
+        raise InvalidInput("lab_traces: experiments is empty")
     names = [e.name for e in experiments]
     if len(set(names)) != len(names):
-        raise ValueError(f"lab_traces: experiment names {names} must be distinct")
+        raise InvalidInput(f"lab_traces: experiment names {names} must be distinct")
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise ValueError(f"lab_traces: seed = {seed!r}: must be an integer >= 0")
+        raise InvalidInput(f"lab_traces: seed = {seed!r}: must be an integer >= 0")
     traces, clean = {}, {}
     for k, exp in enumerate(experiments):
         model = truth.model(exp.atmosphere, exp.controller)
@@ -322,12 +323,12 @@ def lab_traces(
         sim = simulate(model, ts, slew_deg=slew, rtol=rtol, atol=atol, throw=False)
         outputs, status = sim.outputs, sim.status
         if int(status) != OK:
-            raise ValueError(
+            raise InvalidInput(
                 f"lab_traces: experiment {exp.name!r} failed to simulate ({STATUS[int(status)]})"
             )
         missing = [c for c in exp.channels if c not in outputs]
         if missing:
-            raise ValueError(
+            raise InvalidInput(
                 f"lab_traces: experiment {exp.name!r} records {missing}, which the "
                 f"truth model does not have (it has {', '.join(outputs)})"
             )
@@ -371,7 +372,7 @@ def write_lab(
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     if not truth_file.endswith(".json") or truth_file[:-5] in run.traces:
-        raise ValueError(
+        raise InvalidInput(
             f"write_lab: truth_file = {truth_file!r}: must be a .json name apart from the traces"
         )
     paths: dict[str, Path] = {}
@@ -390,7 +391,7 @@ def read_lab_truth(path: str | os.PathLike[str]) -> tuple[LabTruth, dict]:
     seed, experiments). For scoring a fit against the truth, never for fitting."""
     record = json.loads(Path(path).read_text(encoding="utf-8"))
     if record.get("jslew-lab") != LAB_FORMAT:
-        raise ValueError(
+        raise InvalidInput(
             f"{os.fspath(path)}: not a jslew virtual-lab truth file (expected "
             f'"jslew-lab": {LAB_FORMAT})'
         )

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from ._exceptions import InvalidInput
 from ._model import SlewModel, assemble
 from ._vector_field import initial_state, recorded_outputs, vector_field
 
@@ -124,7 +125,7 @@ def modal_table(
         c_mat, names = _output_matrix(model)
         missing = [c for c in channels if c not in names]
         if missing:
-            raise ValueError(f"channels {missing}: the model records {', '.join(names)}")
+            raise InvalidInput(f"channels {missing}: the model records {', '.join(names)}")
         c_out = np.asarray(c_mat)[[names.index(c) for c in channels]]
     unravel = _rest(model)[1]
     lam, vec = np.linalg.eig(np.asarray(a))

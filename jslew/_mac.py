@@ -8,6 +8,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ._exceptions import InvalidInput
+
 __all__ = ["mac", "mac_matrix"]
 
 
@@ -19,7 +21,7 @@ def mac(a, b) -> float:
     """
     a, b = np.asarray(a, complex), np.asarray(b, complex)
     if a.ndim != 1 or a.shape != b.shape:
-        raise ValueError(f"mac: shapes must be 1-d of one length, got {a.shape} and {b.shape}")
+        raise InvalidInput(f"mac: shapes must be 1-d of one length, got {a.shape} and {b.shape}")
     aa, bb = float(np.vdot(a, a).real), float(np.vdot(b, b).real)
     if not (aa > 0 and bb > 0):
         return 0.0

@@ -13,6 +13,8 @@ import math
 import os
 import re
 
+from ._exceptions import InvalidInput
+
 _UNITS = {
     "": 1,
     "b": 1,
@@ -54,13 +56,13 @@ def parse_size(text: str, option: str = "--max-memory") -> int:
     m = re.fullmatch(r"\s*([0-9.]+(?:e[+-]?[0-9]+)?)\s*([a-z]*)\s*", str(text).lower())
     unit = m.group(2) if m else None
     if m is None or unit not in _UNITS:
-        raise ValueError(f"{option} = {text!r}: write a size such as 4GB, 512MB or 1.5GiB")
+        raise InvalidInput(f"{option} = {text!r}: write a size such as 4GB, 512MB or 1.5GiB")
     try:
         value = float(m.group(1)) * _UNITS[unit]
     except ValueError:
-        raise ValueError(f"{option} = {text!r}: {m.group(1)!r} is not a number") from None
+        raise InvalidInput(f"{option} = {text!r}: {m.group(1)!r} is not a number") from None
     if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{option} = {text!r}: must be > 0")
+        raise InvalidInput(f"{option} = {text!r}: must be > 0")
     return int(value)
 
 
@@ -76,7 +78,7 @@ def check_memory(what: str, estimate: float, limit: int | None, hint: str) -> No
     """Refuse `what` (a `ValueError`, one line) when its `estimate` (bytes) exceeds
     `limit` (`None`: no limit); `hint` says how to make it smaller."""
     if limit is not None and estimate > limit:
-        raise ValueError(
+        raise InvalidInput(
             f"{what} needs about {format_size(estimate)} of memory, above the limit of "
             f"{format_size(limit)}; {hint}, or raise --max-memory"
         )

@@ -12,6 +12,7 @@ from jaxtyping import Array, Float
 from ._atmosphere import Atmosphere
 from ._controllers import AbstractController
 from ._effects._base import AbstractEffect
+from ._exceptions import InvalidInput
 from ._modes import beta_roots, curvature_scale, mode_curvatures, mode_shapes
 from ._motor import Motor
 from ._panel import Panel, Structure, assemble_structure
@@ -57,11 +58,11 @@ class SlewModel(eqx.Module):
 
     def __check_init__(self):
         if not isinstance(self.n_modes, (int, np.integer)) or self.n_modes < 1:
-            raise ValueError(f"SlewModel.n_modes = {self.n_modes!r}: must be an integer >= 1")
+            raise InvalidInput(f"SlewModel.n_modes = {self.n_modes!r}: must be an integer >= 1")
         if self.drag not in ("full", "reduced"):
-            raise ValueError(f"SlewModel.drag = {self.drag!r}: must be 'full' or 'reduced'")
+            raise InvalidInput(f"SlewModel.drag = {self.drag!r}: must be 'full' or 'reduced'")
         if self.small_products not in ("dot", "fused"):
-            raise ValueError(
+            raise InvalidInput(
                 f"SlewModel.small_products = {self.small_products!r}: must be 'dot' or 'fused'"
             )
         composite_gauss_legendre(*self.drag_quadrature)
@@ -70,17 +71,17 @@ class SlewModel(eqx.Module):
         n_gauges = np.shape(self.sensors.gauge_xi)[0]
         n_gains = np.shape(self.controller.k_o)[-1] if np.ndim(self.controller.k_o) else 0
         if n_gains != n_gauges:
-            raise ValueError(
+            raise InvalidInput(
                 f"controller.k_o has {n_gains} gains but sensors.gauge_xi has "
                 f"{n_gauges} gauges: need one strain gain per gauge"
             )
         names = [e.name for e in self.effects]
         if len(set(names)) != len(names):
-            raise ValueError(f"SlewModel.effects = {names}: each effect at most once")
+            raise InvalidInput(f"SlewModel.effects = {names}: each effect at most once")
         for role in ("electrical", "transmission"):
             claim = [e.name for e in self.effects if e.role == role]
             if len(claim) > 1:
-                raise ValueError(
+                raise InvalidInput(
                     f"SlewModel.effects: {claim} all play the {role} role; at most one may"
                 )
 

@@ -24,6 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._exceptions import InvalidInput
+
 
 @functools.cache
 def _beta_roots(n: int) -> tuple[float, ...]:
@@ -45,7 +47,7 @@ def _beta_roots(n: int) -> tuple[float, ...]:
 def beta_roots(n: int) -> np.ndarray:
     """The first `n` roots $\\beta_i$ of $1 + \\cos\\beta\\cosh\\beta = 0$."""
     if int(n) != n or n < 1:
-        raise ValueError(f"n = {n!r}: the number of modes must be an integer >= 1")
+        raise InvalidInput(f"n = {n!r}: the number of modes must be an integer >= 1")
     return np.array(_beta_roots(int(n)))
 
 

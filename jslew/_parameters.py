@@ -16,6 +16,7 @@ from . import _validation
 from ._atmosphere import Atmosphere
 from ._controllers import OutputFeedback, TorqueShaping
 from ._effects._registry import EFFECTS
+from ._exceptions import InvalidInput
 from ._model import SlewModel
 from ._motor import Motor
 from ._panel import Panel
@@ -55,7 +56,7 @@ def _where(model: SlewModel, name: str) -> tuple[Callable, int | None]:
             return getattr(getattr(m, part), field)
 
         if index is not None and index >= jnp.shape(model.controller.k_o)[-1]:
-            raise ValueError(f"parameter {name!r}: the model has no such gauge gain")
+            raise InvalidInput(f"parameter {name!r}: the model has no such gauge gain")
         return where, index
     if name == "a" and hasattr(model.controller, "a"):
         return (lambda m: m.controller.a), None
@@ -63,7 +64,7 @@ def _where(model: SlewModel, name: str) -> tuple[Callable, int | None]:
         if name in e.parameters:
             field = e.parameters[name]
             return (lambda m, i=i, field=field: getattr(m.effects[i], field)), None
-    raise ValueError(
+    raise InvalidInput(
         f"parameter {name!r} does not exist in this model; known: "
         + ", ".join(parameter_names(model))
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ._atmosphere import Atmosphere, AtmosphereName
 from ._controllers import AbstractController, OutputFeedback, TorqueShaping
 from ._effects._base import AbstractEffect
+from ._exceptions import InvalidInput
 from ._model import DragModel, SlewModel
 from ._motor import Motor
 from ._panel import Panel
@@ -27,7 +28,7 @@ def paper_controller(name: str) -> AbstractController:
         return OutputFeedback(k_p=k_p, k_o=k_o)
     if name == "torque_shaping":
         return TorqueShaping(k_p=k_p, k_o=k_o, a=as_float(PAPER_GAINS["a"]))
-    raise ValueError(f"controller = {name!r}: must be one of {', '.join(CONTROLLER_NAMES)}")
+    raise InvalidInput(f"controller = {name!r}: must be one of {', '.join(CONTROLLER_NAMES)}")
 
 
 def paper_atmosphere(name: AtmosphereName) -> Atmosphere:
@@ -37,7 +38,7 @@ def paper_atmosphere(name: AtmosphereName) -> Atmosphere:
     if name == "vacuum":
         z = as_float(0.0)
         return Atmosphere(name="vacuum", rho_a=z, C1=z, C2=z)
-    raise ValueError(f"atmosphere = {name!r}: must be 'air' or 'vacuum'")
+    raise InvalidInput(f"atmosphere = {name!r}: must be 'air' or 'vacuum'")
 
 
 def paper(

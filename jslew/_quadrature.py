@@ -15,6 +15,7 @@ import functools
 
 import numpy as np
 
+from ._exceptions import InvalidInput
 from ._modes import mode_shapes
 
 
@@ -33,9 +34,9 @@ def _rule(panels: int, points: int) -> tuple[np.ndarray, np.ndarray]:
 def composite_gauss_legendre(panels: int, points: int) -> tuple[np.ndarray, np.ndarray]:
     """Nodes and weights on [0, 1] of the composite rule (weights sum to 1)."""
     if int(panels) != panels or panels < 1:
-        raise ValueError(f"panels = {panels!r}: must be an integer >= 1")
+        raise InvalidInput(f"panels = {panels!r}: must be an integer >= 1")
     if int(points) != points or points < 1:
-        raise ValueError(f"points = {points!r}: must be an integer >= 1")
+        raise InvalidInput(f"points = {points!r}: must be an integer >= 1")
     return _rule(int(panels), int(points))
 
 

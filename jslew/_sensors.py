@@ -12,6 +12,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from . import _validation as v
+from ._exceptions import InvalidInput
 
 
 class Sensors(eqx.Module):
@@ -38,7 +39,7 @@ class Sensors(eqx.Module):
     def __check_init__(self):
         v.enforce(self)
         if jnp.ndim(self.gauge_xi) != 1 or jnp.shape(self.gauge_xi)[0] < 1:
-            raise ValueError(
+            raise InvalidInput(
                 f"Sensors.gauge_xi has shape {jnp.shape(self.gauge_xi)}: must be a "
                 "1-d array of at least one gauge station"
             )

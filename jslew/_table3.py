@@ -154,11 +154,11 @@ def slew_window(
     t1 = float(tt[-1]) if t_end is None else float(t_end)
     reason += "; end: " + ("end of the record" if t_end is None else "given") + f", t={t1:g}"
     if not (math.isfinite(t0) and math.isfinite(t1)):
-        raise ValueError(f"window [{t0!r}, {t1!r}] s: bounds must be finite")
+        raise InvalidInput(f"window [{t0!r}, {t1!r}] s: bounds must be finite")
     if not t0 < t1:
-        raise ValueError(f"window [{t0:g}, {t1:g}] s: need t_start < t_end")
+        raise InvalidInput(f"window [{t0:g}, {t1:g}] s: need t_start < t_end")
     if t1 <= tt[0] or t0 >= tt[-1]:
-        raise ValueError(
+        raise InvalidInput(
             f"window [{t0:g}, {t1:g}] s lies outside the record [{tt[0]:g}, {tt[-1]:g}] s"
         )
     if command is not None and not given_start:
@@ -224,9 +224,9 @@ def identify_slew(
     t = np.asarray(t, dtype=float)
     missing = [c for c in channels if c not in outputs]
     if missing:
-        raise ValueError(f"channels {missing} not in the record (it has {sorted(outputs)})")
+        raise InvalidInput(f"channels {missing} not in the record (it has {sorted(outputs)})")
     if not channels:
-        raise ValueError("channels: need at least one channel to identify from")
+        raise InvalidInput("channels: need at least one channel to identify from")
     y = np.stack([np.asarray(outputs[c], dtype=float) for c in channels], axis=1)
     strain = [c for c in channels if c.startswith("e_o")] or list(channels)
     sig = np.stack([np.asarray(outputs[c], dtype=float) for c in strain], axis=1)
@@ -368,19 +368,19 @@ def equivalent_linearisation(
     **Returns:** an [`EquivalentLinearisation`][].
     """
     if model.effects:
-        raise ValueError(
+        raise InvalidInput(
             "equivalent_linearisation: the model has effects "
             f"({', '.join(e.name for e in model.effects)}); it handles the canonical model"
         )
     if int(sim.status) != 0:
-        raise ValueError(
+        raise InvalidInput(
             f"equivalent_linearisation: the simulation failed ({STATUS[int(sim.status)]})"
         )
     ts = np.asarray(sim.ts)
     t_end = float(ts[-1]) if t_end is None else float(t_end)
     sel = (ts >= t_start - 1e-9) & (ts <= t_end + 1e-9)
     if sel.sum() < 4:
-        raise ValueError(
+        raise InvalidInput(
             f"equivalent_linearisation: window [{t_start:g}, {t_end:g}] s "
             f"holds {int(sel.sum())} samples; need at least 4"
         )
@@ -414,7 +414,7 @@ def equivalent_linearisation(
         lam, r = np.linalg.eig(a_eq)
         osc = _oscillatory(lam)
         if len(osc) < n:
-            raise ValueError(
+            raise InvalidInput(
                 f"equivalent_linearisation: the linearised model has {len(osc)} "
                 f"oscillatory modes, fewer than n = {n}"
             )
@@ -685,9 +685,9 @@ def table3(
     **Returns:** a [`Table3`][].
     """
     if int(n_modes) != n_modes or n_modes < 3:
-        raise ValueError(f"n_modes = {n_modes!r}: Table 3 needs at least 3 modes")
+        raise InvalidInput(f"n_modes = {n_modes!r}: Table 3 needs at least 3 modes")
     if not (t_end > 0 and rate > 0):
-        raise ValueError(f"t_end = {t_end!r}, rate = {rate!r}: both must be > 0")
+        raise InvalidInput(f"t_end = {t_end!r}, rate = {rate!r}: both must be > 0")
     ts = np.arange(int(round(t_end * rate)) + 1) / rate
     parameters = dict(parameters or {})
     rows: list[Table3Row] = []
@@ -700,7 +700,7 @@ def table3(
             lin = modal_table(model)
             f_ref = [md.frequency_hz for md in lin.modes[:3]]
             if len(f_ref) < 3:
-                raise ValueError(
+                raise InvalidInput(
                     f"{atmosphere}/{controller}: the linear closed loop has "
                     f"{len(lin.modes)} oscillatory modes; Table 3 needs 3"
                 )

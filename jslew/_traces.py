@@ -34,6 +34,7 @@ import numpy as np
 
 from ._atomic import write_bytes
 from ._channels import CHANNELS
+from ._exceptions import InvalidInput
 
 __all__ = [
     "ATMOSPHERES",
@@ -69,7 +70,7 @@ _NUMBER = re.compile(r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?\Z")
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)\Z", re.IGNORECASE)
 
 
-class TraceError(ValueError):
+class TraceError(InvalidInput):
     """A trace (or trace file) that breaks a rule of MODEL-SPEC section 8.
 
     Raised by [`read_trace`][] for a refused file, with a message of the form
@@ -274,13 +275,13 @@ class Trace:
         if names is None:
             names = self.channel_names
         elif isinstance(names, str):
-            raise ValueError(
+            raise InvalidInput(
                 f"names must be a sequence of channel names, got the string "
                 f"{names!r}; write [{names!r}]"
             )
         missing = [name for name in names if name not in self.channels]
         if missing:
-            raise ValueError(
+            raise InvalidInput(
                 f"channel(s) {', '.join(map(repr, missing))} not in this trace "
                 f"(it has {', '.join(self.channel_names)})"
             )
@@ -623,7 +624,7 @@ def write_trace(
     if precision is not None and (
         isinstance(precision, bool) or not isinstance(precision, int) or not 1 <= precision <= 17
     ):
-        raise ValueError(f"precision must be an int in 1..17 or None, got {precision!r}")
+        raise InvalidInput(f"precision must be an int in 1..17 or None, got {precision!r}")
     fmt = _formatter(precision)
     t_text = [fmt(x) for x in trace.t]
     t_back = np.array([float(x) for x in t_text])

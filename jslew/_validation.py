@@ -24,6 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._exceptions import InvalidInput
+
 
 def concrete(value) -> np.ndarray | None:
     """`value` as a numpy array, or `None` when it is a tracer (not checkable now)."""
@@ -121,14 +123,14 @@ def enforce(part) -> None:
         if isinstance(rule, Bound):
             (v,) = values
             if not np.all(np.isfinite(v)):
-                raise ValueError(f"{owner}.{rule.name} = {_shown(v)!r}: must be finite")
+                raise InvalidInput(f"{owner}.{rule.name} = {_shown(v)!r}: must be finite")
             if not np.all(rule.holds(v)):
-                raise ValueError(f"{owner}.{rule.name} = {_shown(v)!r}: {rule.rule}")
+                raise InvalidInput(f"{owner}.{rule.name} = {_shown(v)!r}: {rule.rule}")
         elif not np.all(rule.holds(*values)):
             first = f"{owner}.{rule.names[0]} = {_shown(values[0])!r}"
             pairs = zip(rule.names[1:], values[1:], strict=True)
             rest = ", ".join(f"{n} = {_shown(v)!r}" for n, v in pairs)
-            raise ValueError(f"{first} with {rest}: {rule.rule}")
+            raise InvalidInput(f"{first} with {rest}: {rule.rule}")
 
 
 def _and_finite(rule: str) -> str:
@@ -173,9 +175,9 @@ def check(owner: str, name: str, value, rule: str, ok: Callable[[np.ndarray], np
     if v is None:
         return
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"{owner}.{name} = {_shown(v)!r}: must be finite")
+        raise InvalidInput(f"{owner}.{name} = {_shown(v)!r}: must be finite")
     if not np.all(ok(v)):
-        raise ValueError(f"{owner}.{name} = {_shown(v)!r}: {rule}")
+        raise InvalidInput(f"{owner}.{name} = {_shown(v)!r}: {rule}")
 
 
 def as_float(x):

@@ -178,18 +178,16 @@ def test_requests_beyond_the_memory_limit_are_refused_before_any_work(tmp_path, 
 
 
 def test_a_failed_solve_inside_a_command_is_one_line(tmp_path, capsys, monkeypatch):
-    """A runtime error from a compiled solve reaches the CLI as equinox's text, whose
-    line reads `equinox.EquinoxRuntimeError: jslew.simulate: ...`: the command prints
-    that message in one line and exits 2 instead of a traceback."""
+    """A failed solve is a `jslew.SolveError` (a `JslewError`) with its status's
+    message: the command prints it in one line and exits 2 instead of a traceback.
+    Here the model breaks a physical rule, so the solve refuses it without stepping."""
+    import jax
+
     import jslew._cli_simulate as cli_simulate
 
     def failing(args):
-        raise RuntimeError(
-            "Above is the stack outside of JIT.\n"
-            "equinox.EquinoxRuntimeError: jslew.simulate: invalid parameter: Panel.EI: "
-            "must be finite and > 0\n"
-            "-------\nAn error occurred during the runtime of your JAX program."
-        )
+        bad = jax.jit(lambda e: jslew.set_parameters(jslew.paper(n_modes=2), {"EI": e}))(-1.0)
+        jslew.simulate(bad, np.linspace(0.0, 1.0, 11))
 
     monkeypatch.setattr(cli_simulate, "run_simulate", failing)
     assert main(["simulate", "--t-end", "1", "--out", str(tmp_path / "x.csv")]) == 2
@@ -197,3 +195,25 @@ def test_a_failed_solve_inside_a_command_is_one_line(tmp_path, capsys, monkeypat
     assert err == [
         "jslew simulate: error: jslew.simulate: invalid parameter: Panel.EI: must be finite and > 0"
     ]
+
+
+def test_the_command_line_catches_jslews_refusals_only(tmp_path, capsys, monkeypatch):
+    """The CLI catches `jslew.JslewError` (and the operating system's `OSError`), not
+    every exception: a bug keeps its traceback rather than passing for a refusal."""
+    import jslew._cli_simulate as cli_simulate
+
+    def refusing(args):
+        raise jslew.JslewError("jslew.simulate: a refusal\nand a second line")
+
+    def buggy(args):
+        raise RuntimeError("a bug")
+
+    out = str(tmp_path / "x.csv")
+    monkeypatch.setattr(cli_simulate, "run_simulate", refusing)
+    assert main(["simulate", "--t-end", "1", "--out", out]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "jslew simulate: error: jslew.simulate: a refusal"
+    ]
+    monkeypatch.setattr(cli_simulate, "run_simulate", buggy)
+    with pytest.raises(RuntimeError, match="a bug"):
+        main(["simulate", "--t-end", "1", "--out", out])

@@ -390,3 +390,24 @@ def test_covariance_is_the_least_squares_one_in_any_coordinates():
         assert not stats["warnings"], stats["warnings"]
     scale = np.outer(expected, expected)
     assert np.allclose(plain["covariance"] / scale, s2 * np.linalg.inv(x.T @ x) / scale, atol=1e-8)
+
+
+def test_problem_takes_solve_options(clean):
+    """`fitting.Problem(options=...)`: the same problem as its keywords (`max_ode_steps`
+    is the options' `max_steps`), a fit's own step limit where the options leave it,
+    one line refusing a keyword that disagrees, and `replace` keeping the rest."""
+    traces = [_trace(clean["air"], "air")]
+    options = jslew.SolveOptions(rtol=1e-7, atol=1e-9, max_steps=4096, divergence_bound=1e5)
+    p = fitting.Problem(traces, FREE, options=options)
+    assert (p.rtol, p.atol, p.max_ode_steps) == (1e-7, 1e-9, 4096)
+    assert p.describe() == fitting.Problem(traces, FREE, **KW).describe()
+    assert p.layout().options == p.options and p.options.divergence_bound == 1e5
+    loose = fitting.Problem(traces, FREE, options=jslew.SolveOptions(rtol=1e-6))
+    assert loose.max_ode_steps == fitting.Problem(traces, FREE).max_ode_steps == 16_384
+    with pytest.raises(
+        jslew.InvalidInput,
+        match=r"^Problem: max_ode_steps = 100 and options.max_steps = 4096 disagree",
+    ):
+        fitting.Problem(traces, FREE, options=options, max_ode_steps=100)
+    changed = p.replace(rtol=1e-8)
+    assert changed.rtol == 1e-8 and changed.options.divergence_bound == 1e5

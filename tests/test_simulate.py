@@ -1,6 +1,7 @@
 """Simulation: physics, convergence, derivatives, vmap, failure status (issue 2)."""
 
 import dataclasses
+import re
 
 import diffrax
 import equinox as eqx
@@ -275,3 +276,48 @@ def test_traced_invalid_parameter_is_refused_under_jit_and_vmap():
     assert np.all(np.isnan(out.outputs["e_o1"][1:]))
     # An invalid member is held still: it cannot stall the vmapped loop.
     assert np.all(np.asarray(out.num_steps[1:]) < int(out.num_steps[0]))
+
+
+def test_status_is_an_enumeration_whose_codes_are_the_files():
+    """`jslew.Status` is an `eqx.Enumeration` with a message per member; the integer
+    codes (`STATUS[code]`, what JSON, CSV and Parquet files hold) are a contract, and a
+    failed solve raises its member's message as a `jslew.SolveError`."""
+    assert issubclass(jslew.Status, eqx.Enumeration)
+    assert jslew.STATUS == (
+        "ok", "max_steps_reached", "diverged", "step_size_collapsed", "nonfinite",
+        "invalid_parameter",
+    )  # fmt: skip
+    for code, name in enumerate(jslew.STATUS):
+        assert jslew.Status[getattr(jslew.Status, name)] == jslew.STATUS_MESSAGES[code]
+    m = model("air", "output_feedback", n_modes=2)
+    out = jslew.simulate(m, TS_SHORT, max_steps=10, throw=False)
+    assert jslew.STATUS[int(out.status)] == "max_steps_reached"
+    assert bool(out.result == jslew.Status.max_steps_reached) and not bool(out.ok)
+    message = jslew.Status[jslew.Status.max_steps_reached]
+    with pytest.raises(jslew.SolveError, match=re.escape(message)):
+        jslew.simulate(m, TS_SHORT, max_steps=10)
+    assert issubclass(jslew.SolveError, jslew.JslewError)
+    assert issubclass(jslew.SolveError, eqx.EquinoxRuntimeError)
+
+
+def test_solve_options_are_the_keywords_as_one_object():
+    """`options=jslew.SolveOptions(...)` solves as the keywords do; a keyword equal to
+    its option is accepted, two values for one setting are refused in one line."""
+    m = model("air", "output_feedback", n_modes=2)
+    options = jslew.SolveOptions(rtol=1e-7, atol=1e-9, divergence_bound=1e5)
+    by_options = jslew.simulate(m, TS_SHORT, options=options)
+    by_keywords = jslew.simulate(m, TS_SHORT, rtol=1e-7, atol=1e-9, divergence_bound=1e5)
+    assert int(by_options.num_steps) == int(by_keywords.num_steps)
+    for k in by_keywords.outputs:
+        np.testing.assert_array_equal(by_options.outputs[k], by_keywords.outputs[k])
+    same = jslew.simulate(m, TS_SHORT, options=options, rtol=1e-7)
+    np.testing.assert_array_equal(same.outputs["e_o1"], by_options.outputs["e_o1"])
+    with pytest.raises(
+        jslew.InvalidInput, match=r"^simulate: rtol = 1e-06 and options.rtol = 1e-07 disagree"
+    ):
+        jslew.simulate(m, TS_SHORT, options=options, rtol=1e-6)
+    ms = jax.vmap(lambda c: jslew.set_parameters(m, {"C1": c}))(jnp.array([2.0, 3.0]))
+    with pytest.raises(jslew.InvalidInput, match=r"^simulate_batch: max_steps = 20 and"):
+        jslew.simulate_batch(ms, TS_SHORT, options=jslew.SolveOptions(max_steps=10), max_steps=20)
+    with pytest.raises(jslew.InvalidInput, match=r"SolveOptions.max_steps = 0: must be an"):
+        jslew.SolveOptions(max_steps=0)

@@ -549,3 +549,26 @@ def test_sweep_into_a_folder_with_other_files(local, tmp_path):
     with pytest.raises(ValueError, match="keep.txt exists and is not a folder"):
         run_sweep(tiny_config(), out / "keep.txt", samples=tiny_samples(), progress=False)
     assert (out / "keep.txt").read_text() == "keep me\n"
+
+
+def test_sweep_config_takes_solve_options():
+    """`SweepConfig(options=...)` sets the `[simulation]` solver keys; a key that says
+    otherwise, a first step, or a solver the config cannot name is refused in one line;
+    `solve_options` gives them back as one object."""
+    import diffrax
+
+    cfg = tiny_config()
+    fields = dict(parameters=cfg.parameters, n_samples=cfg.n_samples)
+    options = jslew.SolveOptions(rtol=1e-7, max_steps=5000, solver=diffrax.Tsit5())
+    c = SweepConfig(**fields, options=options)
+    assert (c.rtol, c.atol, c.max_steps, c.solver) == (1e-7, 1e-10, 5000, "Tsit5")
+    assert c.solve_options == jslew.SolveOptions(
+        rtol=1e-7, atol=1e-10, solver=diffrax.Tsit5(), max_steps=5000, divergence_bound=1e6
+    )
+    assert SweepConfig(**fields, rtol=1e-7, options=options) == c
+    with pytest.raises(jslew.InvalidInput, match=r"^SweepConfig: rtol = 1e-06 and options.rtol"):
+        SweepConfig(**fields, rtol=1e-6, options=options)
+    with pytest.raises(jslew.InvalidInput, match=r"^SweepConfig.options.dt0 = 0.01: must be None"):
+        SweepConfig(**fields, options=jslew.SolveOptions(dt0=0.01))
+    with pytest.raises(jslew.InvalidInput, match=r"^SweepConfig.options.solver = .*Kvaerno5"):
+        SweepConfig(**fields, options=jslew.SolveOptions(solver=diffrax.Kvaerno5()))

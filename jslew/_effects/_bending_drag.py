@@ -31,6 +31,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .. import _validation as v
+from .._exceptions import InvalidInput
 from .._quadrature import drag_rule
 from .._small import matvec, vecmat
 from .._validation import as_float
@@ -55,7 +56,7 @@ class BendingDrag(AbstractEffect):
 
     def hub_forces(self, state, s: Signals, model) -> Array:
         if model.drag != "reduced":
-            raise ValueError(
+            raise InvalidInput(
                 f"bending_drag needs a model with drag='reduced', got "
                 f"drag={model.drag!r} (full drag already sees the whole bending "
                 "velocity, kappa = 1)"

@@ -14,6 +14,7 @@ import dataclasses
 
 import numpy as np
 
+from .._exceptions import InvalidInput
 from ._added_mass import AddedMass
 from ._backlash import Backlash
 from ._base import AbstractEffect
@@ -60,7 +61,7 @@ def make_effect(name: str, **params) -> AbstractEffect:
     effect refuses.
     """
     if name not in EFFECTS:
-        raise ValueError(f"effect {name!r} is unknown; known: {', '.join(EFFECTS)}")
+        raise InvalidInput(f"effect {name!r} is unknown; known: {', '.join(EFFECTS)}")
     cls = EFFECTS[name]
     fields = {f.name for f in dataclasses.fields(cls)}
     kwargs = {}
@@ -68,9 +69,11 @@ def make_effect(name: str, **params) -> AbstractEffect:
         field = cls.parameters.get(key, key if key in fields else None)
         if field is None:
             known = [*cls.parameters, *effect_settings(cls)]
-            raise ValueError(f"effect {name!r} has no parameter {key!r}; known: {', '.join(known)}")
+            raise InvalidInput(
+                f"effect {name!r} has no parameter {key!r}; known: {', '.join(known)}"
+            )
         if field in kwargs:
-            raise ValueError(f"effect {name!r}: parameter {key!r} given twice")
+            raise InvalidInput(f"effect {name!r}: parameter {key!r} given twice")
         kwargs[field] = value
     return cls(**kwargs)
 

@@ -16,6 +16,8 @@ from fractions import Fraction
 
 import numpy as np
 
+from .._exceptions import InvalidInput
+
 # Sample times uniform to this fraction of the median step count as one rate.
 UNIFORM_TOL = 1e-3
 _MAX_DENOMINATOR = 1000
@@ -66,7 +68,7 @@ def rate_change(file_rate: float, rate: float) -> RateChange | None:
     if not 0 < ratio.numerator <= _MAX_NUMERATOR or not math.isclose(
         file_rate * ratio.numerator / ratio.denominator, rate, rel_tol=1e-6
     ):
-        raise ValueError(
+        raise InvalidInput(
             f"rate {rate:g} Hz is not the file's {file_rate:g} Hz times a ratio of small "
             f"integers (up/down, up <= {_MAX_NUMERATOR}, down <= {_MAX_DENOMINATOR})"
         )

@@ -27,6 +27,8 @@ import dataclasses
 
 import numpy as np
 
+from .._exceptions import InvalidInput
+
 _CMD_ON = 0.10
 _CMD_REST = 0.02
 _CMD_RAMP_TOP = 0.30
@@ -58,7 +60,7 @@ def command_onset(t: np.ndarray, e_a: np.ndarray, controller: str | None) -> Ons
     more than 1.3 times."""
     peak = float(np.max(np.abs(e_a)))
     if peak == 0:
-        raise ValueError("the command e_a is identically zero: no slew to find")
+        raise InvalidInput("the command e_a is identically zero: no slew to find")
     if abs(e_a[0]) > _CMD_ON * peak:
         return Onset(float(t[0]), "e_a", "the command is on from the first sample: no pre-trigger")
     i1 = int(np.flatnonzero(np.abs(e_a) > _CMD_ON * peak)[0])
@@ -106,7 +108,7 @@ def pot_onset(t: np.ndarray, e_p: np.ndarray) -> Onset:
     dev0 = np.abs(e_p - e_p[0])
     swing = float(dev0.max())
     if swing == 0:
-        raise ValueError("the pot e_p is constant: the hub does not move, no slew to find")
+        raise InvalidInput("the pot e_p is constant: the hub does not move, no slew to find")
     stop = int(np.flatnonzero(dev0 > _POT_TOP * swing)[0])
     k = int(np.flatnonzero(dev0 > _POT_EARLY * swing)[0])
     sign = float(np.sign(e_p[stop] - e_p[0]))
@@ -119,9 +121,9 @@ def pot_onset(t: np.ndarray, e_p: np.ndarray) -> Onset:
     try:
         (level, _, root, tau), _ = curve_fit(model, t[sel], e_p[sel], p0=guess, maxfev=4000)
     except (RuntimeError, ValueError) as e:
-        raise ValueError(f"the pot's start could not be fitted ({e})") from None
+        raise InvalidInput(f"the pot's start could not be fitted ({e})") from None
     if not np.isfinite(root):
-        raise ValueError("the pot's start could not be fitted (no finite start)")
+        raise InvalidInput("the pot's start could not be fitted (no finite start)")
     if root <= t[0]:
         return Onset(
             float(t[0]),

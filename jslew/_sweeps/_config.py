@@ -97,7 +97,7 @@ _REQUIRED = _Missing()
 
 
 def _fail(source: str, key: str, msg: str):
-    raise ValueError(f"{source}: key '{key}': {msg}")
+    raise InvalidInput(f"{source}: key '{key}': {msg}")
 
 
 def _number(source, key, value, *, integer=False):
@@ -325,14 +325,14 @@ class SweepConfig:
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
-            raise ValueError(f"{path}: not valid TOML: {e}") from e
+            raise InvalidInput(f"{path}: not valid TOML: {e}") from e
         return cls.from_dict(data, source=str(path))
 
     @classmethod
     def from_dict(cls, data: Mapping, *, source: str = "sweep config") -> SweepConfig:
         """Check a config given as a nested dict of the TOML's shape."""
         if not isinstance(data, Mapping):
-            raise ValueError(f"{source}: must be a table of sections")
+            raise InvalidInput(f"{source}: must be a table of sections")
         known = set(_SCHEMA) | {"parameters", "fixed"}
         for section in data:
             if section not in known:
@@ -416,7 +416,7 @@ class SweepConfig:
                 elif field == "effects":
                     d["model"]["effects"] = value
                 else:
-                    raise ValueError(f"SweepConfig has no field {field!r}")
+                    raise InvalidInput(f"SweepConfig has no field {field!r}")
         return SweepConfig.from_dict(d, source=self.source)
 
     @property
@@ -498,7 +498,7 @@ def _parameters(source, table, effects=()) -> dict[str, AbstractDistribution]:
         try:
             dist.check(key)
         except ValueError as e:
-            raise ValueError(f"{source}: {e}") from None
+            raise InvalidInput(f"{source}: {e}") from None
         out[name] = _within_range(source, key, name, dist, truncate, effects)
     return out
 

@@ -14,6 +14,8 @@ import warnings
 
 import numpy as np
 
+from .._exceptions import InvalidInput
+
 #: Names of the sampling designs.
 METHODS = ("random", "latin_hypercube", "sobol")
 
@@ -45,7 +47,7 @@ class AbstractDistribution(abc.ABC):
 
 def _check(cond: bool, key: str, msg: str) -> None:
     if not cond:
-        raise ValueError(f"key '{key}': {msg}")
+        raise InvalidInput(f"key '{key}': {msg}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -259,7 +261,7 @@ def unit_design(n: int, d: int, method: str, seed: int) -> np.ndarray:
             warnings.simplefilter("ignore", UserWarning)
             u = sobol.random(n)
     else:
-        raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+        raise InvalidInput(f"method = {method!r}: must be one of {', '.join(METHODS)}")
     return np.clip(u, _U_EPS, 1 - _U_EPS)
 
 

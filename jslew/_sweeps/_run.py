@@ -40,6 +40,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec, SingleDeviceShardin
 
 from .._atomic import check_folder_target
 from .._compile import COMPILER_OPTIONS
+from .._exceptions import InvalidInput
 from .._memory import DEFAULT_MAX_MEMORY, check_memory
 from ._config import _RESULT_SECTIONS, SweepConfig
 from ._distributions import draw_samples
@@ -142,7 +143,7 @@ class ChunkRunner:
         params = np.asarray(params, dtype=np.float64)
         k = params.shape[0]
         if not 1 <= k <= self.chunk_size:
-            raise ValueError(f"chunk of {k} samples: must be 1..{self.chunk_size}")
+            raise InvalidInput(f"chunk of {k} samples: must be 1..{self.chunk_size}")
         pad = self.chunk_size - k
         if pad:  # padding rows: copies of the last sample, computed and dropped
             params = np.concatenate([params, np.repeat(params[-1:], pad, axis=0)])
@@ -185,9 +186,9 @@ def chunk_runner(
     if sharding == "none":
         devices = devices[:1]
     if sharding not in ("none", "shard_map", "jit"):
-        raise ValueError(f"sharding = {sharding!r}: must be one of auto, shard_map, jit, none")
+        raise InvalidInput(f"sharding = {sharding!r}: must be one of auto, shard_map, jit, none")
     if chunk_size % len(devices):
-        raise ValueError(
+        raise InvalidInput(
             f"chunk_size = {chunk_size}: must be a multiple of the {len(devices)} devices"
         )
     eig = resolve_eig(config.eig)
@@ -297,7 +298,7 @@ def _progress(total: int, initial: int, progress: bool | None):
 def _open(config, store, resume, samples, devices, log, max_memory):
     if store.exists():
         if not resume:
-            raise ValueError(
+            raise InvalidInput(
                 f"{store.root}: holds a sweep already; resume it (--resume) or "
                 "choose another output folder"
             )
@@ -308,14 +309,14 @@ def _open(config, store, resume, samples, devices, log, max_memory):
             old = {k: manifest["config"].get(k) for k in _RESULT_SECTIONS}
             new = {k: config.to_dict()[k] for k in _RESULT_SECTIONS}
             key = _first_difference(old, new) or "?"
-            raise ValueError(
+            raise InvalidInput(
                 f"{store.root}: was started with another configuration (key "
                 f"'{key}' differs); a resumed sweep must keep every section but [run]"
             )
         check_sweep_memory(config, manifest["chunk_size"], max_memory)
         return config, manifest, store.samples()
     if config is None:
-        raise ValueError(f"{store.root}: holds no sweep to resume; give a config")
+        raise InvalidInput(f"{store.root}: holds no sweep to resume; give a config")
     chunk_size = choose_chunk_size(config, len(devices), devices[0].platform)
     check_sweep_memory(config, chunk_size, max_memory)
     if samples is None:
@@ -326,7 +327,7 @@ def _open(config, store, resume, samples, devices, log, max_memory):
         samples = np.asarray(samples, dtype=np.float64)
         want = (config.n_samples, len(config.parameters))
         if samples.shape != want:
-            raise ValueError(f"samples has shape {samples.shape}: must be {want}")
+            raise InvalidInput(f"samples has shape {samples.shape}: must be {want}")
     manifest = store.create(config, samples, chunk_size)
     log(
         f"sweep: {config.n_samples} samples of {', '.join(config.parameter_names)} "
@@ -422,7 +423,7 @@ def _sweep(config, out_dir, resume, client, progress, samples, max_chunks, log, 
     if len(done | written) < manifest["n_chunks"]:
         if max_chunks is not None:
             return None
-        raise ValueError(
+        raise InvalidInput(
             f"{store.root}: chunks failed: rerun with resume=True (--resume) to retry only those"
         )
     df = store.write_table(config)

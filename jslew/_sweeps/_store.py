@@ -39,6 +39,7 @@ import numpy as np
 
 from .. import _solve
 from .._atomic import atomic_path, write_bytes
+from .._exceptions import InvalidInput
 from ._config import SweepConfig
 from ._summaries import FLAGS, SUMMARIES, SUMMARY_UNITS, sensitivity_key, trace_times
 
@@ -136,16 +137,16 @@ class SweepStore:
         try:
             m = json.loads(self.manifest_path.read_text())
         except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ValueError(f"{self.manifest_path}: not a readable manifest ({e})") from None
+            raise InvalidInput(f"{self.manifest_path}: not a readable manifest ({e})") from None
         if (
             not isinstance(m, dict)
             or m.get("format") != FORMAT
             or m.get("version") != FORMAT_VERSION
         ):
-            raise ValueError(f"{self.manifest_path}: not a {FORMAT} v{FORMAT_VERSION} manifest")
+            raise InvalidInput(f"{self.manifest_path}: not a {FORMAT} v{FORMAT_VERSION} manifest")
         sums = m.setdefault("chunk_sha256", {})
         if not isinstance(sums, dict):
-            raise ValueError(f"{self.manifest_path}: chunk_sha256 must map chunk to checksum")
+            raise InvalidInput(f"{self.manifest_path}: chunk_sha256 must map chunk to checksum")
         self._manifest = m
         return m
 
@@ -164,7 +165,7 @@ class SweepStore:
         try:
             return np.load(self.samples_path)
         except _UNREADABLE as e:
-            raise ValueError(
+            raise InvalidInput(
                 f"{self.samples_path}: not a readable samples file ({type(e).__name__}: {e})"
             ) from None
 
@@ -200,15 +201,15 @@ class SweepStore:
                 results = {k[2:]: z[k] for k in z.files if k.startswith("r_")}
                 fp = str(z["fingerprint"])
         except _UNREADABLE as e:
-            raise ValueError(f"{path}: not a readable chunk ({type(e).__name__}: {e})") from None
+            raise InvalidInput(f"{path}: not a readable chunk ({type(e).__name__}: {e})") from None
         if fp != fingerprint:
-            raise ValueError(f"{path}: belongs to another sweep")
+            raise InvalidInput(f"{path}: belongs to another sweep")
         m = self.manifest()
         want = np.arange(
             chunk * m["chunk_size"], min((chunk + 1) * m["chunk_size"], m["n_samples"])
         )
         if not np.array_equal(index, want) or "status" not in results:
-            raise ValueError(f"{path}: does not hold chunk {chunk}'s samples")
+            raise InvalidInput(f"{path}: does not hold chunk {chunk}'s samples")
         return index, results
 
     def load_chunk(self, chunk: int) -> tuple[str, np.ndarray, dict]:
@@ -219,12 +220,12 @@ class SweepStore:
         try:
             data = path.read_bytes()
         except OSError as e:
-            raise ValueError(f"{path}: cannot be read ({e.strerror or e})") from None
+            raise InvalidInput(f"{path}: cannot be read ({e.strerror or e})") from None
         digest = sha256(data)
         m = self.manifest()
         want = m["chunk_sha256"].get(str(chunk))
         if want is not None and digest != want:
-            raise ValueError(
+            raise InvalidInput(
                 f"{path}: fails its sha256 checksum in the manifest (damaged or altered)"
             )
         return (digest, *self._parse_chunk(chunk, data, m["fingerprint"]))
@@ -253,7 +254,7 @@ class SweepStore:
         """A finished chunk's `(index, results)`, checked as `verified` does; its
         checksum must be recorded."""
         if str(chunk) not in self.manifest()["chunk_sha256"]:
-            raise ValueError(
+            raise InvalidInput(
                 f"{self.chunk_path(chunk)}: no checksum in the manifest; resume the sweep"
             )
         _, index, results = self.load_chunk(chunk)
@@ -266,14 +267,14 @@ class SweepStore:
         m = self.manifest()
         missing = sorted(set(range(m["n_chunks"])) - self.finished())
         if missing:
-            raise ValueError(
+            raise InvalidInput(
                 f"{self.root}: {len(missing)} of {m['n_chunks']} chunks unfinished "
                 f"(first: {missing[0]}); resume the sweep"
             )
         parts = [self.read_chunk(c) for c in range(m["n_chunks"])]
         index = np.concatenate([p[0] for p in parts])
         if not np.array_equal(index, np.arange(m["n_samples"])):
-            raise ValueError(f"{self.root}: chunks do not cover the samples exactly once")
+            raise InvalidInput(f"{self.root}: chunks do not cover the samples exactly once")
         keys = parts[0][1].keys()
         return {k: np.concatenate([p[1][k] for p in parts]) for k in keys}
 

@@ -57,6 +57,7 @@ import numpy as np
 
 from .._drag import drag_force
 from .._effects._registry import make_effect
+from .._exceptions import InvalidInput
 from .._linear import state_matrix
 from .._model import SlewModel, assemble
 from .._parameters import parameter_checks, parameter_names, set_parameters
@@ -83,7 +84,7 @@ SLEW = "slew_deg"
 
 
 def _fail(config: SweepConfig, key: str, msg: str):
-    raise ValueError(f"{config.source}: key '{key}': {msg}")
+    raise InvalidInput(f"{config.source}: key '{key}': {msg}")
 
 
 def _wrap(config, key, fn, *args, **kwargs):
@@ -258,7 +259,7 @@ def sweep_function(
     system stepped in lockstep, each member meeting its tolerance; no
     sensitivities)."""
     if part not in ("all", "trajectory", "linear"):
-        raise ValueError(f"part = {part!r}: must be 'all', 'trajectory' or 'linear'")
+        raise InvalidInput(f"part = {part!r}: must be 'all', 'trajectory' or 'linear'")
     model = build_model(config)
     names = config.parameter_names
     ts = jnp.asarray(summary_grid(config))
@@ -316,7 +317,7 @@ def sweep_function(
 
     if batch:
         if config.sensitivities:
-            raise ValueError("batch=True (lockstep) has no sensitivities")
+            raise InvalidInput("batch=True (lockstep) has no sensitivities")
 
         def lockstep(thetas):
             ms, slews = jax.vmap(parameters)(thetas)
