@@ -352,7 +352,7 @@ def test_cli_refuses_swapped_records_and_warns_of_mixed_controllers(
     jslew.write_trace(other, dataclasses.replace(noisy["vacuum"], controller="torque_shaping"))
 
     def stop(*args, **kwargs):
-        raise ValueError("stopped before the fit")
+        raise jslew.JslewError("stopped before the fit")
 
     monkeypatch.setattr(fitting, "Problem", stop)
     assert main(["fit", "--air", str(a), "--vacuum", str(other)]) == 2
