@@ -18,7 +18,7 @@ host, and a traced `equinox.error_if` is such a callback. The CLI's programs car
 
 - `jslew.simulate` raises a failed solve's message on the host, from its status;
 - the solves and fits run with `throw=False` (diffrax, optimistix): their outcome is
-  a status (`jslew.STATUS`, the fits' `converged` and `FitError`);
+  a status (`jslew.Status`, the fits' `converged` and `FitError`);
 - what is left is diffrax's check on `SaveAt(ts)`, which the host has already made
   (`jslew.simulate` checks `ts`; a `Trace`'s times are strictly increasing and a fit's
   window starts at t >= 0; the sweeps', lab's and Table 3's grids are made from

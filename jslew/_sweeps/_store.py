@@ -37,9 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _solve
 from .._atomic import atomic_path, write_bytes
 from .._exceptions import InvalidInput
+from .._status import STATUS
 from ._config import SweepConfig
 from ._summaries import FLAGS, SUMMARIES, SUMMARY_UNITS, sensitivity_key, trace_times
 
@@ -293,13 +293,13 @@ class SweepStore:
             cols[k] = res[k]
         for k in FLAGS:
             cols[k] = res[k]
-        cols["status_name"] = np.asarray(_solve.STATUS, dtype=object)[res["status"]]
+        cols["status_name"] = np.asarray(STATUS, dtype=object)[res["status"]]
         for k in SUMMARIES:
             if sensitivity_key(k) in res:
                 for j, name in enumerate(names):
                     cols[sensitivity_column(k, name)] = res[sensitivity_key(k)][:, j]
         df = pd.DataFrame(cols)
-        df["status_name"] = pd.Categorical(df["status_name"], categories=_solve.STATUS)
+        df["status_name"] = pd.Categorical(df["status_name"], categories=STATUS)
         df.attrs["jslew"] = {
             "format": FORMAT,
             "version": FORMAT_VERSION,
@@ -309,7 +309,7 @@ class SweepStore:
             "parameters": names,
             "summaries": list(SUMMARIES),
             "units": SUMMARY_UNITS,
-            "status_names": list(_solve.STATUS),
+            "status_names": list(STATUS),
         }
         with atomic_path(self.table_path) as tmp:
             df.to_parquet(tmp, index=False)
