@@ -778,7 +778,7 @@ def close_loop(
             ]
             return extrapolation(
                 comp.fit(
-                    free, effects, hold_out="vacuum", starts=refit_starts, throw=False, **options
+                    free, effects, hold_out="vacuum", starts=refit_starts, throw=False, **fit_kw
                 ),
                 preset=False,
             )
