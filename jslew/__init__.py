@@ -7,6 +7,11 @@ import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+from ._exceptions import (
+    InvalidInput as InvalidInput,
+    JslewError as JslewError,
+    SolveError as SolveError,
+)
 from .analysis import (
     PAPER_TABLE3 as PAPER_TABLE3,
     EquivalentLinearisation as EquivalentLinearisation,
@@ -110,6 +115,8 @@ from .solve import (
     STATUS as STATUS,
     STATUS_MESSAGES as STATUS_MESSAGES,
     Simulation as Simulation,
+    SolveOptions as SolveOptions,
+    Status as Status,
     simulate as simulate,
     simulate_batch as simulate_batch,
 )

@@ -12,14 +12,6 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
-# Imports of jslew's private modules in fitting modules that another change is
-# rewriting (the one lockstep engine); each moves to `jslew.internal` with it.
-PENDING = {
-    ("fitting/optimisation/_lockstep.py", "jslew.model._parameters"),
-    ("fitting/optimisation/_lockstep.py", "jslew.solve._solve"),
-    ("fitting/optimisation/_optimise.py", "jslew.solve._compile"),
-}
-
 
 def _modules(package: str) -> dict[str, pathlib.Path]:
     out = {}
@@ -91,8 +83,7 @@ def test_fitting_uses_only_jslew_and_jslew_internal():
                 if private:
                     bad.append(f"{_rel(path)} imports {', '.join(private)} from jslew")
             elif module.startswith("jslew.") and module != "jslew.internal":
-                if (_rel(path), module) not in PENDING:
-                    bad.append(f"{_rel(path)} imports {module}")
+                bad.append(f"{_rel(path)} imports {module}")
     assert not bad, "; ".join(bad)
 
 

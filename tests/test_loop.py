@@ -165,7 +165,8 @@ def test_noise_floor_is_the_white_level_of_the_residual_despite_lines_and_drift(
         experiments.append(
             SimpleNamespace(
                 held_out=False,
-                measured=SimpleNamespace(channels={"e_o1": measured}),
+                experiment=None,
+                measured=SimpleNamespace(t=t, channels={"e_o1": measured}),
                 model=SimpleNamespace(channels={"e_o1": y + misfit}),
             )
         )

@@ -63,6 +63,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jslew
+from jslew import InvalidInput
 
 from ..optimisation._composite import Composite
 from ..optimisation._layout import rows, score_residuals
@@ -341,7 +342,7 @@ def _era_shift(ef, dt: float) -> list[str]:
     sel = (t >= t0) & (t <= t1)
     step = max(1, int(round(0.04 / dt)))
     if np.count_nonzero(sel) // step < 60:
-        raise ValueError("free decay too short")
+        raise InvalidInput("free decay too short")
     d = jslew.era(y[sel][::step], dt * step, order=6)
     mm = jslew.era(m[sel][::step], dt * step, order=6)
     comp = diag.modal_shift(
@@ -468,7 +469,7 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
                 jac[:, column[n]] = (r_h - r_at) / h
         jacobians[key] = jac
     if () not in jacobians:
-        raise ValueError(f"score tests: the current model's simulation failed ({failed})")
+        raise InvalidInput(f"score tests: the current model's simulation failed ({failed})")
     # Prewhitening (`fitting.statistics._noise`): each fitted channel of each trace by the noise
     # model of its own residual, so that the tests stay calibrated for coloured noise
     # and mains hum.
@@ -566,8 +567,9 @@ def close_loop(
     refit_top: int | None = None,
     starts: int = 2,
     refit_starts: int = 1,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    options: jslew.SolveOptions | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
     fit_rtol: float = 1e-6,
     fit_atol: float = 1e-8,
     max_steps: int = 60,
@@ -580,8 +582,11 @@ def close_loop(
 
     - `traces`: `jslew.Trace`s (or `fitting.Experiment`s) whose metadata say their
       atmosphere, controller and slew.
-    - `n_modes`, `drag`, `channels`, `rtol`, `atol`: the fit model (default `full`
-      drag, as MODEL-SPEC section 2 says fits must).
+    - `n_modes`, `drag`, `channels`: the fit model (default `full` drag, as
+      MODEL-SPEC section 2 says fits must).
+    - `options`, `rtol`, `atol`: the simulations' solver settings, as
+      `fitting.Problem`'s (`rtol`, `atol` shortcuts for those fields of `options`;
+      `options.max_steps` is the ODE's step limit, not `max_steps` below).
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
     - `max_rounds`: at most this many rounds (each adds at most one effect; re-tests
       may remove earlier ones).
@@ -616,18 +621,19 @@ def close_loop(
         n_modes=n_modes,
         drag=drag,
         channels=channels,
+        options=options,
         rtol=rtol,
         atol=atol,
     )
     specs = candidate_specs(base.channels, drag)
     comp = _composite_model(base, specs, base.free)
-    options = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
+    fit_kw = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
     t0 = time.perf_counter()
     say(f"baseline fit ({', '.join(base.names)} free; {starts} start(s))")
-    current = comp.fit(base.free, starts=starts, throw=False, **options)
+    current = comp.fit(base.free, starts=starts, throw=False, **fit_kw)
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
-        raise ValueError(f"the baseline fit did not converge ({current.status}): no loop")
+        raise InvalidInput(f"the baseline fit did not converge ({current.status}): no loop")
     baseline = current
     selected: list[str] = []
     selected_values: dict[str, dict[str, float]] = {}
@@ -715,7 +721,7 @@ def close_loop(
                 )
             elif name in will_refit:
                 say(f"round {index + 1}: refit {name}")
-                refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **options)
+                refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **fit_kw)
                 if refit.converged:
                     error, method = refit.error, "refitted with its parameters free"
                     n_eff = _n_eff(refit.n_obs, _lag1(refit))
@@ -929,7 +935,7 @@ def close_loop(
             ]
             return extrapolation(
                 comp.fit(
-                    free, effects, hold_out="vacuum", starts=refit_starts, throw=False, **options
+                    free, effects, hold_out="vacuum", starts=refit_starts, throw=False, **fit_kw
                 ),
                 preset=False,
             )

@@ -5,7 +5,7 @@ r"""The compiled least-squares solver: optimistix from many starts at once.
   minimiser.
 - **Jacobian by forward mode.** The residuals carry a `jax.custom_jvp` whose rule is one
   forward-mode Jacobian: for trace residuals the forward sensitivities integrated by
-  diffrax with the states (`fitting.optimisation._lockstep`; equal to `jax.jacfwd` through
+  diffrax with the states (`jslew.internal.lockstep`; equal to `jax.jacfwd` through
   `diffrax.ForwardMode` to rounding, at a fraction of its cost: `benchmarks/README.md`,
   fit), for others `jax.jacfwd`.
   A Jacobian costs one solve with `p` tangents, and `jax.linearize` (which optimistix
@@ -35,7 +35,9 @@ import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, Float
 
-from jslew.solve._compile import filter_jit
+import jslew
+from jslew import InvalidInput
+from jslew.internal import filter_jit
 
 
 class StepStopped(optx.AbstractLeastSquaresSolver):
@@ -100,7 +102,7 @@ SOLVERS: dict[str, type] = {
 _RESULT_NAMES = {int(item._value): name for name, item in optx.RESULTS._name_to_item.items()}
 
 
-class FitError(ValueError):
+class FitError(jslew.JslewError, ValueError):
     """A fit that did not converge (raised by `fit(..., throw=True)`)."""
 
 
@@ -109,12 +111,12 @@ def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
     `StepStopped`; an optimistix instance is returned as it is."""
     if isinstance(solver, str):
         if solver not in SOLVERS:
-            raise ValueError(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
+            raise InvalidInput(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
         made = SOLVERS[solver](rtol=rtol, atol=atol)
         return StepStopped(made) if isinstance(made, optx.AbstractGaussNewton) else made
     if isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
         return solver
-    raise ValueError(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
+    raise InvalidInput(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
 
 
 def solver_name(solver) -> str:
@@ -345,8 +347,6 @@ class Solved:
             parts.append(f"optimistix: {result_name(self.result[i])}")
         bad = np.flatnonzero(self.status[i] != 0)
         if bad.size:
-            import jslew
-
             parts.append(
                 "simulation failed at the end point ("
                 + ", ".join(f"experiment {k}: {jslew.STATUS[int(self.status[i][k])]}" for k in bad)
@@ -415,7 +415,7 @@ def spread_starts(u0: np.ndarray, transforms, n: int, spread: float = 1.0) -> np
     ones anywhere in their central range (`|u| <= 3 spread`)."""
     u0 = np.asarray(u0, float)
     if n < 1:
-        raise ValueError(f"starts = {n}: need at least 1")
+        raise InvalidInput(f"starts = {n}: need at least 1")
     rows = [u0]
     if n > 1:
         z = 2 * _halton(n - 1, u0.size) - 1

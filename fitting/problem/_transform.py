@@ -27,6 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from jslew import InvalidInput
+
 TransformKind = Literal["log", "bounded", "identity"]
 
 
@@ -125,7 +127,7 @@ class Bounded(AbstractTransform):
             return
         lo, hi = float(self.lower), float(self.upper)
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ValueError(f"bounds ({lo!r}, {hi!r}): need finite lower < upper")
+            raise InvalidInput(f"bounds ({lo!r}, {hi!r}): need finite lower < upper")
 
     def value(self, u):
         return self.lower + (self.upper - self.lower) * jax.nn.sigmoid(u)
@@ -194,15 +196,15 @@ def make_transform(
     """The transform named `kind` (one of `TRANSFORMS`); `bounded` needs finite
     `lower < upper`, the others take no bounds."""
     if kind not in TRANSFORM_CLASSES:
-        raise ValueError(f"transform = {kind!r}: must be one of {', '.join(TRANSFORMS)}")
+        raise InvalidInput(f"transform = {kind!r}: must be one of {', '.join(TRANSFORMS)}")
     if kind == Bounded.kind:
         if lower is None or upper is None:
-            raise ValueError("transform 'bounded' needs both lower and upper bounds")
+            raise InvalidInput("transform 'bounded' needs both lower and upper bounds")
         if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
-            raise ValueError(f"bounds ({lower!r}, {upper!r}): need finite lower < upper")
+            raise InvalidInput(f"bounds ({lower!r}, {upper!r}): need finite lower < upper")
         return Bounded(lower=float(lower), upper=float(upper))
     if lower is not None or upper is not None:
-        raise ValueError(
+        raise InvalidInput(
             f"bounds are given but transform = {kind!r}; bounds need transform 'bounded'"
         )
     return TRANSFORM_CLASSES[kind]()

@@ -39,10 +39,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from .._exceptions import InvalidInput
 from ..model._model import SlewModel, assemble
 from ..model._modes import mode_shapes
 from ..model._quadrature import drag_rule
-from ..solve._solve import STATUS
+from ..solve._status import OK, STATUS
 from ._linear import state_matrix
 
 
@@ -151,19 +152,19 @@ def equivalent_linearisation(
     **Returns:** an [`EquivalentLinearisation`][].
     """
     if model.effects:
-        raise ValueError(
+        raise InvalidInput(
             "equivalent_linearisation: the model has effects "
             f"({', '.join(e.name for e in model.effects)}); it handles the canonical model"
         )
-    if int(sim.status) != 0:
-        raise ValueError(
+    if int(sim.status) != OK:
+        raise InvalidInput(
             f"equivalent_linearisation: the simulation failed ({STATUS[int(sim.status)]})"
         )
     ts = np.asarray(sim.ts)
     t_end = float(ts[-1]) if t_end is None else float(t_end)
     sel = (ts >= t_start - 1e-9) & (ts <= t_end + 1e-9)
     if sel.sum() < 4:
-        raise ValueError(
+        raise InvalidInput(
             f"equivalent_linearisation: window [{t_start:g}, {t_end:g}] s "
             f"holds {int(sel.sum())} samples; need at least 4"
         )
@@ -197,7 +198,7 @@ def equivalent_linearisation(
         lam, r = np.linalg.eig(a_eq)
         osc = _oscillatory(lam)
         if len(osc) < n:
-            raise ValueError(
+            raise InvalidInput(
                 f"equivalent_linearisation: the linearised model has {len(osc)} "
                 f"oscillatory modes, fewer than n = {n}"
             )

@@ -47,6 +47,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .._exceptions import InvalidInput
 from ..io._traces import MAX_ABS_VALUE
 
 #: Default consistent-mode-indicator threshold (in %) above which a mode is flagged
@@ -209,19 +210,19 @@ class EraResult:
 
 def _check_int(name: str, value, minimum: int, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an integer ({what}); got {value!r}")
+        raise InvalidInput(f"{name} must be an integer ({what}); got {value!r}")
     value = int(value)
     if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum} ({what}); got {value}")
+        raise InvalidInput(f"{name} must be >= {minimum} ({what}); got {value}")
     return value
 
 
 def _check_dt(dt) -> float:
     if isinstance(dt, bool) or not isinstance(dt, numbers.Real):
-        raise ValueError(f"dt must be a real number (the sampling interval); got {dt!r}")
+        raise InvalidInput(f"dt must be a real number (the sampling interval); got {dt!r}")
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be finite and > 0 (the sampling interval); got {dt}")
+        raise InvalidInput(f"dt must be finite and > 0 (the sampling interval); got {dt}")
     return dt
 
 
@@ -232,7 +233,7 @@ def uniform_dt(t: np.ndarray, what: str, *, steps: str = "the time steps") -> fl
     diffs = np.diff(t)
     dt = float(np.median(diffs))
     if not np.all(np.abs(diffs - dt) <= 1e-6 * max(dt, 1e-300)):
-        raise ValueError(
+        raise InvalidInput(
             f"{what}: ERA needs uniformly sampled data; {steps} range from "
             f"{diffs.min():.6g} to {diffs.max():.6g} s"
         )
@@ -242,35 +243,35 @@ def uniform_dt(t: np.ndarray, what: str, *, steps: str = "the time steps") -> fl
 def _check_outputs(y) -> np.ndarray:
     arr = np.asarray(y)
     if np.iscomplexobj(arr):
-        raise ValueError("y must be real-valued (measured outputs); got complex data")
+        raise InvalidInput("y must be real-valued (measured outputs); got complex data")
     try:
         arr = arr.astype(float)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"y must be a numeric array of shape (T, m); {err}") from None
+        raise InvalidInput(f"y must be a numeric array of shape (T, m); {err}") from None
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2:
-        raise ValueError(
+        raise InvalidInput(
             f"y must have shape (T, m) (samples by outputs) or (T,); got shape {arr.shape}"
         )
     if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise ValueError(f"y must have at least one sample and one output; got shape {arr.shape}")
+        raise InvalidInput(f"y must have at least one sample and one output; got shape {arr.shape}")
     bad = ~np.isfinite(arr)
     if bad.any():
         first = int(np.argwhere(bad)[0, 0])
-        raise ValueError(
+        raise InvalidInput(
             f"y contains NaN or inf ({int(bad.sum())} entries, first at sample "
             f"{first}); ERA needs finite samples: cut the window or fill the gaps"
         )
     big = np.abs(arr) >= MAX_ABS_VALUE
     if big.any():
         first = int(np.argwhere(big)[0, 0])
-        raise ValueError(
+        raise InvalidInput(
             f"y must be finite and below {MAX_ABS_VALUE:g} in magnitude; sample {first} "
             f"holds {arr[first][big[first]][0]!r}"
         )
     if np.all(np.ptp(arr, axis=0) == 0):
-        raise ValueError(
+        raise InvalidInput(
             "y is constant in every output: a constant signal has no dynamics to "
             "identify (remove the offset only if something decays)"
         )
@@ -306,27 +307,27 @@ def _hankel_sizes(
     if cols is None:
         cols = max(T - rows, 1)
     if rows + cols > T:
-        raise ValueError(
+        raise InvalidInput(
             f"window too short: need rows + cols <= T (H1 uses samples up to index "
             f"rows + cols - 1); got rows={rows}, cols={cols}, T={T}"
         )
     if clip:
         n_max = min(n_req, rows * m, cols)
         if n_max < 2:
-            raise ValueError(
+            raise InvalidInput(
                 f"window too short: the largest usable order min(max_order, rows*m, "
                 f"cols) = {n_max} is < 2 (T={T}, m={m}, rows={rows}, cols={cols})"
             )
         return rows, cols, n_max
     need = math.ceil(n_req / m) + n_req
     if rows * m < n_req:
-        raise ValueError(
+        raise InvalidInput(
             f"window too short for order={n_req}: need rows*m >= order (H0 has "
             f"rows*m = {rows}*{m} = {rows * m} rows); with T={T} samples at least "
             f"ceil(order/m) + order = {need} are needed"
         )
     if cols < n_req:
-        raise ValueError(
+        raise InvalidInput(
             f"window too short for order={n_req}: need cols >= order (H0 has "
             f"cols={cols} columns); with T={T} samples at least ceil(order/m) + "
             f"order = {need} are needed"
@@ -397,7 +398,7 @@ class _Realiser:
     def realise(self, n: int, cmi_threshold: float):
         s_n = self.s[:n]
         if not s_n[-1] > 0:
-            raise ValueError(
+            raise InvalidInput(
                 f"order={n} exceeds the numerical rank of H0 ({int(np.sum(self.s > 0))}"
                 f" non-zero singular values)"
             )

@@ -11,12 +11,12 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 
-import jax.numpy as jnp
 import numpy as np
 
+from .._exceptions import InvalidInput
 from ..model._model import SlewModel
-from ..solve._compile import filter_jit
-from ..solve._solve import STATUS, simulate
+from ..solve._solve import simulate
+from ..solve._status import OK, STATUS
 from ._era import era
 from ._realisation import EraResult, uniform_dt
 from ._windows import slew_window
@@ -77,9 +77,9 @@ def identify_slew(
     t = np.asarray(t, dtype=float)
     missing = [c for c in channels if c not in outputs]
     if missing:
-        raise ValueError(f"channels {missing} not in the record (it has {sorted(outputs)})")
+        raise InvalidInput(f"channels {missing} not in the record (it has {sorted(outputs)})")
     if not channels:
-        raise ValueError("channels: need at least one channel to identify from")
+        raise InvalidInput("channels: need at least one channel to identify from")
     y = np.stack([np.asarray(outputs[c], dtype=float) for c in channels], axis=1)
     strain = [c for c in channels if c.startswith("e_o")] or list(channels)
     sig = np.stack([np.asarray(outputs[c], dtype=float) for c in strain], axis=1)
@@ -111,17 +111,10 @@ def identify_slew(
     return SlewIdentification(modes, notes, res, window, tuple(channels))
 
 
-@filter_jit
-def _simulate(model, ts, rtol, atol, slew_deg):
-    return simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
-
-
 def simulate_slew(model: SlewModel, ts, slew_deg: float = 30.0, rtol=1e-8, atol=1e-10):
-    """`simulate`, compiled once per model structure and trace length (tolerances and
-    slew traced); a failed solve is a `ValueError`."""
-    sim = _simulate(
-        model, jnp.asarray(ts, float), jnp.asarray(rtol), jnp.asarray(atol), jnp.asarray(slew_deg)
-    )
-    if int(sim.status) != 0:
-        raise ValueError(f"simulation failed: {STATUS[int(sim.status)]}")
+    """`simulate` (compiled once per model structure and trace length: tolerances and
+    slew are traced); a failed solve is an `InvalidInput` naming its status."""
+    sim = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
+    if int(sim.status) != OK:
+        raise InvalidInput(f"simulation failed: {STATUS[int(sim.status)]}")
     return sim

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._exceptions import InvalidInput
 from ._realisation import (
     DEFAULT_CMI_THRESHOLD,
     EraMode,
@@ -105,13 +106,13 @@ def _run_orders(
 def _check_tols(freq_tol, damp_tol, cmi_threshold, noise_factor=None) -> None:
     for name, val in (("freq_tol", freq_tol), ("damp_tol", damp_tol)):
         if not (isinstance(val, numbers.Real) and math.isfinite(val) and val > 0):
-            raise ValueError(f"{name} must be a finite relative tolerance > 0; got {val!r}")
+            raise InvalidInput(f"{name} must be a finite relative tolerance > 0; got {val!r}")
     if not (isinstance(cmi_threshold, numbers.Real) and 0 <= cmi_threshold <= 100):
-        raise ValueError(f"cmi_threshold must be a percentage in [0, 100]; got {cmi_threshold!r}")
+        raise InvalidInput(f"cmi_threshold must be a percentage in [0, 100]; got {cmi_threshold!r}")
     if noise_factor is not None and not (
         isinstance(noise_factor, numbers.Real) and math.isfinite(noise_factor) and noise_factor >= 1
     ):
-        raise ValueError(f"noise_factor must be a finite number >= 1; got {noise_factor!r}")
+        raise InvalidInput(f"noise_factor must be a finite number >= 1; got {noise_factor!r}")
 
 
 def _choose(
@@ -255,7 +256,7 @@ def stabilisation(
         for n in orders
     ]
     if not orders:
-        raise ValueError("orders must contain at least one order")
+        raise InvalidInput("orders must contain at least one order")
     T, m = arr.shape
     rows, cols, n_max = _hankel_sizes(T, m, max(orders), rows, cols, clip=False)
     real = _Realiser(arr, dt, rows, cols, n_max)

@@ -6,6 +6,7 @@ import os
 import textwrap
 from collections.abc import Sequence
 
+from .._exceptions import InvalidInput
 from ..io._atomic import atomic_path
 from ._stabilisation import StabilisationOrder
 
@@ -42,7 +43,7 @@ def plot_stabilisation(
     path = os.fspath(path)
     entries = list(result_list)
     if not entries:
-        raise ValueError("result_list is empty: run stabilisation() first")
+        raise InvalidInput("result_list is empty: run stabilisation() first")
     fig = Figure(figsize=(8, 5.5))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)

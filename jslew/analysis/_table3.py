@@ -25,6 +25,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from .._exceptions import InvalidInput
 from ..model._parameters import set_parameters
 from ..model._presets import CONTROLLER_NAMES, paper
 from ._equivalent_linearisation import equivalent_linearisation
@@ -246,9 +247,9 @@ def table3(
     **Returns:** a [`Table3`][].
     """
     if int(n_modes) != n_modes or n_modes < 3:
-        raise ValueError(f"n_modes = {n_modes!r}: Table 3 needs at least 3 modes")
+        raise InvalidInput(f"n_modes = {n_modes!r}: Table 3 needs at least 3 modes")
     if not (t_end > 0 and rate > 0):
-        raise ValueError(f"t_end = {t_end!r}, rate = {rate!r}: both must be > 0")
+        raise InvalidInput(f"t_end = {t_end!r}, rate = {rate!r}: both must be > 0")
     ts = np.arange(int(round(t_end * rate)) + 1) / rate
     parameters = dict(parameters or {})
     rows: list[Table3Row] = []
@@ -261,7 +262,7 @@ def table3(
             lin = modal_table(model)
             f_ref = [md.frequency_hz for md in lin.modes[:3]]
             if len(f_ref) < 3:
-                raise ValueError(
+                raise InvalidInput(
                     f"{atmosphere}/{controller}: the linear closed loop has "
                     f"{len(lin.modes)} oscillatory modes; Table 3 needs 3"
                 )

@@ -14,6 +14,8 @@ import numbers
 
 import numpy as np
 
+from .._exceptions import InvalidInput
+
 
 def free_decay_window(
     t,
@@ -55,25 +57,29 @@ def free_decay_window(
     """
     tt = np.asarray(t, dtype=float)
     if tt.ndim != 1 or tt.size < 4:
-        raise ValueError(f"t must be a 1-D array of at least 4 sample times; got shape {tt.shape}")
+        raise InvalidInput(
+            f"t must be a 1-D array of at least 4 sample times; got shape {tt.shape}"
+        )
     if not np.all(np.isfinite(tt)) or not np.all(np.diff(tt) > 0):
-        raise ValueError("t must be finite and strictly increasing")
+        raise InvalidInput("t must be finite and strictly increasing")
     sig = np.asarray(signal, dtype=float)
     if sig.ndim == 1:
         sig = sig[:, None]
     if sig.ndim != 2 or sig.shape[0] != tt.size:
-        raise ValueError(
+        raise InvalidInput(
             f"signal must have shape (T,) or (T, k) with T = len(t) = "
             f"{tt.size}; got shape {np.shape(signal)}"
         )
     if not np.all(np.isfinite(sig)):
-        raise ValueError("signal contains NaN or inf")
+        raise InvalidInput("signal contains NaN or inf")
     if not (isinstance(threshold, numbers.Real) and 0 < threshold < 1):
-        raise ValueError(f"threshold must be a fraction in (0, 1); got {threshold!r}")
+        raise InvalidInput(f"threshold must be a fraction in (0, 1); got {threshold!r}")
     if end_fraction is not None and not (
         isinstance(end_fraction, numbers.Real) and 0 < end_fraction < 1
     ):
-        raise ValueError(f"end_fraction must be a fraction in (0, 1) or None; got {end_fraction!r}")
+        raise InvalidInput(
+            f"end_fraction must be a fraction in (0, 1) or None; got {end_fraction!r}"
+        )
     T = tt.size
     tail = sig[-max(1, T // 10) :]
     dev = np.abs(sig - np.median(tail, axis=0))
@@ -86,16 +92,16 @@ def free_decay_window(
     if command is not None:
         cmd = np.asarray(command, dtype=float)
         if cmd.shape != (T,):
-            raise ValueError(f"command must have shape (T,) = ({T},); got shape {cmd.shape}")
+            raise InvalidInput(f"command must have shape (T,) = ({T},); got shape {cmd.shape}")
         if not np.all(np.isfinite(cmd)):
-            raise ValueError("command contains NaN or inf")
+            raise InvalidInput("command contains NaN or inf")
         mag = np.abs(cmd)
         peak = float(mag.max())
         if peak > 0:
             above = np.flatnonzero(mag > threshold * peak)
             last = int(above[-1])
             if last >= T - 2:
-                raise ValueError(
+                raise InvalidInput(
                     f"no free decay: the command |e| is above {threshold:g} x its "
                     f"peak ({peak:.3g}) until the end of the record (t={tt[last]:.6g})"
                 )
@@ -108,10 +114,10 @@ def free_decay_window(
             reason = "command is identically zero; "
     if i0 is None:
         if not np.any(env > 0):
-            raise ValueError("signal is constant: there is no decay to find")
+            raise InvalidInput("signal is constant: there is no decay to find")
         i0 = int(np.argmax(env))
         if i0 >= T - 2:
-            raise ValueError("no free decay: the signal envelope peaks at the end of the record")
+            raise InvalidInput("no free decay: the signal envelope peaks at the end of the record")
         reason += (
             f"no command used: started at the peak of the signal envelope "
             f"(largest |signal - settled value|) at t={tt[i0]:.6g}"
@@ -168,11 +174,11 @@ def slew_window(
     t1 = float(tt[-1]) if t_end is None else float(t_end)
     reason += "; end: " + ("end of the record" if t_end is None else "given") + f", t={t1:g}"
     if not (math.isfinite(t0) and math.isfinite(t1)):
-        raise ValueError(f"window [{t0!r}, {t1!r}] s: bounds must be finite")
+        raise InvalidInput(f"window [{t0!r}, {t1!r}] s: bounds must be finite")
     if not t0 < t1:
-        raise ValueError(f"window [{t0:g}, {t1:g}] s: need t_start < t_end")
+        raise InvalidInput(f"window [{t0:g}, {t1:g}] s: need t_start < t_end")
     if t1 <= tt[0] or t0 >= tt[-1]:
-        raise ValueError(
+        raise InvalidInput(
             f"window [{t0:g}, {t1:g}] s lies outside the record [{tt[0]:g}, {tt[-1]:g}] s"
         )
     if command is not None and not given_start:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from .._exceptions import InvalidInput
 from ._common import add_memory_option, max_memory
 
 
@@ -54,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_outputs(folders={"--out": (args.out, SWEEP_FILES)})
     if args.max_chunks is not None and args.max_chunks < 1:
-        raise ValueError(f"--max-chunks = {args.max_chunks}: must be >= 1")
+        raise InvalidInput(f"--max-chunks = {args.max_chunks}: must be >= 1")
     config = SweepConfig.from_toml(args.config)
 
     def log(msg: str) -> None:

@@ -40,14 +40,15 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
+from .._exceptions import InvalidInput
 from ..model._atmosphere import AtmosphereName
 from ..model._model import SlewModel
 from ..model._parameters import get_parameter, parameter_names, set_parameters
 from ..model._presets import CONTROLLER_NAMES, paper
 from ..model.effects._base import AbstractEffect
 from ..model.effects._registry import describe_effect, make_effect
-from ..solve._compile import filter_jit
-from ..solve._solve import STATUS, simulate
+from ..solve._solve import simulate
+from ..solve._status import OK, STATUS
 from ._atomic import write_text
 from ._traces import ATMOSPHERES, CHANNELS, Trace, write_trace
 
@@ -59,9 +60,9 @@ def _number(owner: str, name: str, value, *, minimum: float = 0.0) -> float:
     try:
         out = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{owner}.{name} = {value!r}: must be a number") from None
+        raise InvalidInput(f"{owner}.{name} = {value!r}: must be a number") from None
     if not math.isfinite(out) or out < minimum:
-        raise ValueError(f"{owner}.{name} = {value!r}: must be finite and >= {minimum}")
+        raise InvalidInput(f"{owner}.{name} = {value!r}: must be finite and >= {minimum}")
     return out
 
 
@@ -96,9 +97,9 @@ class LabNoise:
         for name in ("relative", "absolute", "quantum", "ar1", "hum", "hum_hz"):
             object.__setattr__(self, name, _number("LabNoise", name, getattr(self, name)))
         if not self.ar1 < 1:
-            raise ValueError(f"LabNoise.ar1 = {self.ar1!r}: must be in [0, 1)")
+            raise InvalidInput(f"LabNoise.ar1 = {self.ar1!r}: must be in [0, 1)")
         if not self.hum_hz > 0:
-            raise ValueError(f"LabNoise.hum_hz = {self.hum_hz!r}: must be > 0")
+            raise InvalidInput(f"LabNoise.hum_hz = {self.hum_hz!r}: must be > 0")
 
     def sigma(self, clean: np.ndarray) -> float:
         """The white-noise standard deviation for a channel with samples `clean`, V."""
@@ -124,7 +125,7 @@ class LabNoise:
         out = clean + self.sigma(clean) * w
         if self.hum > 0:
             if t is None or np.shape(t) != clean.shape:
-                raise ValueError("LabNoise.apply: hum needs the sample times t (one per sample)")
+                raise InvalidInput("LabNoise.apply: hum needs the sample times t (one per sample)")
             rms = float(np.sqrt(np.mean((clean - np.mean(clean)) ** 2)))
             phase = rng.uniform(0.0, 2 * math.pi)
             out = out + self.hum * rms * np.sin(2 * math.pi * self.hum_hz * np.asarray(t) + phase)
@@ -169,12 +170,12 @@ class LabExperiment:
 
     def __post_init__(self):
         if self.atmosphere not in ATMOSPHERES:
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.atmosphere = {self.atmosphere!r}: must be one of "
                 f"{', '.join(ATMOSPHERES)}"
             )
         if self.controller not in CONTROLLER_NAMES:
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.controller = {self.controller!r}: must be one of "
                 f"{', '.join(CONTROLLER_NAMES)}"
             )
@@ -184,13 +185,13 @@ class LabExperiment:
         for name in ("duration", "rate"):
             value = _number("LabExperiment", name, getattr(self, name))
             if value <= 0:
-                raise ValueError(f"LabExperiment.{name} = {value!r}: must be > 0")
+                raise InvalidInput(f"LabExperiment.{name} = {value!r}: must be > 0")
             object.__setattr__(self, name, value)
         channels = (self.channels,) if isinstance(self.channels, str) else self.channels
         channels = tuple(channels)
         bad = [c for c in channels if c not in CHANNELS]
         if not channels or bad or len(set(channels)) != len(channels):
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.channels = {channels!r}: must be distinct names "
                 f"from {', '.join(CHANNELS)}"
             )
@@ -201,7 +202,7 @@ class LabExperiment:
                 name = f"{name}_{self.controller}"
             object.__setattr__(self, "name", name)
         elif not self.name or not all(ch.isalnum() or ch in "_-." for ch in self.name):
-            raise ValueError(
+            raise InvalidInput(
                 f"LabExperiment.name = {self.name!r}: must be non-empty letters, "
                 "digits, '_', '-' or '.' (it names a file)"
             )
@@ -314,12 +315,6 @@ class LabRun:
     truth: dict
 
 
-@filter_jit
-def _outputs(model, ts, slew_deg, rtol, atol):
-    s = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
-    return s.outputs, s.status
-
-
 def lab_traces(
     experiments: Sequence[LabExperiment],
     truth: LabTruth | None = None,
@@ -353,12 +348,12 @@ def lab_traces(
     noise = LabNoise() if noise is None else noise
     experiments = tuple(experiments)
     if not experiments:
-        raise ValueError("lab_traces: experiments is empty")
+        raise InvalidInput("lab_traces: experiments is empty")
     names = [e.name for e in experiments]
     if len(set(names)) != len(names):
-        raise ValueError(f"lab_traces: experiment names {names} must be distinct")
+        raise InvalidInput(f"lab_traces: experiment names {names} must be distinct")
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise ValueError(f"lab_traces: seed = {seed!r}: must be an integer >= 0")
+        raise InvalidInput(f"lab_traces: seed = {seed!r}: must be an integer >= 0")
     traces, clean = {}, {}
     for k, exp in enumerate(experiments):
         model = truth.model(exp.atmosphere, exp.controller)
@@ -366,14 +361,15 @@ def lab_traces(
             model = dataclasses.replace(model, small_products=small_products)
         ts = exp.times
         slew = np.asarray(exp.slew_deg, dtype=float)  # traced: one compilation
-        outputs, status = _outputs(model, ts, slew, rtol, atol)
-        if int(status) != 0:
-            raise ValueError(
+        sim = simulate(model, ts, slew_deg=slew, rtol=rtol, atol=atol, throw=False)
+        outputs, status = sim.outputs, sim.status
+        if int(status) != OK:
+            raise InvalidInput(
                 f"lab_traces: experiment {exp.name!r} failed to simulate ({STATUS[int(status)]})"
             )
         missing = [c for c in exp.channels if c not in outputs]
         if missing:
-            raise ValueError(
+            raise InvalidInput(
                 f"lab_traces: experiment {exp.name!r} records {missing}, which the "
                 f"truth model does not have (it has {', '.join(outputs)})"
             )
@@ -417,7 +413,7 @@ def write_lab(
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     if not truth_file.endswith(".json") or truth_file[:-5] in run.traces:
-        raise ValueError(
+        raise InvalidInput(
             f"write_lab: truth_file = {truth_file!r}: must be a .json name apart from the traces"
         )
     paths: dict[str, Path] = {}
@@ -436,7 +432,7 @@ def read_lab_truth(path: str | os.PathLike[str]) -> tuple[LabTruth, dict]:
     seed, experiments). For scoring a fit against the truth, never for fitting."""
     record = json.loads(Path(path).read_text(encoding="utf-8"))
     if record.get("jslew-lab") != LAB_FORMAT:
-        raise ValueError(
+        raise InvalidInput(
             f"{os.fspath(path)}: not a jslew virtual-lab truth file (expected "
             f'"jslew-lab": {LAB_FORMAT})'
         )

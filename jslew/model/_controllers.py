@@ -13,6 +13,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._exceptions import InvalidInput
 from . import _validation as v
 
 
@@ -101,4 +102,4 @@ def controller_name(controller: AbstractController) -> str:
         return "torque_shaping"
     if isinstance(controller, OutputFeedback):
         return "output_feedback"
-    raise ValueError(f"controller {type(controller).__name__} has no trace-file name")
+    raise InvalidInput(f"controller {type(controller).__name__} has no trace-file name")

@@ -11,6 +11,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from .._exceptions import InvalidInput
 from . import _validation as v
 
 
@@ -38,7 +39,7 @@ class Sensors(eqx.Module):
     def __check_init__(self):
         v.enforce(self)
         if jnp.ndim(self.gauge_xi) != 1 or jnp.shape(self.gauge_xi)[0] < 1:
-            raise ValueError(
+            raise InvalidInput(
                 f"Sensors.gauge_xi has shape {jnp.shape(self.gauge_xi)}: must be a "
                 "1-d array of at least one gauge station"
             )

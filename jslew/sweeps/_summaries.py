@@ -55,6 +55,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._exceptions import InvalidInput
 from ..analysis._linear import state_matrix
 from ..model._drag import drag_force
 from ..model._model import SlewModel, assemble
@@ -83,7 +84,7 @@ SLEW = "slew_deg"
 
 
 def _fail(config: SweepConfig, key: str, msg: str):
-    raise ValueError(f"{config.source}: key '{key}': {msg}")
+    raise InvalidInput(f"{config.source}: key '{key}': {msg}")
 
 
 def _wrap(config, key, fn, *args, **kwargs):
@@ -258,11 +259,11 @@ def sweep_function(
     system stepped in lockstep, each member meeting its tolerance; no
     sensitivities)."""
     if part not in ("all", "trajectory", "linear"):
-        raise ValueError(f"part = {part!r}: must be 'all', 'trajectory' or 'linear'")
+        raise InvalidInput(f"part = {part!r}: must be 'all', 'trajectory' or 'linear'")
     model = build_model(config)
     names = config.parameter_names
     ts = jnp.asarray(summary_grid(config))
-    solver = getattr(diffrax, config.solver)()
+    options = config.solve_options
     # Forward mode also for plain sweeps: a `lax.while_loop` without the
     # checkpointing buffers of the default adjoint, the faster (docs/sweeps.md).
     adjoint = diffrax.ForwardMode()
@@ -308,19 +309,15 @@ def sweep_function(
             m,
             ts,
             slew_deg=slew,
-            rtol=config.rtol,
-            atol=config.atol,
-            solver=solver,
-            max_steps=config.max_steps,
+            options=options,
             throw=False,
             adjoint=adjoint,
-            divergence_bound=config.divergence_bound,
         )
         return reduce(m, sim)
 
     if batch:
         if config.sensitivities:
-            raise ValueError("batch=True (lockstep) has no sensitivities")
+            raise InvalidInput("batch=True (lockstep) has no sensitivities")
 
         def lockstep(thetas):
             ms, slews = jax.vmap(parameters)(thetas)
@@ -330,11 +327,7 @@ def sweep_function(
                     ms,
                     ts,
                     slew_deg=slews,
-                    rtol=config.rtol,
-                    atol=config.atol,
-                    solver=solver,
-                    max_steps=config.max_steps,
-                    divergence_bound=config.divergence_bound,
+                    options=options,
                 )
                 out.update(jax.vmap(reduce)(ms, sims))
             if part != "trajectory":

@@ -30,6 +30,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ..._exceptions import InvalidInput
 from .. import _validation as v
 from .._quadrature import drag_rule
 from .._small import matvec, vecmat
@@ -56,7 +57,7 @@ class BendingDrag(AbstractForceEffect):
 
     def hub_forces(self, state, s: Signals, model) -> Array:
         if model.drag != "reduced":
-            raise ValueError(
+            raise InvalidInput(
                 f"bending_drag needs a model with drag='reduced', got "
                 f"drag={model.drag!r} (full drag already sees the whole bending "
                 "velocity, kappa = 1)"
