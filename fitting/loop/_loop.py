@@ -1,4 +1,4 @@
-r"""Close the loop (issue 5): fit, look at the residual, trace it to an effect the model
+r"""Close the loop: fit, look at the residual, trace it to an effect the model
 lacks, add that effect, refit, and report the error before and after.
 
 One round:
@@ -95,9 +95,9 @@ BASELINE = (
 
 def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
     """`BASELINE`, with `C1` signed too for the `reduced` drag model: on an
-    output-feedback slew its best fit puts all the drag in `C2` (measured: C1 runs off
-    to 1e-3 in a log coordinate and Levenberg-Marquardt never converges; MODEL-SPEC
-    section 2 says why that model fails there)."""
+    output-feedback slew its best fit puts all the drag in `C2`, where a log
+    coordinate for `C1` runs off towards 0 and Levenberg-Marquardt does not converge
+    (MODEL-SPEC section 2 says why that model fails there)."""
     if drag != "reduced":
         return BASELINE
     return (FreeParameter("C1", transform="identity", initial=2.78), *BASELINE[1:])
@@ -204,9 +204,9 @@ SUBSUMES = {"backlash": "gear_compliance"}
 
 #: A significant candidate is not refitted when a kept refit of the same round already
 #: reached an error within this factor of its residual's noise floor (`noise_floor`):
-#: another effect could not explain more. (Passing over on the score's one-step
-#: prediction instead was tried and fails: a dead zone's prediction from its null
-#: understates its refit fourfold, and friction's refit won unopposed.)
+#: another effect could not explain more. The refit, not the score's one-step
+#: prediction, decides: a dead zone's prediction from its null understates its refit
+#: several fold, so a rule on predictions would let a rival's refit win unopposed.
 PASS_OVER = 1.1
 
 #: ... unless the score predicts it at least this share of that refit's drop of the sum
@@ -599,9 +599,9 @@ def close_loop(
     - `fit_rtol`, `fit_atol`, `max_steps`: optimistix's tolerances and step limit for
       every fit of the loop. Levenberg-Marquardt's last steps at `fitting.fit`'s
       1e-8 / 1e-10 are rejected trust-region steps that leave the estimate unchanged
-      to the last digit (measured on the bundled example), so the loop stops at
-      1e-6 / 1e-8. A fit that needs more than `max_steps` (a parameter running off to
-      its null, e.g. $L_a \to 0$) is not a result.
+      to the last digit, so the loop stops at 1e-6 / 1e-8. A fit that needs more
+      than `max_steps` (a parameter running off to its null, e.g. $L_a \to 0$) is not
+      a result.
     - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
       before and after.
     - `progress`: called with one line of text as each stage starts, in this order:

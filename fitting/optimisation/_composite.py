@@ -71,7 +71,7 @@ class Composite:
         self.slot_step = int(slot_step)
         self.problem = base.replace(free=tuple(parameters), effects=tuple(effects))
         self.names = self.problem.names
-        self.kinds = {n: t.kind for n, t in zip(self.names, self.problem.transforms, strict=True)}
+        self.kinds = {n: type(t) for n, t in zip(self.names, self.problem.transforms, strict=True)}
         # Values where not free: the preset's (air parameters from an air model) and
         # the effects' nulls.
         models = self.problem.models
@@ -142,10 +142,11 @@ class Composite:
                 f"({', '.join(self.names)})"
             )
         for n, t in zip(names, view.transforms, strict=True):
-            if t.kind != self.kinds[n]:
+            if type(t) is not self.kinds[n]:
                 raise InvalidInput(
                     f"free parameter {n!r}: transform {t.kind!r}, but the composite model "
-                    f"fits it as {self.kinds[n]!r} (the kind is part of the compiled program)"
+                    f"fits it as {self.kinds[n].kind!r} (the transform's class is part of the "
+                    "compiled program)"
                 )
         pinned = dict(self.defaults)
         for values in effects.values():

@@ -28,7 +28,7 @@ from jaxtyping import Array, Bool, Float, Int
 import jslew
 from jslew.internal import lockstep
 
-from ..problem._transform import Transform
+from ..problem._transform import Identity, Transform
 
 #: nrmse given to every channel of an experiment whose simulation failed: large
 #: against any fit (E ~ 0.01-1), finite so that the trust region can reject the step.
@@ -182,7 +182,7 @@ def signed_names(layout: Layout) -> tuple[str, ...]:
     they may cross their physical bound (`C2`, `C_v` whose truth may be 0), so the
     solves check only their finiteness."""
     pairs = zip(layout.names, layout.transforms, strict=True)
-    return tuple(n for n, t in pairs if t.kind == "identity")
+    return tuple(n for n, t in pairs if isinstance(t, Identity))
 
 
 def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensitivities: bool):

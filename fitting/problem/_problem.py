@@ -29,7 +29,7 @@ import jslew
 from jslew import InvalidInput
 from jslew.internal import solve_options
 
-from ._transform import TRANSFORMS, Transform, make_transform
+from ._transform import TRANSFORMS, Bounded, Transform, make_transform
 
 #: Parameters that belong to the air (fixed at the vacuum preset's value in vacuum).
 AIR_PARAMETERS: tuple[str, ...] = ("C1", "C2", "rho_a", "mu_a")
@@ -505,7 +505,7 @@ class Problem:
                     "initial": float(v),
                     **(
                         {"lower": float(t.lower), "upper": float(t.upper)}
-                        if t.kind == "bounded"
+                        if isinstance(t, Bounded)
                         else {}
                     ),
                 }
