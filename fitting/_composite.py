@@ -71,12 +71,9 @@ class Composite:
         self.problem = base.replace(free=tuple(parameters), effects=tuple(effects))
         self.names = self.problem.names
         self.kinds = {n: t.kind for n, t in zip(self.names, self.problem.transforms, strict=True)}
-        # Values where not free: the preset's (air parameters from an air model) and
-        # the effects' nulls.
-        models = self.problem.models
-        atms = [e.atmosphere for e in self.problem.experiments]
-        air = models[atms.index("air")] if "air" in atms else models[0]
-        self.defaults = {n: float(jslew.get_parameter(air, n)) for n in self.names}
+        # Values where not free: the preset's (air parameters from an air model), the
+        # records' logged values and the effects' nulls.
+        self.defaults = {n: self.problem.preset_value(n) for n in self.names}
         self.defaults.update({n: float(v) for n, v in (nulls or {}).items()})
         self._layouts: dict = {}
 
@@ -95,11 +92,11 @@ class Composite:
         hold_out: str | None = None,
     ) -> Problem:
         """The problem this fit stands for: the base with `effects` (name ->
-        parameter values) and `free` free."""
-        view = self.base.replace(
-            free=tuple(free),
-            effects=tuple(jslew.make_effect(n, **dict(v)) for n, v in effects.items()),
-        )
+        parameter values) and `free` free. A name that is no section 7 effect is a
+        departure (MODEL-SPEC section 7a): its parameters are those of an effect that
+        holds them (`gauge_calibration` holds `c_s_e_o1`), switched on with them, or
+        the model's own (`EI`, `k_1`) or a record's (`delay@air`), which need none."""
+        view = self.base.replace(free=tuple(free), effects=_effects(effects))
         return view if hold_out is None else view.holding_out(hold_out)
 
     def fit(
@@ -178,6 +175,23 @@ class Composite:
         return build_result(
             view, layout, optimiser, _first(solved, k), max_steps, throw=throw, slots=slots
         )
+
+
+def _effects(effects: Mapping[str, Mapping[str, float]]) -> tuple[jslew.AbstractEffect, ...]:
+    """The jslew effects that `effects` (section 7 or 7a name -> parameter values)
+    switch on: each named effect, and for a departure the effect whose parameters its
+    values name (several departures in one effect merge into it)."""
+    merged: dict[str, dict[str, float]] = {}
+    for name, values in effects.items():
+        values = dict(values)
+        if name in jslew.EFFECTS:
+            merged.setdefault(name, {}).update(values)
+            continue
+        for effect, cls in jslew.EFFECTS.items():
+            if values and set(values) <= set(cls.parameters):
+                merged.setdefault(effect, {}).update(values)
+                break
+    return tuple(jslew.make_effect(n, **v) for n, v in merged.items())
 
 
 def _first(solved: Solved, k: int) -> Solved:

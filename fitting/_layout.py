@@ -28,6 +28,7 @@ from jaxtyping import Array, Bool, Float, Int
 import jslew
 
 from ._lockstep import simulate_lockstep
+from ._problem import record_parameter
 from ._transform import Transform
 
 #: nrmse given to every channel of an experiment whose simulation failed: large
@@ -81,7 +82,9 @@ class Selection(eqx.Module):
 
 class Layout(eqx.Module):
     """A problem for the compiled residuals: groups plus the static structure;
-    `selection` (optional) maps fewer coordinates onto the parameters."""
+    `selection` (optional) maps fewer coordinates onto the parameters; `records`:
+    per parameter, its record parameter's kind (`"delay"`, `"slew_deg"`,
+    `fitting._problem.RECORD_PARAMETERS`) or `None` for a model parameter."""
 
     groups: tuple[Group, ...]
     transforms: tuple[Transform, ...]
@@ -93,6 +96,7 @@ class Layout(eqx.Module):
     max_ode_steps: int = eqx.field(static=True)
     n_experiments: int = eqx.field(static=True)
     selection: Selection | None = None
+    records: tuple[str | None, ...] = eqx.field(static=True, default=())
 
 
 def _stackable(model: jslew.SlewModel) -> jslew.SlewModel:
@@ -167,6 +171,9 @@ def build_layout(problem) -> Layout:
         solver=problem.solver,
         max_ode_steps=problem.max_ode_steps,
         n_experiments=len(problem.experiments),
+        records=tuple(
+            r[0] if (r := record_parameter(n)) is not None else None for n in problem.names
+        ),
     )
 
 
@@ -191,21 +198,43 @@ def signed_names(layout: Layout) -> tuple[str, ...]:
 
 
 def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensitivities: bool):
+    records = layout.records or (None,) * len(layout.names)
+    model_params = [(j, n) for j, (n, r) in enumerate(zip(layout.names, records)) if r is None]
+
     def setup(uu):
         v = values(layout, uu)
 
         def own(model, applies):
-            current = [jslew.get_parameter(model, n) for n in layout.names]
-            vals = {n: jnp.where(applies[j], v[j], current[j]) for j, n in enumerate(layout.names)}
+            vals = {
+                n: jnp.where(applies[j], v[j], jslew.get_parameter(model, n))
+                for j, n in model_params
+            }
             return jslew.set_parameters(model, vals)
 
         return jax.vmap(own)(group.models, group.applies)
 
+    def record(kind, default):
+        """The members' record parameter `kind` at coordinates `uu`, `(E,)`: a free
+        one where it applies (its own record), else `default`."""
+
+        def of(uu):
+            v = values(layout, uu)
+            out = default
+            for j, r in enumerate(records):
+                if r == kind:
+                    out = jnp.where(group.applies[:, j], v[j], out)
+            return out
+
+        return of
+
+    slew = record("slew_deg", group.slew) if "slew_deg" in records else group.slew
+    delay = record("delay", jnp.zeros_like(group.slew)) if "delay" in records else None
     outputs, status, tangents = simulate_lockstep(
         setup,
         u,
         group.ts,
-        group.slew,
+        slew,
+        delay=delay,
         rtol=layout.rtol,
         atol=layout.atol,
         solver=layout.solver,

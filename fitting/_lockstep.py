@@ -43,6 +43,16 @@ the estimate is where the residuals stop falling), and the close-the-loop score 
 take a one-sided secant of the residuals at each non-smooth null instead
 (`fitting._loop._score_all`).
 
+**Records' slews and trigger delays** (MODEL-SPEC section 7a) may depend on $u$
+too. A slew enters the initial state, so its tangent is the initial tangent's. A
+member with trigger delay $d$ records the slew shifted by $d$,
+$y_\mathrm{rec}(t_i) = y(\max(t_i - d, 0))$ (the rest values before its start): the
+solve saves at the union of every member's shifted times and each member takes its
+own, and since the closed loop is autonomous, $\partial y(t - d)/\partial d =
+-f(y(t - d))$ exactly (0 on the rest samples), added to each tangent through
+$\partial d/\partial u_k$ from the member's saved state. No derivative of the
+saving is taken; the steps are those of the plain solve to the last shifted time.
+
 A member whose state leaves `divergence_bound` or turns non-finite is frozen (states
 and tangents) and gets status `diverged` / `nonfinite`; `max_steps_reached` fails the
 whole group, as in `jslew.simulate_batch`. A member whose parameters break a physical
@@ -99,8 +109,9 @@ def simulate_lockstep(
     setup: Callable[[Float[Array, " p"]], jslew.SlewModel],
     u: Float[Array, " p"],
     ts: Float[Array, " T"],
-    slew: Float[Array, " E"],
+    slew: Float[Array, " E"] | Callable[[Float[Array, " p"]], Float[Array, " E"]],
     *,
+    delay: Callable[[Float[Array, " p"]], Float[Array, " E"]] | None = None,
     rtol: float,
     atol: float,
     solver: diffrax.AbstractSolver | None = None,
@@ -110,25 +121,38 @@ def simulate_lockstep(
     signed: Collection[str] = (),
 ) -> tuple[dict[str, Array], Int[Array, " E"], dict[str, Array] | None]:
     """Simulate the members `setup(u)` (a `SlewModel` whose array leaves carry a leading
-    member axis `E`) from the slews `slew` `(E,)`, saving at `ts` `(T,)`. `signed`:
-    parameters whose sign rule is waived (the fit's identity coordinates), only their
-    finiteness checked.
+    member axis `E`) from the slews `slew` `(E,)` (or `slew(u)`), saving at `ts` `(T,)`
+    (each member shifted by its trigger delay `delay(u)` `(E,)`, s, where given).
+    `signed`: parameters whose sign rule is waived (the fit's identity coordinates),
+    only their finiteness checked.
 
     **Returns:** `(outputs, status, tangents)`: a dict channel -> `(E, T)`, the `(E,)`
     status codes (0 ok), and with `sensitivities` a dict channel -> `(E, T, p)` of
     $\\partial\\,\\text{output}/\\partial u$ (else `None`). A failed member's outputs
     and tangents are NaN.
     """
-    batch = jnp.shape(slew)[0]
+    slew_of = slew if callable(slew) else (lambda _: slew)
+    batch = jnp.shape(slew_of(u))[0]
     structure: dict = {}
     signed = tuple(signed)
     invalid = jax.vmap(lambda m: jnp.any(parameter_checks(m, signed=signed)))(setup(u))
-    invalid = invalid | ~jnp.isfinite(slew)
+    invalid = invalid | ~jnp.isfinite(slew_of(u))
+    if delay is not None:
+        d = delay(u)
+        invalid = invalid | ~jnp.isfinite(d)
+        d = jnp.where(jnp.isfinite(d), d, 0.0)
+        shifted = jnp.maximum(ts[None, :] - d[:, None], 0.0)  # (E, T)
+        order = jnp.argsort(shifted.ravel())
+        save_ts = shifted.ravel()[order]
+        where_saved = jnp.argsort(order).reshape(shifted.shape)  # (E, T) rows of the save
+        t_end = jnp.maximum(save_ts[-1], ts[-1])
+    else:
+        save_ts, t_end = ts, ts[-1]
 
     def prepared(v):  # the members' assembled-model leaves and flat initial states (E, N)
         models = setup(v)
         sys = jax.vmap(jslew.assemble)(models)
-        y0 = jax.vmap(jslew.initial_state)(models, slew)
+        y0 = jax.vmap(jslew.initial_state)(models, slew_of(v))
         arrays, static = eqx.partition(sys, eqx.is_inexact_array)
         if jax.tree.leaves(static):
             raise TypeError("simulate_lockstep: the assembled model has non-float array leaves")
@@ -189,11 +213,11 @@ def simulate_lockstep(
         diffrax.ODETerm(field),
         diffrax.Dopri8() if solver is None else solver,
         t0=0.0,
-        t1=ts[-1],
+        t1=t_end,
         dt0=None,
         y0=Y0,
         args=(dyn, dyn_t) if sensitivities else dyn,
-        saveat=diffrax.SaveAt(ts=ts),
+        saveat=diffrax.SaveAt(ts=save_ts),
         stepsize_controller=diffrax.PIDController(
             rtol=rtol, atol=atol, norm=lambda e: optx.max_norm(e[0])
         ),
@@ -201,12 +225,15 @@ def simulate_lockstep(
         adjoint=diffrax.ForwardMode(),
         throw=False,
     )
-    ys = sol.ys[:, 0]  # (T, E, N)
+    sol_ys = sol.ys
+    if delay is not None:  # each member's own (shifted) samples: (T, 1 + p, E, N)
+        sol_ys = jnp.stack([sol.ys[where_saved[k], :, k] for k in range(batch)], axis=2)
+    ys = sol_ys[:, 0]  # (T, E, N)
     group = _status(sol.result, 0.0)  # the solve's code; the members' come below
-    peak = jnp.max(jnp.abs(ys), axis=(0, 2))
+    peak = jnp.max(jnp.abs(sol.ys[:, 0]), axis=(0, 2))
     finite = jnp.all(jnp.isfinite(sol.ys), axis=(0, 1, 3))
     # A member frozen where its field is non-finite keeps finite states: ask the field.
-    stuck = derivative(ts[-1], sol.ys[-1], (dyn, dyn_t) if sensitivities else dyn)[1]
+    stuck = derivative(t_end, sol.ys[-1], (dyn, dyn_t) if sensitivities else dyn)[1]
     status = jnp.broadcast_to(group, (batch,))
     status = jnp.where((status == 0) & ~(peak <= divergence_bound), 2, status)
     status = jnp.where((status == 0) & (~finite | stuck), 4, status)
@@ -223,7 +250,13 @@ def simulate_lockstep(
 
     if not sensitivities:
         return {c: failed_nan(x) for c, x in recorded(dyn, ys).items()}, status, None
-    S = jnp.moveaxis(sol.ys[:, 1:], 1, 0)  # (p, T, E, N)
+    S = jnp.moveaxis(sol_ys[:, 1:], 1, 0)  # (p, T, E, N)
+    if delay is not None:
+        # d y(t - d) / d d = -f(y(t - d)) past the member's start, 0 on its rest samples.
+        d_u = jax.jacfwd(delay)(u)  # (E, p)
+        rate = jax.vmap(lambda y: rhs(0.0, y, dyn))(ys)  # (T, E, N)
+        moving = (ts[None, :] - d[:, None] > 0).T[:, :, None]  # (T, E, 1)
+        S = S - jnp.moveaxis(d_u, 1, 0)[:, None, :, None] * jnp.where(moving, rate, 0.0)[None]
     outputs, tangents = jax.vmap(
         lambda ds, s: jax.jvp(lambda d, y: recorded(d, y), (dyn, ys), (ds, s)),
         out_axes=(None, 0),

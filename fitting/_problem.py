@@ -15,12 +15,20 @@ of a fit is $\sqrt{\sum r^2}$ at the start and at the end.
 **Owners.** A parameter is either shared by every experiment (`C_v`, the structure,
 the motor, effects) or belongs to one atmosphere: `C1`, `C2`, `rho_a` and `mu_a`
 belong to the air, and in vacuum they stay at the preset's 0 whatever the fit does.
+
+**Record parameters** (MODEL-SPEC section 7a) belong to one record, not to the panel:
+`delay@<record>`, the trigger delay $d$ in s (the record is the slew shifted by $d$:
+$y_\mathrm{rec}(t) = y(t - d)$, the rest values before; null 0), and
+`slew_deg@<record>`, the slew the panel made, degrees (null the logged one).
+`<record>` is the experiment's `key` (`Problem.record_keys`). They act in that
+record alone and are no `SlewModel` parameter: `fitting._layout` applies them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -60,6 +68,18 @@ DEFAULT_INITIAL: dict[str, float] = {
 }
 
 OWNERS: tuple[str, ...] = ("shared", "air", "vacuum")
+
+#: Parameters of one record (see the module docstring), with their units.
+RECORD_PARAMETERS: dict[str, str] = {"delay": "s", "slew_deg": "degrees"}
+
+
+def record_parameter(name: str) -> tuple[str, str] | None:
+    """`(parameter, record key)` of a record parameter's name `<parameter>@<record>`
+    (`"delay@air"` -> `("delay", "air")`), else `None`."""
+    base, sep, key = name.partition("@")
+    if sep and base in RECORD_PARAMETERS and key:
+        return base, key
+    return None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -142,6 +162,19 @@ class Experiment:
         return f"{atm} trace"
 
     @property
+    def key(self) -> str:
+        """The record's name in record parameters (`delay@<key>`): `name`, else the
+        trace file's stem, else the atmosphere (with the controller when it is not
+        output feedback), as the virtual lab names its traces."""
+        if self.name:
+            return self.name
+        if self.trace.source:
+            return os.path.splitext(os.path.basename(str(self.trace.source)))[0]
+        if self.controller != "output_feedback":
+            return f"{self.atmosphere}_{self.controller}"
+        return str(self.atmosphere)
+
+    @property
     def window(self) -> np.ndarray:
         """Boolean mask of the trace's fitted samples."""
         t = np.asarray(self.trace.t, float)
@@ -194,6 +227,13 @@ class FreeParameter:
 
     def owner(self) -> str:
         owner = self.belongs_to
+        if record_parameter(self.name) is not None:
+            if owner not in (None, "record"):
+                raise ValueError(
+                    f"free parameter {self.name!r}: belongs_to = {owner!r}, but a record "
+                    "parameter belongs to its record (the name after '@')"
+                )
+            return "record"
         if owner is None:
             owner = "air" if self.name in AIR_PARAMETERS else "shared"
         if owner not in OWNERS:
@@ -258,6 +298,7 @@ class Problem:
         self.max_ode_steps = int(max_ode_steps)
 
         self.models = tuple(self._base_model(e) for e in experiments)
+        self.record_keys = _unique_keys([e.key for e in experiments])
         self.channels = self._channels(channels)
         self.free = self._free(free)
         self.names = tuple(p.name for p in self.free)
@@ -332,6 +373,20 @@ class Problem:
         if dup:
             raise ValueError(f"free parameter(s) {', '.join(dup)} given twice")
         for p in out:
+            record = record_parameter(p.name)
+            if record is not None:
+                p.owner()
+                if record[1] not in self.record_keys:
+                    raise ValueError(
+                        f"free parameter {p.name!r}: no record {record[1]!r}; the records "
+                        f"are {', '.join(self.record_keys)}"
+                    )
+                if self.experiments[self.record_keys.index(record[1])].held_out:
+                    raise ValueError(
+                        f"free parameter {p.name!r} belongs to record {record[1]!r}, which "
+                        "is held out: the data cannot determine it"
+                    )
+                continue
             for e, model in zip(self.experiments, self.models, strict=True):
                 known = jslew.parameter_names(model)
                 if p.name not in known:
@@ -355,6 +410,9 @@ class Problem:
         if p.initial is not None:
             value = float(p.initial)
             origin = "initial"
+        elif record_parameter(p.name) is not None:
+            value = self.preset_value(p.name)
+            origin = "logged value"
         else:
             owner = p.owner()
             index = next(
@@ -378,7 +436,28 @@ class Problem:
     def applies(self, k: int) -> np.ndarray:
         """Which free parameters act in experiment `k`, shape `(p,)`."""
         atm = self.experiments[k].atmosphere
-        return np.array([o in ("shared", atm) for o in self.owners])
+        key = self.record_keys[k]
+        return np.array(
+            [
+                o in ("shared", atm) or (o == "record" and record_parameter(n)[1] == key)
+                for n, o in zip(self.names, self.owners, strict=True)
+            ],
+            dtype=bool,
+        )
+
+    def preset_value(self, name: str) -> float:
+        """Parameter `name`'s value where it is not fitted: a record parameter's null
+        (delay 0, the logged slew), else the model's (an air parameter's from an air
+        experiment)."""
+        record = record_parameter(name)
+        if record is not None:
+            if record[1] not in self.record_keys:
+                raise ValueError(f"{name!r}: no record {record[1]!r}")
+            e = self.experiments[self.record_keys.index(record[1])]
+            return 0.0 if record[0] == "delay" else float(e.slew_deg)
+        atms = [e.atmosphere for e in self.experiments]
+        model = self.models[atms.index("air")] if "air" in atms else self.models[0]
+        return float(jslew.get_parameter(model, name))
 
     def model(self, k: int, values: Mapping[str, float] | None = None) -> jslew.SlewModel:
         """Experiment `k`'s model with the free parameters at `values` (default: their
@@ -386,7 +465,11 @@ class Problem:
         values = (
             dict(zip(self.names, self.initial, strict=True)) if values is None else dict(values)
         )
-        own = {n: float(values[n]) for n, a in zip(self.names, self.applies(k), strict=True) if a}
+        own = {
+            n: float(values[n])
+            for n, a in zip(self.names, self.applies(k), strict=True)
+            if a and record_parameter(n) is None
+        }
         return jslew.set_parameters(self.models[k], own) if own else self.models[k]
 
     def coordinates(self, values: Mapping[str, float] | Sequence[float]) -> np.ndarray:
@@ -476,6 +559,7 @@ class Problem:
             "experiments": [
                 {
                     "name": e.label,
+                    "key": key,
                     "source": e.trace.source,
                     "atmosphere": e.atmosphere,
                     "controller": e.controller,
@@ -485,6 +569,14 @@ class Problem:
                     "t_max": float(np.asarray(e.trace.t)[e.window][-1]),
                     "held_out": bool(e.held_out),
                 }
-                for e in self.experiments
+                for e, key in zip(self.experiments, self.record_keys, strict=True)
             ],
         }
+
+
+def _unique_keys(keys: Sequence[str]) -> tuple[str, ...]:
+    """`keys` with repeats told apart by their position (`air`, `air_2`, ...)."""
+    out = []
+    for i, k in enumerate(keys):
+        out.append(k if keys.count(k) == 1 else f"{k}_{i + 1}")
+    return tuple(out)

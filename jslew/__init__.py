@@ -20,9 +20,12 @@ from ._effects._backlash import Backlash as Backlash
 from ._effects._base import AbstractEffect as AbstractEffect, Signals as Signals
 from ._effects._bending_drag import BendingDrag as BendingDrag
 from ._effects._coulomb_friction import CoulombFriction as CoulombFriction
+from ._effects._gauge_calibration import GaugeCalibration as GaugeCalibration
 from ._effects._gear_compliance import GearCompliance as GearCompliance
 from ._effects._motor_deadband import MotorDeadband as MotorDeadband
 from ._effects._motor_inductance import MotorInductance as MotorInductance
+from ._effects._point_mass import PointMass as PointMass
+from ._effects._point_spring import PointSpring as PointSpring
 from ._effects._registry import (
     EFFECTS as EFFECTS,
     describe_effect as describe_effect,

@@ -3,7 +3,8 @@ r"""The virtual lab: "measured" traces from a known truth (issue 5, "Close the l
 A **truth** (`LabTruth`) is the paper preset with any section 7 effects, any
 parameters changed by name, full drag and more modes than a fit model uses. The lab
 simulates each **experiment** (`LabExperiment`: atmosphere, controller, slew, length,
-sample rate, channels), adds **measurement noise** (`LabNoise`) drawn from a seeded
+sample rate, channels; and where a record departs from its log, MODEL-SPEC section
+7a, the recorder's trigger delay and the slew the panel really made), adds **measurement noise** (`LabNoise`) drawn from a seeded
 `numpy.random.Generator`, and returns the traces with a record of the truth
 (`lab_traces`). `write_lab` writes the traces as section 8 CSV files, which name only
 what a lab notebook would (atmosphere, controller, slew), and the truth to a separate
@@ -44,6 +45,9 @@ from ._parameters import get_parameter, parameter_names, set_parameters
 from ._presets import CONTROLLER_NAMES, paper
 from ._solve import STATUS, simulate
 from ._traces import ATMOSPHERES, CHANNELS, Trace, write_trace
+
+#: Truth parameters of the atmosphere itself, applied in air only (vacuum has none).
+AIR_ONLY_PARAMETERS = ("rho_a", "C1", "C2")
 
 LAB_FORMAT = 1
 """Version of the truth file written by `write_lab` (`"jslew-lab": 1`)."""
@@ -116,6 +120,12 @@ class LabExperiment:
     - `channels`: the recorded channels (a subset of `jslew.CHANNELS`).
     - `name`: the trace's name (its file is `<name>.csv`); default the atmosphere,
       or `<atmosphere>_<controller>` with torque shaping.
+    - `delay`: the recorder's trigger delay $d$, s (either sign): the record is the
+      slew shifted by $d$, $y_\mathrm{rec}(t) = y(\max(t - d, 0))$, the rest values
+      before the slew starts (MODEL-SPEC section 7a; default 0).
+    - `actual_slew_deg`: the slew the panel really made, degrees, where it is not the
+      logged `slew_deg` (default: the logged one). The trace's metadata say
+      `slew_deg`.
     """
 
     atmosphere: AtmosphereName = "air"
@@ -125,6 +135,8 @@ class LabExperiment:
     rate: float = 100.0
     channels: tuple[str, ...] = ("e_p", "e_o1", "e_o2", "e_a")
     name: str | None = None
+    delay: float = 0.0
+    actual_slew_deg: float | None = None
 
     def __post_init__(self):
         if self.atmosphere not in ATMOSPHERES:
@@ -140,6 +152,15 @@ class LabExperiment:
         object.__setattr__(
             self, "slew_deg", _number("LabExperiment", "slew_deg", self.slew_deg, minimum=-math.inf)
         )
+        object.__setattr__(
+            self, "delay", _number("LabExperiment", "delay", self.delay, minimum=-math.inf)
+        )
+        if self.actual_slew_deg is not None:
+            object.__setattr__(
+                self,
+                "actual_slew_deg",
+                _number("LabExperiment", "actual_slew_deg", self.actual_slew_deg, minimum=-math.inf),
+            )
         for name in ("duration", "rate"):
             value = _number("LabExperiment", name, getattr(self, name))
             if value <= 0:
@@ -171,6 +192,11 @@ class LabExperiment:
         n = int(math.floor(self.duration * self.rate + 1e-9)) + 1
         return np.arange(n) / self.rate
 
+    @property
+    def slew_made(self) -> float:
+        """The slew the panel made, degrees: `actual_slew_deg`, else the logged one."""
+        return self.slew_deg if self.actual_slew_deg is None else self.actual_slew_deg
+
     def to_dict(self) -> dict:
         out = dataclasses.asdict(self)
         out["channels"] = list(self.channels)
@@ -185,7 +211,8 @@ class LabTruth:
 
     - `effects`: section 7 effects (`jslew.make_effect` builds them by name).
     - `parameters`: parameters changed from the paper preset, by name
-      (`jslew.parameter_names`: e.g. `{"C_v": 1e-5}`).
+      (`jslew.parameter_names`: e.g. `{"C_v": 1e-5}`). The atmosphere's own
+      (`rho_a`, `C1`, `C2`) apply in air only: vacuum has none.
     - `n_modes`: clamped-free modes of the truth (more than a fit model's 3).
     - `drag`: `"full"` (the truth) or `"reduced"`.
     """
@@ -216,7 +243,12 @@ class LabTruth:
             drag=self.drag,
             effects=self.effects,
         )
-        return set_parameters(m, self.parameters) if self.parameters else m
+        values = {
+            k: v
+            for k, v in self.parameters.items()
+            if atmosphere == "air" or k not in AIR_ONLY_PARAMETERS
+        }
+        return set_parameters(m, values) if values else m
 
     def to_dict(self) -> dict:
         """JSON-ready: effects as `jslew.describe_effect` records, and every named
@@ -324,8 +356,9 @@ def lab_traces(
         if small_products is not None:
             model = dataclasses.replace(model, small_products=small_products)
         ts = exp.times
-        slew = np.asarray(exp.slew_deg, dtype=float)  # traced: one compilation
-        outputs, status = _outputs(model, ts, slew, rtol, atol)
+        slew = np.asarray(exp.slew_made, dtype=float)  # traced: one compilation
+        # The recorder's trigger delay: sample the slew at t - d, at rest before it.
+        outputs, status = _outputs(model, np.maximum(ts - exp.delay, 0.0), slew, rtol, atol)
         if int(status) != 0:
             raise ValueError(
                 f"lab_traces: experiment {exp.name!r} failed to simulate ({STATUS[int(status)]})"

@@ -163,6 +163,8 @@ def assemble(model: SlewModel) -> Assembled:
         curv,
         curvature_scale(n, length),
     )
+    for e in model.effects:
+        structure = e.structure(structure, model)
     e1 = jnp.zeros(n + 1).at[0].set(1.0)
     m_bar = structure.mass + model.motor.output_inertia * jnp.outer(e1, e1)
     mass_inv = jnp.linalg.inv(m_bar)

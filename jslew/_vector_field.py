@@ -21,10 +21,14 @@ from ._small import matvec
 
 
 def sensor_signals(sys: Assembled, w: Float[Array, " n+1"]):
-    """True sensor signals (eq. 16): $e_p = c_p\\theta$ and
-    $e_{oj} = -c_s\\sum_i\\phi_i''(x_j)q_i$."""
+    """The sensor signals (eq. 16): $e_p = c_p\\theta$ and
+    $e_{oj} = -c_s\\sum_i\\phi_i''(x_j)q_i$, then each effect's `sensed` hook (a
+    gauge's own calibration): what the controller and the recorder see."""
     s = sys.model.sensors
-    return s.c_p * w[0], -s.c_s * matvec(sys.strain, w[1:], sys.model.small_products)
+    e_p, e_o = s.c_p * w[0], -s.c_s * matvec(sys.strain, w[1:], sys.model.small_products)
+    for e in sys.model.effects:
+        e_p, e_o = e.sensed(e_p, e_o, sys.model)
+    return e_p, e_o
 
 
 def command(sys: Assembled, y: PyTree) -> Float[Array, ""]:

@@ -4,7 +4,9 @@ An effect never edits the core equations. The vector field (`jslew._vector_field
 asks every effect, in a fixed order, for its contribution:
 
 1. `mass_per_length(rho, atmosphere)`: the mass per length entering every mass
-   integral (e.g. air's virtual mass).
+   integral (e.g. air's virtual mass); `structure(structure, model)`, once the
+   integrals are assembled: concentrated terms added to the mass and stiffness
+   matrices (e.g. a point mass, a point spring).
 2. `command(e_a)`: what the amplifier passes on of the controller's command
    (e.g. a deadband). The recorded `e_a` is the command before this.
 3. One effect at most plays the **electrical** role, `motor_torque(...)`: the
@@ -17,7 +19,9 @@ asks every effect, in a fixed order, for its contribution:
 5. `hub_forces(...)`: generalised forces on $w = (\theta, q)$ (e.g. friction).
 6. `state_derivative(...)`: the time derivative of the effect's own states, once
    the beam accelerations are known.
-7. `recorded(outputs)`: what the recorder adds to the sensor channels (e.g. a
+7. `sensed(e_p, e_o)`: what the sensors put out (e.g. a gauge's own calibration):
+   the controller and the recorder both see it.
+8. `recorded(outputs)`: what the recorder adds to the sensor channels (e.g. a
    constant offset), after the controller has seen the true signals.
 
 Every hook defaults to "no change", so an effect overrides only what it touches.
@@ -36,6 +40,7 @@ from .. import _validation
 
 if TYPE_CHECKING:
     from .._model import SlewModel
+    from .._panel import Structure
 
 
 class Signals(eqx.Module):
@@ -88,6 +93,16 @@ class AbstractEffect(eqx.Module):
 
     def mass_per_length(self, rho, model: SlewModel):
         return rho
+
+    def structure(self, structure: Structure, model: SlewModel) -> Structure:
+        """The structure matrices $m$, $k$ of eq. 14 with this effect's concentrated
+        terms added (default: unchanged)."""
+        return structure
+
+    def sensed(self, e_p, e_o, model: SlewModel):
+        """The sensor signals `(e_p, e_o)` as the sensors put them out, seen by the
+        controller and the recorder alike (default: eq. 16's)."""
+        return e_p, e_o
 
     def command(self, e_a, model: SlewModel):
         return e_a

@@ -19,9 +19,12 @@ from ._backlash import Backlash
 from ._base import AbstractEffect
 from ._bending_drag import BendingDrag
 from ._coulomb_friction import CoulombFriction
+from ._gauge_calibration import GaugeCalibration
 from ._gear_compliance import GearCompliance
 from ._motor_deadband import MotorDeadband
 from ._motor_inductance import MotorInductance
+from ._point_mass import PointMass
+from ._point_spring import PointSpring
 from ._sensor_offset import SensorOffset
 
 EFFECTS: dict[str, type[AbstractEffect]] = {
@@ -35,6 +38,9 @@ EFFECTS: dict[str, type[AbstractEffect]] = {
         SensorOffset,
         MotorInductance,
         BendingDrag,
+        GaugeCalibration,
+        PointMass,
+        PointSpring,
     )
 }
 
