@@ -49,9 +49,10 @@ import jslew
 
 from . import _diagnostics as diag
 from ._composite import Composite
+from ._departures import departure_specs, model_order_indicated, refit_model_order
 from ._extrapolate import extrapolation
 from ._layout import score_residuals
-from ._problem import Experiment, FreeParameter, Problem
+from ._problem import Experiment, FreeParameter, Problem, record_parameter
 from ._result import FitResult
 from ._score import ScoreResult, bic, keep_effect, score_test
 from ._solve import evaluate
@@ -76,9 +77,10 @@ def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
 
 @dataclasses.dataclass(frozen=True)
 class CandidateSpec:
-    """How the loop tests and refits one section 7 effect.
+    """How the loop tests and refits one section 7 effect or section 7a departure
+    (`fitting._departures`).
 
-    - `name`: the section 7 name.
+    - `name`: the section 7 name, or the departure's (`EI`, `c_s_e_o1`, `delay`, ...).
     - `tested`: the parameters the score test differentiates.
     - `probe`: values at which the Jacobian is taken (0 where the null is regular).
     - `refit`: the parameters freed when the effect is refitted, with default starts.
@@ -91,6 +93,16 @@ class CandidateSpec:
       Coulomb torque at 0), each with the step $h$ of its one-sided secant: the score
       test's column for it is $(r(e + h) - r(e))/h$, two simulations, instead of the
       forward sensitivity (`_score_all` says why).
+    - `effect`: the jslew effect that holds the parameters (default: the effect
+      called `name`, if there is one; a departure of a model or record parameter has
+      none).
+    - `null`: the parameters' nulls where they are not 0 (a departure's preset value,
+      a point mass's station).
+    - `two_sided`: tested parameters whose test is two-sided although they are fitted
+      in their default coordinate (a positive `EI` in a log coordinate that may depart
+      either way).
+    - `bounds`: parameters fitted in a bounded coordinate `(lower, upper)` (a station
+      on the span), started inside it.
     """
 
     name: str
@@ -102,6 +114,20 @@ class CandidateSpec:
     upper: dict[str, float] = dataclasses.field(default_factory=dict)
     restart: dict[str, float] = dataclasses.field(default_factory=dict)
     secant: dict[str, float] = dataclasses.field(default_factory=dict)
+    effect: str | None = None
+    null: dict[str, float] = dataclasses.field(default_factory=dict)
+    two_sided: tuple[str, ...] = ()
+    bounds: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+
+    def holder(self) -> str | None:
+        """The jslew effect that holds this candidate's parameters, or `None`."""
+        if self.effect is not None:
+            return self.effect
+        return self.name if self.name in jslew.EFFECTS else None
+
+    def one_sided(self, name: str) -> bool:
+        """Whether the test of parameter `name` is one-sided (its null on a bound)."""
+        return name not in self.signed and name not in self.two_sided
 
 
 #: The secant steps of the non-smooth nulls: large against each law's smoothing width
@@ -113,8 +139,12 @@ class CandidateSpec:
 SECANT = {"T_c": 0.03, "e_0": 0.01, "b": 1e-4}
 
 
-def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
-    """The candidate library (MODEL-SPEC section 7) for fits of `channels`."""
+def candidate_specs(
+    channels: Sequence[str], drag: str, problem: Problem | None = None
+) -> list[CandidateSpec]:
+    """The candidate library (MODEL-SPEC section 7) for fits of `channels`; with
+    `problem`, the section 7a departures of its parameters and records too
+    (`fitting._departures`)."""
     offsets = tuple(f"offset_{c}" for c in channels)
     specs = [
         # Rigid mesh: differentiate at 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz,
@@ -154,6 +184,8 @@ def candidate_specs(channels: Sequence[str], drag: str) -> list[CandidateSpec]:
                 restart={"C1": 2.78},
             )
         )
+    if problem is not None:
+        specs += departure_specs(problem, exclude=tuple(problem.names))
     return specs
 
 
@@ -272,7 +304,7 @@ def _diagnostics(result: FitResult, problem: Problem) -> list[str]:
         values = {
             n: result.values[n]
             for n, a in zip(problem.names, problem.applies(k), strict=False)
-            if a
+            if a and record_parameter(n) is None
         }
         # Unchecked: a signed coordinate (C2) may sit just across its physical bound.
         model = jslew.set_parameters(problem.models[k], values, check=False)
@@ -338,12 +370,14 @@ def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
     gear_compliance exactly: one transmission effect holds both)."""
     has_air = any(e.atmosphere == "air" for e in base.experiments if not e.held_out)
     specs = [s for s in specs if has_air or not s.air_only]
-    effects = [
-        (BACKLASH, jslew.make_effect("backlash"))
-        if s.name == "gear_compliance"
-        else (s, jslew.make_effect(s.name))
-        for s in specs
-    ]
+    effects, held = [], set()
+    for s in specs:
+        if s.name == "gear_compliance":
+            effects.append((BACKLASH, jslew.make_effect("backlash")))
+            continue
+        holder = s.holder()  # several departures may share one effect (the gauges)
+        effects.append((s, None if holder is None or holder in held else jslew.make_effect(holder)))
+        held.add(holder)
     return specs, effects
 
 
@@ -353,13 +387,13 @@ def _composite(base: Problem, specs, selected_values):
     every round, so its Jacobian compiles once. Returns the effects, every candidate
     parameter with its value here (a fixed order), and the specs by name."""
     specs, effects = _candidates(base, specs)
-    extra = {n: 0.0 for spec, _ in effects for n in spec.refit}
+    extra = {n: spec.null.get(n, 0.0) for spec, _ in effects for n in spec.refit}
     for values in selected_values.values():
         extra.update(values)
     specs_by_name = {s.name: s for s in specs}
     if "gear_compliance" in specs_by_name:
         specs_by_name["backlash"] = BACKLASH
-    return [e for _, e in effects], extra, specs_by_name
+    return [e for _, e in effects if e is not None], extra, specs_by_name
 
 
 def _probe(spec: CandidateSpec, selected) -> dict[str, float]:
@@ -453,7 +487,7 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
                 continue
             s = tests[name]
             je = jacobians[key][:, [column[n] for n in s.tested]]
-            one_sided = [n not in s.signed for n in s.tested]
+            one_sided = [s.one_sided(n) for n in s.tested]
             out[name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
     return out, failed
 
@@ -463,6 +497,10 @@ def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter
     it is part of the composite's compiled program)."""
     if n in spec.signed:
         return FreeParameter(n, transform="identity", initial=float(start))
+    if n in spec.bounds:
+        lo, hi = spec.bounds[n]
+        inside = min(max(float(start), lo + 0.02 * (hi - lo)), hi - 0.02 * (hi - lo))
+        return FreeParameter(n, initial=inside, lower=lo, upper=hi)
     upper = spec.upper.get(n)
     if upper is not None:
         return FreeParameter(n, initial=min(float(start), 0.5 * upper), lower=0.0, upper=upper)
@@ -478,7 +516,8 @@ def _composite_model(
     parameters = list(baseline) + [
         _refit_parameter(spec, n, v) for spec, _ in effects for n, v in spec.refit.items()
     ]
-    return Composite(base, [e for _, e in effects], parameters)
+    nulls = {n: v for spec, _ in effects for n, v in spec.null.items()}
+    return Composite(base, [e for _, e in effects if e is not None], parameters, nulls=nulls)
 
 
 def _refit(
@@ -497,17 +536,23 @@ def _refit(
         for p in current.context.problem.free
     ]
     step = dict(zip(spec.tested, np.asarray(score.constrained_direction), strict=False))
+    starts_at = {}
     for n, default in spec.refit.items():
         if n in current.values:  # a subsumed effect's parameter: free already
             continue
         guess = float(step.get(n, default))
+        if n in spec.null and n in step:  # a departure: the step is from its null
+            guess = spec.null[n] + float(step[n])
         if n not in spec.signed and not (guess > 0 and math.isfinite(guess)):
             guess = default
         if n in spec.signed and default != 0 and not guess * default > 0:
             guess = default  # a signed parameter with a known sign of interest
         free.append(_refit_parameter(spec, n, guess))
+        starts_at[n] = free[-1].initial
     effects = {n: v for n, v in selected_values.items() if n != SUBSUMES.get(spec.name)}
     effects[spec.name] = {n: v for n, v in selected_values.get(SUBSUMES.get(spec.name), {}).items()}
+    if spec.name not in jslew.EFFECTS:  # a departure: its values name its holder, if any
+        effects[spec.name] = starts_at
     return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
 
 
@@ -572,7 +617,7 @@ def close_loop(
         rtol=rtol,
         atol=atol,
     )
-    specs = candidate_specs(base.channels, drag)
+    specs = candidate_specs(base.channels, drag, base)
     comp = _composite_model(base, specs, base.free)
     options = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
     t0 = time.perf_counter()
@@ -699,6 +744,13 @@ def close_loop(
                 )
             )
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
+        order_report = _model_order(
+            current, base, selected_values, n_cand, alpha, refit_starts, options, say, index
+        )
+        if order_report is not None:
+            reports.append(order_report[0])
+            if order_report[1] is not None:
+                kept.append(order_report[1])
         for name, why in untestable.items():
             reports.append(
                 CandidateReport(
@@ -739,6 +791,9 @@ def close_loop(
         selected.append(name)
         selected_values[name] = _effect_values(refit, spec.refit)
         current = refit
+        if name == "n_modes":  # the model order grows: later rounds use its composite
+            base = base.replace(n_modes=refit.context.problem.n_modes)
+            comp = _composite_model(base, specs, base.free)
     timings["loop"] = time.perf_counter() - t_all
     floor = noise_floor(current)
     explained = current.error <= 1.5 * floor
@@ -766,9 +821,13 @@ def close_loop(
         say("vacuum from air (the air traces fitted alone, before and after)")
 
         def air_only(result, effects):
+            # A vacuum record's own parameters stay at their estimates (pinned).
+            prob = result.context.problem
+            vacuum = {k for k, e in zip(prob.record_keys, prob.experiments) if e.atmosphere == "vacuum"}
             free = [
                 dataclasses.replace(p, initial=float(result.values[p.name]))
-                for p in result.context.problem.free
+                for p in prob.free
+                if (record_parameter(p.name) or ("", ""))[1] not in vacuum
             ]
             return extrapolation(
                 comp.fit(
@@ -798,6 +857,59 @@ def close_loop(
         timings=timings,
         problem_config=current.context.problem.describe(),
     )
+
+
+#: The model order as a candidate (no parameter: `fitting._departures`).
+MODEL_ORDER = CandidateSpec("n_modes", (), {}, {})
+
+
+def _model_order(current, base, selected_values, n_cand, alpha, starts, options, say, index):
+    """The model-order candidate of one round (`fitting._departures`): where the
+    residual's spectrum asks for it, the current model refitted with one mode more and
+    judged by the same likelihood-ratio and BIC rule as an effect with one parameter.
+    Returns `None` where not indicated, else `(report, kept entry or None)`."""
+    indicated, why = model_order_indicated(current, current.context.problem)
+    if not indicated:
+        return None
+    t_c = time.perf_counter()
+    n = current.context.problem.n_modes
+    say(f"round {index + 1}: refit with {n + 1} modes")
+    refit = refit_model_order(current, dict(selected_values), starts=starts, **options)
+    keep = None
+    if refit.converged:
+        n_eff = _n_eff(refit.n_obs, _lag1(refit))
+        dec = keep_effect(
+            current.cost,
+            refit.cost,
+            n_eff,
+            1,
+            len(current.names),
+            n_candidates=n_cand,
+            alpha=alpha,
+            n_one_sided=0,
+            name=f"{n + 1} modes",
+        )
+        decision = f"{why}: refitted with {n + 1} modes; {dec.reason}"
+        if dec.keep:
+            keep = ("n_modes", refit, MODEL_ORDER, n_eff, 1)
+        error, method = refit.error, f"refitted with {n + 1} modes"
+    else:
+        decision = f"{why}: the refit with {n + 1} modes did not converge ({refit.status})"
+        error, method = None, "refit did not converge"
+    report = CandidateReport(
+        effect="n_modes",
+        score=math.nan,
+        p_value=math.nan,
+        dof=1,
+        direction={},
+        identifiable=True,
+        error_if_added=error,
+        error_if_added_method=method,
+        refit=refit,
+        decision=decision,
+        seconds=time.perf_counter() - t_c,
+    )
+    return report, keep
 
 
 def _silent(_: str) -> None:
@@ -850,4 +962,4 @@ def _one_sided_count(spec: CandidateSpec, names, before) -> int:
     """One-sided parameters for the likelihood ratio's chi-bar-square: exact for one
     new parameter; with more, the plain chi-square on their count (conservative)."""
     new = [n for n in names if n not in before]
-    return 1 if len(new) == 1 and new[0] not in spec.signed else 0
+    return 1 if len(new) == 1 and spec.one_sided(new[0]) else 0

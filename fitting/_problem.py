@@ -47,6 +47,7 @@ POSITIVE_PARAMETERS: frozenset[str] = frozenset(
         "l", "W", "EI", "rho", "h", "k_t", "k_b", "R_a", "I_m", "N_g", "C_v",
         "c_p", "c_s", "rho_a", "C1", "C2", "a",
         "1/k_g", "c_g", "b", "T_c", "e_0", "mu_a", "L_a",
+        "c_s_e_o1", "c_s_e_o2", "c_s_e_o3", "m_p", "k_r",
     }
 )  # fmt: skip
 

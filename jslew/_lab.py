@@ -121,7 +121,7 @@ class LabExperiment:
     - `name`: the trace's name (its file is `<name>.csv`); default the atmosphere,
       or `<atmosphere>_<controller>` with torque shaping.
     - `delay`: the recorder's trigger delay $d$, s (either sign): the record is the
-      slew shifted by $d$, $y_\mathrm{rec}(t) = y(\max(t - d, 0))$, the rest values
+      slew shifted by $d$, $y_\\mathrm{rec}(t) = y(\\max(t - d, 0))$, the rest values
       before the slew starts (MODEL-SPEC section 7a; default 0).
     - `actual_slew_deg`: the slew the panel really made, degrees, where it is not the
       logged `slew_deg` (default: the logged one). The trace's metadata say

@@ -411,12 +411,19 @@ def test_registry_names_every_section7_effect():
         "sensor_offset",
         "motor_inductance",
         "bending_drag",
+        # MODEL-SPEC section 7a
+        "gauge_calibration",
+        "point_mass",
+        "point_spring",
     }
+    # Nulls that are not 0: a calibration scale's 1; a station (any value is the null
+    # once its mass or stiffness is 0).
+    nulls = {"c_s_e_o1": 1.0, "c_s_e_o2": 1.0, "c_s_e_o3": 1.0, "xi_p": 1.0, "xi_r": 1.0}
     for name, cls in jslew.EFFECTS.items():
         assert cls.name == name
         e = jslew.make_effect(name)
         d = jslew.describe_effect(e)
-        assert all(v == 0 for v in d["parameters"].values()), name  # null default
+        assert all(v == nulls.get(k, 0) for k, v in d["parameters"].items()), name
         again = jslew.make_effect(name, **d["parameters"], **d["settings"])
         assert jslew.describe_effect(again) == d
 
