@@ -23,7 +23,7 @@ Structure, calibration and controller are one panel and one rig in both atmosphe
 `fitting._problem`'s record parameters). The location of a point mass or spring is not
 determined at its null (0 kg anywhere is the canonical model): its score is taken at the
 tip, where a target or a sensor mount sits and the modes' shapes and slopes are
-largest, and its refit frees the location in (0, 1) of the span.
+largest, and its refit frees the location along the span (`STATION`).
 
 **Model order** (`n + 1` modes) has no parameter and a different compiled structure:
 `model_order_indicated` says when the residual's spectrum asks for it (a peak near or
@@ -40,6 +40,7 @@ import numpy as np
 
 import jslew
 
+from ._composite import Composite
 from ._problem import Problem
 from ._result import FitResult
 
@@ -51,13 +52,19 @@ CONTROLLER = ("k_p", "k_1", "k_2", "k_3")
 #: at the tip is 1 % of the panel's 12 kg; 10 N m/rad against the first mode's
 #: modal stiffness EI beta_1^4 / l^3 ~ 70 N m).
 POINT_MASS_START = 0.1
+#: The bounded coordinate of a point mass's or spring's station x/l: past the tip, so
+#: that a mass at the tip itself (a target) is an interior point of the coordinate
+#: (measured: 7 LM steps to 0.9997 +- 0.0002 for a 0.3 kg tip mass; bounded at 1 the
+#: coordinate runs off and the refit stops at its step limit); a trial past the tip
+#: breaks the effect's rule (x/l in [0, 1]), is not simulated and is a rejected step.
+STATION = (0.0, 1.05)
 POINT_SPRING_START = 10.0
 
 
 def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list:
     """The section 7a candidates for fits of `problem` (its channels, controllers and
     records); parameters in `exclude` (the baseline's free ones) are left out."""
-    from ._loop import CandidateSpec  # the loop owns the spec's type
+    from ._loop import CandidateSpec  # the loop owns the type; it imports this module
 
     def preset(n):
         return problem.preset_value(n)
@@ -95,7 +102,7 @@ def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list:
             {},
             {"m_p": POINT_MASS_START, "xi_p": 0.95},
             null={"m_p": 0.0, "xi_p": 1.0},
-            bounds={"xi_p": (0.0, 1.0)},
+            bounds={"xi_p": STATION},
         )
     )
     specs.append(
@@ -105,7 +112,7 @@ def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list:
             {},
             {"k_r": POINT_SPRING_START, "xi_r": 0.95},
             null={"k_r": 0.0, "xi_r": 1.0},
-            bounds={"xi_r": (0.0, 1.0)},
+            bounds={"xi_r": STATION},
         )
     )
     return [s for s in specs if s is not None]
@@ -177,8 +184,6 @@ def refit_model_order(
     """`current`'s problem with one mode more, refitted from `current`'s estimate
     (one extra compiled program: a different structure), with the same free
     parameters and the effects (section 7 or 7a name -> values) switched on."""
-    from ._composite import Composite
-
     prob = current.context.problem
     free = [dataclasses.replace(p, initial=float(current.values[p.name])) for p in prob.free]
     base = prob.replace(n_modes=prob.n_modes + 1, free=tuple(free), effects=())

@@ -745,7 +745,7 @@ def close_loop(
             )
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
         order_report = _model_order(
-            current, base, selected_values, n_cand, alpha, refit_starts, options, say, index
+            current, selected_values, n_cand, alpha, refit_starts, options, say, index
         )
         if order_report is not None:
             reports.append(order_report[0])
@@ -863,7 +863,7 @@ def close_loop(
 MODEL_ORDER = CandidateSpec("n_modes", (), {}, {})
 
 
-def _model_order(current, base, selected_values, n_cand, alpha, starts, options, say, index):
+def _model_order(current, selected_values, n_cand, alpha, starts, options, say, index):
     """The model-order candidate of one round (`fitting._departures`): where the
     residual's spectrum asks for it, the current model refitted with one mode more and
     judged by the same likelihood-ratio and BIC rule as an effect with one parameter.

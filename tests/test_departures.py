@@ -165,14 +165,14 @@ def _traces(exps, parameters=None, effects=(), n_modes=3, seed=1, relative=0.005
 
 def test_record_parameters_null_truth_and_jacobian():
     exps = _experiments({"delay": 0.03, "actual_slew_deg": 31.0}, {"delay": -0.02}, 4.0, 25.0)
-    traces = _traces(exps, relative=0.0)
+    traces = _traces(exps, parameters={"C_v": 0.0}, relative=0.0)  # the preset's C_v
     names = ["C1", "delay@air", "delay@vacuum", "slew_deg@air"]
     prob = Problem(traces, [FreeParameter(n) for n in names], n_modes=3)
     plain = Problem(traces, ["C1"], n_modes=3)
     assert prob.record_keys == ("air", "vacuum") and prob.owners[1:] == ("record",) * 3
     assert list(prob.initial) == [2.78, 0.0, 0.0, 30.0]
     layout = prob.layout()
-    null = jnp.asarray(prob.initial)
+    null = jnp.asarray(prob.coordinates(dict(zip(prob.names, prob.initial, strict=True))))
     r0, _ = score_residuals(jnp.asarray([math.log(2.78)]), plain.layout())
     r1, _ = score_residuals(null, layout)
     np.testing.assert_array_equal(np.asarray(r1), np.asarray(r0))  # exactly canonical
