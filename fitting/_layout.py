@@ -28,7 +28,6 @@ from jaxtyping import Array, Bool, Float, Int
 import jslew
 
 from ._lockstep import simulate_lockstep
-from ._problem import record_parameter
 from ._transform import Transform
 
 #: nrmse given to every channel of an experiment whose simulation failed: large
@@ -171,9 +170,7 @@ def build_layout(problem) -> Layout:
         solver=problem.solver,
         max_ode_steps=problem.max_ode_steps,
         n_experiments=len(problem.experiments),
-        records=tuple(
-            r[0] if (r := record_parameter(n)) is not None else None for n in problem.names
-        ),
+        records=problem.record_kinds,
     )
 
 

@@ -446,6 +446,12 @@ class Problem:
             dtype=bool,
         )
 
+    @property
+    def record_kinds(self) -> tuple[str | None, ...]:
+        """Per free parameter, its record parameter's kind (`"delay"`, `"slew_deg"`), or
+        `None` for a model parameter."""
+        return tuple(r[0] if (r := record_parameter(n)) is not None else None for n in self.names)
+
     def preset_value(self, name: str) -> float:
         """Parameter `name`'s value where it is not fitted: a record parameter's null
         (delay 0, the logged slew), else the model's (an air parameter's from an air
