@@ -382,11 +382,8 @@ class Problem:
                         f"free parameter {p.name!r}: no record {record[1]!r}; the records "
                         f"are {', '.join(self.record_keys)}"
                     )
-                if self.experiments[self.record_keys.index(record[1])].held_out:
-                    raise ValueError(
-                        f"free parameter {p.name!r} belongs to record {record[1]!r}, which "
-                        "is held out: the data cannot determine it"
-                    )
+                # A held-out record's own parameter is allowed: a composite model holds
+                # it pinned (a free one has a zero Jacobian column and stays put).
                 continue
             for e, model in zip(self.experiments, self.models, strict=True):
                 known = jslew.parameter_names(model)

@@ -194,8 +194,6 @@ def test_record_parameter_refusals():
         Problem(traces, ["delay@mars"])
     with pytest.raises(ValueError, match="belongs to its record"):
         Problem(traces, [FreeParameter("delay@air", belongs_to="air")])
-    with pytest.raises(ValueError, match="record 'vacuum', which is held out"):
-        Problem(traces, ["C_v", "delay@vacuum"]).holding_out("vacuum")
 
 
 # --------------------------------------------------------------------------- #
