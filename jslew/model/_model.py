@@ -18,7 +18,7 @@ from ._panel import Panel, Structure, assemble_structure
 from ._quadrature import composite_gauss_legendre
 from ._sensors import Sensors
 from ._small import SmallProducts
-from .effects._base import ROLES, AbstractEffect, AbstractMassEffect
+from .effects._base import ROLES, AbstractEffect, AbstractMassEffect, AbstractStructureEffect
 
 DragModel = Literal["full", "reduced"]
 
@@ -167,6 +167,9 @@ def assemble(model: SlewModel) -> Assembled:
         curv,
         curvature_scale(n, length),
     )
+    for e in model.effects:
+        if isinstance(e, AbstractStructureEffect):
+            structure = e.structure(structure, model)
     e1 = jnp.zeros(n + 1).at[0].set(1.0)
     m_bar = structure.mass + model.motor.output_inertia * jnp.outer(e1, e1)
     mass_inv = jnp.linalg.inv(m_bar)

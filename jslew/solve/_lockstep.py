@@ -121,22 +121,32 @@ def lockstep(
     setup: Callable[[Float[Array, " p"]], SlewModel],
     u: Float[Array, " p"],
     ts: Float[Array, " T"],
-    slew: Float[Array, " E"],
+    slew: Float[Array, " E"] | Callable[[Float[Array, " p"]], Float[Array, " E"]],
     options: SolveOptions,
     *,
+    delay: Callable[[Float[Array, " p"]], Float[Array, " E"]] | None = None,
     sensitivities: bool = False,
     signed: Collection[str] = (),
     adjoint: diffrax.AbstractAdjoint | None = None,
 ) -> Lockstep:
     """Simulate the members `setup(u)` (a `SlewModel` whose array leaves carry a leading
-    member axis `E`) from the slews `slew` `(E,)`, degrees, saving at `ts` `(T,)`, s.
+    member axis `E`) from the slews `slew` `(E,)`, degrees, saving at `ts` `(T,)`, s
+    (each member shifted by its trigger delay, where given).
 
     **Arguments:**
 
     - `setup`: the members' models from the coordinates `u` (traced).
     - `u`: the coordinates, `(p,)`; `(0,)` when nothing is differentiated.
     - `ts`: the save times, increasing, the first >= 0 (the host checks them).
-    - `slew`: one slew per member.
+    - `slew`: one slew per member, or a function of `u` giving them (a record's slew
+      fitted: its tangent enters through the initial state).
+    - `delay`: a function of `u` giving each member's trigger delay `(E,)`, s: the
+      member records $y(\\max(t_i - d, 0))$ (the rest values before its start). The
+      solve saves at the union of the shifted times, each member takes its own, and
+      since the closed loop is autonomous $\\partial y(t - d)/\\partial d = -f(y(t - d))$
+      exactly (0 on the rest samples), added to the tangents through
+      $\\partial d/\\partial u$; the steps are those of the plain solve to the last
+      shifted time.
     - `options`: the solver settings, every field but `solver` and `dt0` set.
     - `sensitivities`: also integrate $\\partial y/\\partial u$ (`Lockstep.tangents`).
     - `signed`: parameter names whose sign rule is waived, only their finiteness
@@ -147,17 +157,29 @@ def lockstep(
 
     **Returns:** a `Lockstep`.
     """
-    batch = jnp.shape(slew)[0]
+    slew_of = slew if callable(slew) else (lambda _: slew)
+    batch = jnp.shape(slew_of(u))[0]
     bound = options.divergence_bound
     structure: dict = {}
     signed = tuple(signed)
     invalid = jax.vmap(lambda m: jnp.any(parameter_checks(m, signed=signed)))(setup(u))
-    invalid = invalid | ~jnp.isfinite(slew)
+    invalid = invalid | ~jnp.isfinite(slew_of(u))
+    if delay is not None:
+        d_of_u = delay(u)
+        invalid = invalid | ~jnp.isfinite(d_of_u)
+        d_of_u = jnp.where(jnp.isfinite(d_of_u), d_of_u, 0.0)
+        shifted = jnp.maximum(ts[None, :] - d_of_u[:, None], 0.0)  # (E, T)
+        order = jnp.argsort(shifted.ravel())
+        save_ts = shifted.ravel()[order]
+        where_saved = jnp.argsort(order).reshape(shifted.shape)  # (E, T) rows of the save
+        t_end = jnp.maximum(save_ts[-1], ts[-1])
+    else:
+        save_ts, t_end = ts, ts[-1]
 
     def prepared(v):  # the members' assembled-model leaves and flat initial states (E, N)
         models = setup(v)
         sys = jax.vmap(assemble)(models)
-        y0 = jax.vmap(initial_state)(models, slew)
+        y0 = jax.vmap(initial_state)(models, slew_of(v))
         arrays, static = eqx.partition(sys, eqx.is_inexact_array)
         if sensitivities and jax.tree.leaves(static):
             raise TypeError("lockstep: the assembled model has non-float array leaves")
@@ -219,11 +241,11 @@ def lockstep(
         diffrax.ODETerm(field),
         diffrax.Dopri8() if options.solver is None else options.solver,
         t0=0.0,
-        t1=ts[-1],
+        t1=t_end,
         dt0=options.dt0,
         y0=Y0,
         args=args,
-        saveat=diffrax.SaveAt(ts=ts),
+        saveat=diffrax.SaveAt(ts=save_ts),
         stepsize_controller=diffrax.PIDController(
             rtol=options.rtol, atol=options.atol, norm=lambda e: optx.max_norm(e[0])
         ),
@@ -231,11 +253,14 @@ def lockstep(
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         throw=False,
     )
-    ys = sol.ys[:, 0]  # (T, E, N)
-    peak = jnp.max(jnp.abs(ys), axis=(0, 2))
+    sol_ys = sol.ys
+    if delay is not None:  # each member's own (shifted) samples: (T, 1 + p, E, N)
+        sol_ys = jnp.stack([sol.ys[where_saved[k], :, k] for k in range(batch)], axis=2)
+    ys = sol_ys[:, 0]  # (T, E, N)
+    peak = jnp.max(jnp.abs(sol.ys[:, 0]), axis=(0, 2))
     finite = jnp.all(jnp.isfinite(sol.ys), axis=(0, 1, 3))
     # A member frozen where its field is non-finite keeps finite states: ask the field.
-    stuck = derivative(ts[-1], sol.ys[-1], args)[1]
+    stuck = derivative(t_end, sol.ys[-1], args)[1]
     status = jnp.broadcast_to(solve_status(sol.result), (batch,))  # the solve's, then each's
     status = jnp.where((status == OK) & ~(peak <= bound), DIVERGED, status)
     status = jnp.where((status == OK) & (~finite | stuck), NONFINITE, status)
@@ -258,7 +283,13 @@ def lockstep(
         return Lockstep(
             outputs=outputs, states=states, status=status, num_steps=steps, tangents=None
         )
-    S = jnp.moveaxis(sol.ys[:, 1:], 1, 0)  # (p, T, E, N)
+    S = jnp.moveaxis(sol_ys[:, 1:], 1, 0)  # (p, T, E, N)
+    if delay is not None:
+        # d y(t - d) / d d = -f(y(t - d)) past the member's start, 0 on its rest samples.
+        d_u = jax.jacfwd(delay)(u)  # (E, p)
+        rate = jax.vmap(lambda y: rhs(0.0, y, const, dyn))(ys)  # (T, E, N)
+        moving = (ts[None, :] - d_of_u[:, None] > 0).T[:, :, None]  # (T, E, 1)
+        S = S - jnp.moveaxis(d_u, 1, 0)[:, None, :, None] * jnp.where(moving, rate, 0.0)[None]
     outputs, tangents = jax.vmap(
         lambda ds, s: jax.jvp(lambda d, y: recorded(d, y), (dyn, ys), (ds, s)),
         out_axes=(None, 0),

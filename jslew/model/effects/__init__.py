@@ -13,7 +13,9 @@ from ._base import (
     AbstractForceEffect as AbstractForceEffect,
     AbstractMassEffect as AbstractMassEffect,
     AbstractRecorderEffect as AbstractRecorderEffect,
+    AbstractSensorEffect as AbstractSensorEffect,
     AbstractStatefulEffect as AbstractStatefulEffect,
+    AbstractStructureEffect as AbstractStructureEffect,
     AbstractTransmissionEffect as AbstractTransmissionEffect,
     Signals as Signals,
 )
@@ -23,6 +25,7 @@ from ._bending_drag import (
 from ._coulomb_friction import (
     CoulombFriction as CoulombFriction,
 )
+from ._gauge_calibration import GaugeCalibration as GaugeCalibration
 from ._gear_compliance import (
     GearCompliance as GearCompliance,
 )
@@ -32,6 +35,8 @@ from ._motor_deadband import (
 from ._motor_inductance import (
     MotorInductance as MotorInductance,
 )
+from ._point_mass import PointMass as PointMass
+from ._point_spring import PointSpring as PointSpring
 from ._registry import (
     EFFECTS as EFFECTS,
     describe_effect as describe_effect,

@@ -7,7 +7,10 @@ effect is a final class that derives from the stages it acts at and fills their
 hooks:
 
 1. `AbstractMassEffect.mass_per_length(rho, model)`: the mass per length entering
-   every mass integral (e.g. air's virtual mass).
+   every mass integral (e.g. air's virtual mass); then
+   `AbstractStructureEffect.structure(structure, model)`, once the integrals are
+   assembled: concentrated terms added to the mass and stiffness matrices (e.g. a
+   point mass, a point spring).
 2. `AbstractCommandEffect.command(e_a, model)`: what the amplifier passes on of the
    controller's command (e.g. a deadband). The recorded `e_a` is the command before
    this.
@@ -25,9 +28,11 @@ hooks:
 6. `AbstractStatefulEffect.state_derivative(...)`: the time derivative of the
    effect's own states (`n_states` of them, starting at `initial_state`), once the
    beam accelerations are known. Both roles have states.
-7. `AbstractRecorderEffect.recorded(outputs, model)`: what the recorder adds to the
-   sensor channels (e.g. a constant offset), after the controller has seen the true
-   signals.
+7. `AbstractSensorEffect.sensed(e_p, e_o, model)`: what the sensors put out (e.g. a
+   gauge's own calibration): the controller and the recorder both see it.
+8. `AbstractRecorderEffect.recorded(outputs, model)`: what the recorder adds to the
+   sensor channels (e.g. a constant offset), after the controller has seen the
+   sensors' signals.
 
 A stage an effect does not derive from leaves the model as it is there. Each effect
 must reduce exactly to the canonical model at its null parameters.
@@ -46,6 +51,7 @@ from .. import _validation
 
 if TYPE_CHECKING:
     from .._model import SlewModel
+    from .._panel import Structure
 
 
 class Signals(eqx.Module):
@@ -121,8 +127,26 @@ class AbstractForceEffect(AbstractEffect):
         (zero-size for a stateless effect)."""
 
 
+class AbstractStructureEffect(AbstractEffect):
+    """Concentrated terms in the structure matrices (stage 1, after the integrals)."""
+
+    @abc.abstractmethod
+    def structure(self, structure: "Structure", model: "SlewModel") -> "Structure":
+        """The structure matrices $m$, $k$ of eq. 14 with this effect's concentrated
+        terms added."""
+
+
+class AbstractSensorEffect(AbstractEffect):
+    """An effect on what the sensors put out (stage 7), seen by the controller and the
+    recorder alike."""
+
+    @abc.abstractmethod
+    def sensed(self, e_p, e_o, model: "SlewModel"):
+        """The sensor signals `(e_p, e_o)` as the sensors put them out, from eq. 16's."""
+
+
 class AbstractRecorderEffect(AbstractEffect):
-    """An effect on the recorded channels (stage 7)."""
+    """An effect on the recorded channels (stage 8)."""
 
     @abc.abstractmethod
     def recorded(self, outputs: dict[str, Array], model: "SlewModel") -> dict[str, Array]:
