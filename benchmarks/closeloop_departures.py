@@ -26,7 +26,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jslew  # noqa: E402
-from fitting import _loop as L  # noqa: E402
+from fitting.loop import _loop as L  # noqa: E402
 from fitting.loop._departures import refit_model_order  # noqa: E402
 from fitting.problem._problem import Problem  # noqa: E402
 

@@ -29,7 +29,7 @@ import pytest
 import scipy.optimize
 
 import jslew
-from fitting import _loop as L
+from fitting.loop import _loop as L
 from fitting.loop._departures import model_order_indicated, refit_model_order
 from fitting.optimisation._layout import score_jacobian, score_residuals
 from fitting.problem._problem import FreeParameter, Problem
