@@ -817,7 +817,7 @@ def close_loop(
             )
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
         order_report = _model_order(
-            current, selected_values, n_cand, alpha, refit_starts, options, say, index
+            current, selected_values, n_cand, alpha, refit_starts, fit_kw, say, index
         )
         if order_report is not None:
             reports.append(order_report[0])
@@ -891,7 +891,7 @@ def close_loop(
 
             def removal(n, state, n_cand=n_cand, comp=comp):
                 fit_, values_ = state
-                reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **options)
+                reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **fit_kw)
                 if not reduced.converged:
                     return Removal(
                         False, math.inf, f"{n} stays: the fit without it did not converge"
@@ -949,7 +949,7 @@ def close_loop(
                 alt_fit,
                 selected_values,
                 refit_starts,
-                **options,
+                **fit_kw,
             )
             timings[f"alias check {alt} for {chosen}"] = time.perf_counter() - t0
             if not swapped.converged:
