@@ -195,14 +195,4 @@ def refit_model_order(
     free = [dataclasses.replace(p, initial=float(current.values[p.name])) for p in prob.free]
     base = prob.replace(n_modes=prob.n_modes + 1, free=tuple(free), effects=())
     comp = Composite(base, list(prob.effects), free)
-    # Every effect of `current`'s model, at its values there (`effects` may name only
-    # some of them: the picks, not what a refit of theirs switched on beside them).
-    held = {
-        e.name: {
-            p: float(current.values[p]) if p in current.values else float(getattr(e, f))
-            for p, f in e.parameters.items()
-        }
-        for e in prob.effects
-    }
-    held.update({k: v for k, v in effects.items() if k in held})
-    return comp.fit(free, held, starts=starts, throw=False, **fit_options)
+    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
