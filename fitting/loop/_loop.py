@@ -817,7 +817,7 @@ def close_loop(
             )
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
         order_report = _model_order(
-            current, selected_values, n_cand, alpha, refit_starts, options, say, index
+            current, selected_values, n_cand, alpha, refit_starts, fit_kw, say, index
         )
         if order_report is not None:
             reports.append(order_report[0])
@@ -891,7 +891,7 @@ def close_loop(
 
             def removal(n, state, n_cand=n_cand, comp=comp):
                 fit_, values_ = state
-                reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **options)
+                reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **fit_kw)
                 if not reduced.converged:
                     return Removal(
                         False, math.inf, f"{n} stays: the fit without it did not converge"
@@ -949,7 +949,7 @@ def close_loop(
                 alt_fit,
                 selected_values,
                 refit_starts,
-                **options,
+                **fit_kw,
             )
             timings[f"alias check {alt} for {chosen}"] = time.perf_counter() - t0
             if not swapped.converged:
@@ -1042,7 +1042,7 @@ def close_loop(
 MODEL_ORDER = CandidateSpec("n_modes", (), {}, {})
 
 
-def _model_order(current, selected_values, n_cand, alpha, starts, options, say, index):
+def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, index):
     """The model-order candidate of one round (`fitting.loop._departures`): where the
     residual's spectrum asks for it, the current model refitted with one mode more and
     judged by the same likelihood-ratio and BIC rule as an effect with one parameter.
@@ -1053,7 +1053,7 @@ def _model_order(current, selected_values, n_cand, alpha, starts, options, say, 
     t_c = time.perf_counter()
     n = current.context.problem.n_modes
     say(f"round {index + 1}: refit with {n + 1} modes")
-    refit = refit_model_order(current, dict(selected_values), starts=starts, **options)
+    refit = refit_model_order(current, dict(selected_values), starts=starts, **fit_kw)
     keep = None
     if refit.converged:
         n_eff = _n_eff(refit.n_obs, _lag1(refit))
