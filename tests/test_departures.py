@@ -29,7 +29,7 @@ import pytest
 import scipy.optimize
 
 import jslew
-from fitting import _loop as L
+from fitting.loop import _loop as L
 from fitting.loop._departures import model_order_indicated, refit_model_order
 from fitting.optimisation._layout import score_jacobian, score_residuals
 from fitting.problem._problem import FreeParameter, Problem
@@ -327,3 +327,23 @@ def test_more_modes_in_the_truth_make_model_order_a_candidate():
     # Without a fourth mode in the truth the spectrum does not ask for one.
     base, _, _, fit, _ = _baseline(_lab_case())
     assert not model_order_indicated(fit, base)[0]
+
+
+@pytest.mark.slow
+def test_model_order_refit_keeps_the_selected_effects():
+    """More modes for a model that already holds an effect (an offset here): the refit
+    with one mode more keeps the effect's parameters free beside the model's own and
+    reaches the floor (the effect's parameters exist only with the effect)."""
+    offsets = {"offset_e_p": 0.004, "offset_e_o1": 0.004}
+    data = _lab_case(n_modes=4, effects=(jslew.make_effect("sensor_offset", **offsets),))
+    base, specs, comp, fit, scores = _baseline(data)
+    spec, sc = scores["sensor_offset"]
+    with_offset = L._refit(comp, fit, spec, sc, {}, 1, **OPTIONS)
+    assert with_offset.converged, with_offset.status
+    values = {n: float(with_offset.values[n]) for n in spec.refit}
+    refit = refit_model_order(with_offset, {"sensor_offset": values}, starts=1, **OPTIONS)
+    assert refit.converged and refit.context.problem.n_modes == 4, refit.status
+    assert set(spec.refit) <= set(refit.names)
+    assert refit.error < 1.1 * L.noise_floor(refit), (refit.error, L.noise_floor(refit))
+    for n, v in offsets.items():
+        assert abs(refit.values[n] - v) < 4 * refit.stderr[n], (n, refit.values[n])

@@ -47,7 +47,7 @@ import jslew
 
 from ..optimisation._composite import Composite
 from ..optimisation._result import FitResult
-from ..problem._problem import Problem
+from ..problem._problem import Problem, record_parameter
 
 #: Structure departures, shared by air and vacuum.
 STRUCTURE = ("EI", "rho", "I_m")
@@ -190,9 +190,16 @@ def refit_model_order(
 ) -> FitResult:
     """`current`'s problem with one mode more, refitted from `current`'s estimate
     (one extra compiled program: a different structure), with the same free
-    parameters and the effects (section 7 or 7a name -> values) switched on."""
+    parameters and the effects (section 7 or 7a name -> values) switched on. The
+    composite's base holds the free parameters that need no effect (the model's own
+    and the records'); an effect's (`e_0`, `c_s_e_o1`) exist only with it."""
     prob = current.context.problem
     free = [dataclasses.replace(p, initial=float(current.values[p.name])) for p in prob.free]
-    base = prob.replace(n_modes=prob.n_modes + 1, free=tuple(free), effects=())
+    n = prob.n_modes + 1
+    plain = set()
+    for e in prob.experiments:
+        plain |= set(jslew.parameter_names(jslew.paper(e.atmosphere, e.controller, n_modes=n)))
+    own = tuple(p for p in free if p.name in plain or record_parameter(p.name) is not None)
+    base = prob.replace(n_modes=n, free=own, effects=())
     comp = Composite(base, list(prob.effects), free)
     return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
