@@ -73,6 +73,7 @@ TINY = textwrap.dedent(
 )
 DIVERGING = 4  # this sample gets a positive-feedback angle gain: it diverges
 INVALID = 1  # this one a negative C1: it breaks a physical rule
+MAX_STEPS = jslew.STATUS.index("max_steps_reached")
 
 
 def tiny_config(**changes) -> SweepConfig:
@@ -90,9 +91,18 @@ def tiny_samples() -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def local(tmp_path_factory):
-    """The reference: the tiny sweep run here, on one device."""
+    """The reference: the tiny sweep run here, on one device (default batching:
+    lockstep)."""
     out = tmp_path_factory.mktemp("local")
     df = run_sweep(tiny_config(), out, samples=tiny_samples(), progress=False)
+    return out, df
+
+
+@pytest.fixture(scope="module")
+def local_vmap(tmp_path_factory):
+    """The tiny sweep with `batching = "vmap"` (each sample its own steps)."""
+    out = tmp_path_factory.mktemp("local-vmap")
+    df = run_sweep(tiny_config(batching="vmap"), out, samples=tiny_samples(), progress=False)
     return out, df
 
 
@@ -349,9 +359,10 @@ def test_resume_skips_finished_chunks(local, tmp_path):
     assert_same_table(df, ref)
 
 
-def test_sharded_equals_unsharded(local, tmp_path):
-    """Two host devices (XLA flag, in a subprocess): sample for sample equal."""
-    _, ref = local
+def test_sharded_equals_unsharded(local, local_vmap, tmp_path):
+    """Two host devices (XLA flag, in a subprocess): with `vmap`, sample for sample
+    equal; with the default lockstep, each device's half chunk takes its own steps, so
+    equal to the tolerance, statuses exactly."""
     cfg_path = tmp_path / "tiny.toml"
     cfg_path.write_text(TINY)
     np.save(tmp_path / "samples.npy", tiny_samples())
@@ -362,8 +373,9 @@ def test_sharded_equals_unsharded(local, tmp_path):
         from jslew.sweeps._config import SweepConfig
         assert jax.local_device_count() == 2, jax.devices()
         cfg = SweepConfig.from_toml({str(cfg_path)!r})
-        run_sweep(cfg, {str(tmp_path / "sharded")!r}, progress=False,
-                  samples=np.load({str(tmp_path / "samples.npy")!r}))
+        for name, c in (("sharded", cfg), ("sharded-vmap", cfg.replace(batching="vmap"))):
+            run_sweep(c, {str(tmp_path)!r} + "/" + name, progress=False,
+                      samples=np.load({str(tmp_path / "samples.npy")!r}))
         print(chunk_runner(cfg, 4).sharding)
         """
     )
@@ -377,7 +389,9 @@ def test_sharded_equals_unsharded(local, tmp_path):
     assert proc.stdout.strip().splitlines()[-1] == "shard_map"
     # Same steps and statuses; floats to rounding: XLA's CPU kernels vectorise a
     # batch of 2 per device differently from a batch of 4 (seen: 5e-15 relative).
-    assert_same_table(pd.read_parquet(tmp_path / "sharded" / "sweep.parquet"), ref, 1e-12)
+    vmapped = pd.read_parquet(tmp_path / "sharded-vmap" / "sweep.parquet")
+    assert_same_table(vmapped, local_vmap[1], 1e-12)
+    assert_agree(pd.read_parquet(tmp_path / "sharded" / "sweep.parquet"), local[1])
 
 
 def test_dask_local_cluster_equals_local(local, tmp_path):
@@ -415,7 +429,7 @@ def test_sensitivities_match_finite_differences(local):
     assert sens.shape == (2, len(SUMMARIES), 2)
     h = np.array([1e-5 * 2.78, 1e-5 * 43.48])
     rows = np.stack([p0 + [h[0], 0], p0 - [h[0], 0], p0 + [0, h[1]], p0 - [0, h[1]]])
-    plain = chunk_runner(tiny_config(), 4)(rows)  # the local fixture's program
+    plain = chunk_runner(tiny_config(), 4)(rows)  # the local fixture's program (lockstep)
     for i, s in enumerate(SUMMARIES):
         fd = [(plain[s][0] - plain[s][1]) / (2 * h[0]), (plain[s][2] - plain[s][3]) / (2 * h[1])]
         np.testing.assert_allclose(sens[0, i], fd, rtol=1e-4, atol=1e-9, err_msg=s)
@@ -439,19 +453,52 @@ def test_cli_sweep_runs_stops_and_resumes(local, tmp_path, capsys):
     assert len(df) == 6 and (df.status == 0).all()
 
 
-def test_lockstep_batching_agrees_with_vmap(local):
-    """`batching = "lockstep"` (jslew.simulate_batch): the same summaries to the
-    solver's tolerance, and a diverging member fails alone."""
-    _, ref = local
-    runner = chunk_runner(tiny_config(batching="lockstep"), 4)
-    parts = [runner(tiny_samples()[:4]), runner(tiny_samples()[4:])]
-    res = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    assert res["status"].tolist() == ref["status"].tolist()
-    ok = ref["status"].to_numpy() == 0
+def assert_agree(a: pd.DataFrame, b: pd.DataFrame):
+    """Same parameters, statuses and failed (NaN) summaries; the summaries to the
+    tiny sweep's tolerance (its rtol 1e-6: 1e-4 on the summaries)."""
+    assert a["status"].tolist() == b["status"].tolist()
+    assert a["settled"].tolist() == b["settled"].tolist()
+    np.testing.assert_array_equal(a[["C1", "k_p"]].to_numpy(), b[["C1", "k_p"]].to_numpy())
     for s in SUMMARIES:
-        np.testing.assert_allclose(res[s][ok], ref[s].to_numpy()[ok], rtol=1e-4, err_msg=s)
+        np.testing.assert_array_equal(np.isnan(a[s]), np.isnan(b[s]), err_msg=s)
+        np.testing.assert_allclose(a[s], b[s], rtol=1e-4, err_msg=s)  # NaN == NaN
+
+
+def test_default_lockstep_agrees_with_vmap(local, local_vmap):
+    """The default, `batching = "auto"`, is lockstep (`jslew.simulate_batch`: a
+    chunk's members share steps): the same summaries as `vmap` to the solver's
+    tolerance, the diverging and the invalid samples failed alone with the same
+    statuses; with sensitivities `auto` is `vmap`, and lockstep refuses them."""
+    assert tiny_config().batching == "auto"
+    assert tiny_config().resolved_batching == "lockstep"
+    assert tiny_config(sensitivities=True).resolved_batching == "vmap"
+    assert tiny_config().fingerprint() == tiny_config(batching="lockstep").fingerprint()
+    assert tiny_config().fingerprint() != tiny_config(batching="vmap").fingerprint()
+    (_, df), (_, ref) = local, local_vmap
+    assert_agree(df, ref)
+    # Shared steps: every member of a chunk reports the chunk's; with vmap each its
+    # own (the invalid sample, frozen at once, a handful).
+    assert df["num_steps"].iloc[:4].nunique() == 1
+    assert ref["num_steps"][INVALID] < ref["num_steps"][0] / 2
     with pytest.raises(ValueError, match="key 'simulation.batching'"):
         tiny_config(batching="lockstep", sensitivities=True)
+
+
+def test_lockstep_chunk_at_max_steps_is_solved_again_per_sample(local_vmap):
+    """A lockstep chunk whose hard member reaches `max_steps` fails as a whole; the
+    runner solves it again with `vmap`, so that only that member fails: the diverging
+    sample needs thousands of steps, its chunk companion under 100."""
+    _, ref = local_vmap
+    runner = chunk_runner(tiny_config(max_steps=300), 4)
+    assert runner.fallback is not None
+    pending = runner.dispatch(tiny_samples()[4:])
+    assert (np.asarray(pending[2][0]["status"])[:2] == MAX_STEPS).all()  # before
+    res = runner.collect(pending)
+    assert res["status"].tolist() == [MAX_STEPS, 0]
+    assert res["num_steps"][1] == ref["num_steps"][5]  # its own steps, as with vmap
+    for s in SUMMARIES:
+        np.testing.assert_allclose(res[s][1], ref[s][5], rtol=1e-12, err_msg=s)
+    assert chunk_runner(tiny_config(batching="vmap"), 4).fallback is None
 
 
 def _damage(store, chunk: int, how: str) -> None:

@@ -19,7 +19,7 @@ atol = 1e-10
 max_steps = 100000
 divergence_bound = 1e6
 solver = "Dopri8"            # any diffrax explicit solver by class name
-batching = "vmap"            # vmap (own steps per sample) | lockstep (faster)
+batching = "auto"            # auto (lockstep; vmap with sensitivities) | vmap | lockstep
 
 [sampling]
 n_samples = 4096
@@ -80,7 +80,7 @@ else:  # pragma: no cover - the `tomli` dependency is declared for 3.10 only
     import tomli as tomllib
 
 SHARDINGS = ("auto", "shard_map", "jit", "none")
-BATCHINGS = ("vmap", "lockstep")
+BATCHINGS = ("auto", "vmap", "lockstep")
 EIGS = ("auto", "native", "host")
 SOLVERS = ("Dopri8", "Dopri5", "Tsit5", "Bosh3", "Ralston", "Heun")  # adaptive
 
@@ -175,7 +175,7 @@ _SCHEMA: dict[str, dict[str, tuple[str, Any, Any]]] = {
         ),
         "divergence_bound": ("divergence_bound", _positive, 1e6),
         "solver": ("solver", _choice(SOLVERS), "Dopri8"),
-        "batching": ("batching", _choice(BATCHINGS), "vmap"),
+        "batching": ("batching", _choice(BATCHINGS), "auto"),
     },
     "sampling": {
         "n_samples": (
@@ -226,8 +226,11 @@ class SweepConfig:
       `jslew.paper`; `effects`: effect name -> {section-7 parameter: value}.
     - `[simulation]` `t_end` (s), `rate` (Hz, the summary grid), `slew_deg`,
       `rtol`, `atol`, `max_steps`, `divergence_bound`, `solver`, `batching`
-      (`vmap`: each sample its own adaptive steps; `lockstep`: a chunk is one
-      system, `jslew.simulate_batch`).
+      (`lockstep`: a chunk is one system, `jslew.simulate_batch`, its members
+      sharing steps under a max-norm error control so that each meets its
+      tolerance; `vmap`: each sample its own adaptive steps, and the only one with
+      sensitivities; `auto`: `lockstep`, or `vmap` with sensitivities. See
+      `resolved_batching`).
     - `[sampling]` `n_samples`, `method` (`random | latin_hypercube | sobol`),
       `seed`.
     - `[parameters]`: name -> distribution (`uniform`, `loguniform`, `normal`,
@@ -263,7 +266,7 @@ class SweepConfig:
     max_steps: int = 100_000
     divergence_bound: float = 1e6
     solver: str = "Dopri8"
-    batching: str = "vmap"
+    batching: str = "auto"
     method: str = "sobol"
     seed: int = 0
     fixed: dict[str, float] = dataclasses.field(default_factory=dict)
@@ -393,9 +396,20 @@ class SweepConfig:
         """The config as TOML text."""
         return _dump_toml(self.to_dict())
 
+    @property
+    def resolved_batching(self) -> str:
+        """`"vmap"` or `"lockstep"`: `batching`, with `auto` resolved (`lockstep`,
+        the faster, unless sensitivities are asked for, which only `vmap` has)."""
+        if self.batching != "auto":
+            return self.batching
+        return "vmap" if self.sensitivities else "lockstep"
+
     def fingerprint(self) -> str:
-        """A hash of everything that changes the results (not `[run]`)."""
+        """A hash of everything that changes the results (not `[run]`); `batching`
+        enters resolved (`resolved_batching`), so `auto` and what it stands for
+        are the same sweep."""
         d = self.to_dict()
+        d["simulation"]["batching"] = self.resolved_batching
         blob = json.dumps({k: d[k] for k in _RESULT_SECTIONS}, sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()
 

@@ -1,13 +1,18 @@
-"""Running a sweep: chunks of samples through one compiled, vmapped, sharded
+"""Running a sweep: chunks of samples through one compiled, batched, sharded
 program, locally or as Dask tasks, each chunk persisted as it finishes.
 
-- **Chunks.** The per-sample function (`sweep_function`) is vmapped over a
-  chunk of `chunk_size` samples and compiled once per chunk size; the last chunk
-  is padded with copies of its last sample to the same size (the padding rows are
-  computed and dropped, never written), so a sweep compiles exactly once.
+- **Chunks.** A chunk of `chunk_size` samples is one compiled program, per chunk
+  size: by default (`SweepConfig.resolved_batching` `"lockstep"`) the chunk solved
+  as one system whose members share steps (`sweep_function(batch=True)`), with
+  `vmap` the per-sample function vmapped over it. The last chunk is padded with
+  copies of its last sample to the same size (the padding rows are computed and
+  dropped, never written; a copy adds nothing to a lockstep chunk's error norm), so
+  a sweep compiles once. A lockstep chunk that reaches `max_steps` is solved again
+  with `vmap` (compiled then), so that only its samples that need more steps fail.
 - **Devices.** A chunk is split across every local device along its sample axis:
-  `shard_map` (each device runs its own vmapped solve, whose adaptive loop stops
-  when *its* samples are done) or `jit` with a `NamedSharding` on the inputs and
+  `shard_map` (each device runs its own batched solve, whose adaptive loop stops
+  when *its* samples are done; with lockstep each device's part takes its own
+  steps) or `jit` with a `NamedSharding` on the inputs and
   outputs (XLA partitions one program; the loop's stopping test becomes a
   cross-device reduction, so every device steps until the slowest sample of the
   whole chunk is done). `sharding = "auto"` takes `shard_map`, the faster in
@@ -42,6 +47,7 @@ from .._exceptions import InvalidInput
 from ..io._atomic import check_folder_target
 from ..solve._compile import COMPILER_OPTIONS
 from ..solve._memory import DEFAULT_MAX_MEMORY, check_memory
+from ..solve._status import MAX_STEPS_REACHED
 from ._config import _RESULT_SECTIONS, SweepConfig
 from ._distributions import draw_samples
 from ._store import SWEEP_FILES, SweepStore
@@ -51,8 +57,8 @@ from ._summaries import SUMMARIES, resolve_eig, summary_grid, sweep_function, tr
 #: steadier on a busy host (benchmarks/README.md, "sweep").
 DEFAULT_SHARDING = "shard_map"
 #: Largest chunk per device that `memory_mb` may choose, by platform. On CPU the
-#: throughput of a vmapped solve peaks near 256 samples and falls beyond (the
-#: batch's states leave the cache: benchmarks/README.md); on other platforms the cap
+#: throughput of a chunk, lockstep or vmapped, peaks near 256 samples and falls beyond
+#: (the batch's states leave the cache: benchmarks/README.md); on other platforms the cap
 #: is wide, for accelerators, which favour wide batches (not benchmarked).
 MAX_AUTO_CHUNK = {"cpu": 256}
 MAX_AUTO_CHUNK_OTHER = 16384
@@ -130,13 +136,19 @@ class ChunkRunner:
     `(k, P)`, `k <= chunk_size`, returns numpy results for those `k` samples.
 
     One program on one device; sharded over several devices, the solve is one
-    sharded program and the first mode (LAPACK `eig`) a second, one-device one."""
+    sharded program and the first mode (LAPACK `eig`) a second, one-device one.
+
+    With lockstep batching a chunk that reaches `max_steps` fails as a whole, so it
+    is solved again by `fallback()`, the same sweep with `batching = "vmap"`
+    (compiled on first need): only the samples that need more steps fail, as they
+    would with `vmap`."""
 
     chunk_size: int
     sharding: str
     devices: tuple
     compile_s: float
     _programs: tuple  # ((compiled, input sharding), ...)
+    fallback: Callable[[], ChunkRunner] | None = None
 
     def dispatch(self, params: np.ndarray):
         """Start a chunk (asynchronously); `collect` its result."""
@@ -148,12 +160,14 @@ class ChunkRunner:
         if pad:  # padding rows: copies of the last sample, computed and dropped
             params = np.concatenate([params, np.repeat(params[-1:], pad, axis=0)])
         outs = [run(jax.device_put(params, sharding)) for run, sharding in self._programs]
-        return k, outs
+        return k, params, outs
 
-    @staticmethod
-    def collect(pending) -> dict[str, np.ndarray]:
-        k, outs = pending
-        return {name: np.asarray(v)[:k] for out in outs for name, v in out.items()}
+    def collect(self, pending) -> dict[str, np.ndarray]:
+        k, params, outs = pending
+        res = {name: np.asarray(v)[:k] for out in outs for name, v in out.items()}
+        if self.fallback is not None and np.any(res["status"] == MAX_STEPS_REACHED):
+            res = self.fallback()(params[:k])
+        return res
 
     def __call__(self, params: np.ndarray) -> dict[str, np.ndarray]:
         return self.collect(self.dispatch(params))
@@ -206,7 +220,7 @@ def chunk_runner(
     one = SingleDeviceSharding(devices[0])
 
     def batched(part):
-        if config.batching == "lockstep":
+        if config.resolved_batching == "lockstep":
             return sweep_function(config, eig=eig, part=part, batch=True)
         return jax.vmap(sweep_function(config, eig=eig, part=part))
 
@@ -251,12 +265,20 @@ def chunk_runner(
         )
         for jitted, sh in jobs
     )
+    fallback = None
+    if config.resolved_batching == "lockstep":
+        vmap = config.replace(batching="vmap")
+
+        def fallback():
+            return chunk_runner(vmap, chunk_size, sharding=sharding, devices=devices)
+
     runner = ChunkRunner(
         chunk_size=chunk_size,
         sharding=sharding,
         devices=tuple(devices),
         compile_s=time.perf_counter() - t0,
         _programs=programs,
+        fallback=fallback,
     )
     _RUNNERS[key] = runner
     return runner

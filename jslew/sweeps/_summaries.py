@@ -232,7 +232,14 @@ def settling(ts, e, fraction: float = 0.05):
 
 
 def drag_energy(sys, ts, w_dot):
-    """$\\int -Q_{drag}\\cdot\\dot w\\,dt$ by the trapezoid rule on `ts`."""
+    """$\\int -Q_{drag}\\cdot\\dot w\\,dt$ by the trapezoid rule on `ts`.
+
+    The drag rule's small products are taken `"fused"` here, whatever the model's
+    `small_products`: over a chunk's samples and grid points as batch axes, the
+    batched dots run at half the speed (`jslew.model._small`); both agree to
+    rounding."""
+    fused = dataclasses.replace(sys.model, small_products="fused")
+    sys = dataclasses.replace(sys, model=fused)
     power = jax.vmap(lambda wd: -drag_force(sys, wd) @ wd)(w_dot)
     return jnp.sum(0.5 * (power[1:] + power[:-1]) * jnp.diff(ts))
 
@@ -255,9 +262,9 @@ def sweep_function(
     `"linear"` (the first mode, from the linearised model) or `"all"` (both).
 
     `batch=True` returns instead a function of a whole chunk `(B, P)` that solves
-    it with `jslew.simulate_batch` (`[simulation] batching = "lockstep"`: one
-    system stepped in lockstep, each member meeting its tolerance; no
-    sensitivities)."""
+    it with `jslew.simulate_batch` (`SweepConfig.resolved_batching` `"lockstep"`:
+    one system whose members share steps under a max-norm error control, each
+    meeting its tolerance; no sensitivities)."""
     if part not in ("all", "trajectory", "linear"):
         raise InvalidInput(f"part = {part!r}: must be 'all', 'trajectory' or 'linear'")
     model = build_model(config)
