@@ -6,10 +6,12 @@ Sections (each prints a markdown table; figures in benchmarks/README.md, "sweep"
   (1 .. 65536) and the number of modes (3, 5, 8), one device. Batches whose
   predicted time (from the last measured rate) exceeds `--cap-s` are skipped and
   said so: on 2 cores the largest ones would take many minutes.
-- `baselines`: against a loop of scipy `solve_ivp` (DOP853, same tolerances, the
-  numpy model of benchmarks/numpy_model.py) and against a minimal fixed-step RK4
-  in `lax.scan` with the same number of steps (the floor: no error control, no
-  saving, no status), with the accuracy of each against a tight reference.
+- `baselines`: the default chunk (`batching = "auto"`: lockstep) and the `vmap`
+  one against a loop of scipy `solve_ivp` (DOP853, same tolerances, the numpy model
+  of benchmarks/numpy_model.py) and against a minimal fixed-step RK4 in `lax.scan`
+  with the same number of steps as the samples' own Dopri8 steps, and with as many
+  right-hand-side evaluations (the floor: no error control, no saving, no status),
+  with the accuracy of each against a tight reference.
 - `memory`: peak resident memory of a 1e5-sample sweep (`run_sweep`, chunks
   sized by the default `memory_mb`), in a fresh process.
 - `devices`: 2 host devices (`XLA_FLAGS=--xla_force_host_platform_device_count=2`,
@@ -17,8 +19,8 @@ Sections (each prints a markdown table; figures in benchmarks/README.md, "sweep"
 - `dask`: a sweep on a `LocalCluster` (2 worker processes) against the same sweep
   run locally on 1 and 2 host devices.
 
-Times are the minimum of repeats after compiling; compile times are printed
-separately. Run:
+Times are the minimum of repeats after compiling (`baselines`: the median of
+interleaved repeats, wall and CPU); compile times are printed separately. Run:
 
     python benchmarks/sweep.py [--quick] [--cap-s 30] [--sections batch,dask]
 """
@@ -26,6 +28,7 @@ separately. Run:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -43,6 +46,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import jslew  # noqa: E402
 from jslew.model._vector_field import sensor_signals  # noqa: E402
+from jslew.solve._compile import COMPILER_OPTIONS  # noqa: E402
 from jslew.sweeps._config import SweepConfig  # noqa: E402
 from jslew.sweeps._run import chunk_runner, run_sweep  # noqa: E402
 
@@ -124,10 +128,13 @@ def section_batch(modes, sizes, cap_s):
 # -- baselines -----------------------------------------------------------------------
 
 
-def rk4_program(cfg: SweepConfig, n_steps: int):
+def rk4_program(cfg: SweepConfig, n_steps: int, small_products: str = "dot"):
     """A minimal fixed-step RK4 of the same vector field in `lax.scan`: returns the
-    peak root strain (at every step) and the final angle. The floor of the work."""
+    peak root strain (at every step) and the final angle. The floor of the work,
+    compiled as the sweep's chunks are (`COMPILER_OPTIONS`, `small_products` `"dot"`:
+    in a batch of 256, `"fused"` runs this floor 6x slower)."""
     base = jslew.paper("air", n_modes=cfg.n_modes)
+    base = dataclasses.replace(base, small_products=small_products)
     h = cfg.t_end / n_steps
 
     def one(theta):
@@ -153,10 +160,10 @@ def rk4_program(cfg: SweepConfig, n_steps: int):
         y, e = jax.lax.scan(step, jslew.initial_state(m, cfg.slew_deg), None, length=n_steps)
         return jnp.max(e), y["w"][0]
 
-    return jax.jit(jax.vmap(one))
+    return jax.jit(jax.vmap(one), compiler_options=COMPILER_OPTIONS)
 
 
-def section_baselines(batch: int, n_scipy: int):
+def section_baselines(batch: int, n_scipy: int, repeats: int = 5):
     from benchmarks import numpy_model
 
     print("\n### Against scipy and a fixed-step RK4 floor (3 modes, 1 device)\n")
@@ -180,51 +187,82 @@ def section_baselines(batch: int, n_scipy: int):
             np.max(np.abs(angle[:k] - ref[:k, 1]) / np.abs(ref[:k, 1])),
         )
 
-    runner = chunk_runner(cfg, batch, sharding="none", devices=jax.local_devices()[:1])
-    out = runner(p)
-    t_jslew = best_of(lambda: runner(p), 2)
-    steps = int(round(out["num_steps"].mean()))
+    dev = jax.local_devices()[:1]
+    default = chunk_runner(cfg, batch, sharding="none", devices=dev)
+    vmapped = chunk_runner(cfg.replace(batching="vmap"), batch, sharding="none", devices=dev)
+    out_d, out_v = default(p), vmapped(p)
+    steps = int(round(out_v["num_steps"].mean()))  # each sample's own steps
+    rk = {}
+    for n_steps in (steps, 3 * steps):
+        t0 = time.perf_counter()
+        program = rk4_program(cfg, n_steps)
+        res = jax.block_until_ready(program(p))
+        rk[n_steps] = (program, time.perf_counter() - t0, res)
+    runs = {
+        "default": lambda: default(p),
+        "vmap": lambda: vmapped(p),
+        **{n: (lambda f=f: jax.block_until_ready(f(p))) for n, (f, _, _) in rk.items()},
+    }
+    wall, cpu = interleaved(runs, repeats)
     rows = [
         (
-            f"jslew sweep chunk (Dopri8, rtol {RTOL:g}, summaries)",
-            runner.compile_s,
-            batch / t_jslew,
-            err(out["peak_root_strain"], out["residual_angle"]),
-        )
-    ]
-    lock = chunk_runner(
-        cfg.replace(batching="lockstep"), batch, sharding="none", devices=jax.local_devices()[:1]
-    )
-    out_l = lock(p)
-    t_lock = best_of(lambda: lock(p), 2)
-    rows.append(
+            f"jslew sweep chunk, default: batching = {cfg.resolved_batching} "
+            f"(Dopri8, rtol {RTOL:g}, summaries; {int(out_d['num_steps'][0])} shared steps)",
+            default.compile_s,
+            wall["default"],
+            cpu["default"],
+            err(out_d["peak_root_strain"], out_d["residual_angle"]),
+        ),
         (
-            "jslew sweep chunk, batching = lockstep (simulate_batch)",
-            lock.compile_s,
-            batch / t_lock,
-            err(out_l["peak_root_strain"], out_l["residual_angle"]),
-        )
-    )
+            f"jslew sweep chunk, batching = vmap ({steps} steps mean, "
+            f"{int(out_v['num_steps'].max())} max)",
+            vmapped.compile_s,
+            wall["vmap"],
+            cpu["vmap"],
+            err(out_v["peak_root_strain"], out_v["residual_angle"]),
+        ),
+    ]
     t0 = time.perf_counter()
     sc = np.array([scipy_run(th, RTOL, ATOL) for th in p[:n_scipy]])
-    t_scipy = (time.perf_counter() - t0) / n_scipy
-    rows.append((f"scipy solve_ivp DOP853 loop ({n_scipy} traj)", 0.0, 1 / t_scipy, err(*sc.T)))
+    t_scipy = (time.perf_counter() - t0) / n_scipy * batch
+    rows.append((f"scipy solve_ivp DOP853 loop ({n_scipy} traj)", 0.0, t_scipy, None, err(*sc.T)))
     for label, n_steps in (
-        (f"RK4 lax.scan, {steps} steps (= Dopri8 steps)", steps),
-        (f"RK4 lax.scan, {3 * steps} steps (= Dopri8 RHS evals)", 3 * steps),
+        (f"RK4 lax.scan, {steps} steps (= Dopri8's own steps)", steps),
+        (f"RK4 lax.scan, {3 * steps} steps (= their RHS evaluations): the floor", 3 * steps),
     ):
-        rk = rk4_program(cfg, n_steps)
-        t0 = time.perf_counter()
-        res = jax.block_until_ready(rk(p))
-        compile_s = time.perf_counter() - t0
-        t = best_of(lambda rk=rk: jax.block_until_ready(rk(p)), 2)
-        rows.append((label, compile_s, batch / t, err(np.asarray(res[0]), np.asarray(res[1]))))
-    print(f"batch {batch}; error: max relative error of peak root strain and final angle")
-    print(f"against scipy DOP853 at rtol 1e-12 on {n_ref} samples.\n")
-    print("| method | compile s | traj/s | ratio to jslew | error |")
-    print("| --- | ---: | ---: | ---: | ---: |")
-    for label, c, r, e in rows:
-        print(f"| {label} | {c:.1f} | {r:.0f} | {r / rows[0][2]:.2f} | {e:.1e} |")
+        _, compile_s, res = rk[n_steps]
+        e = err(np.asarray(res[0]), np.asarray(res[1]))
+        rows.append((label, compile_s, wall[n_steps], cpu[n_steps], e))
+    floor_wall, floor_cpu = wall[3 * steps], cpu[3 * steps]
+    print(f"batch {batch}; times: median of {repeats} interleaved runs after compiling (wall")
+    print("and process CPU time); error: max relative error of peak root strain and final")
+    print(f"angle against scipy DOP853 at rtol 1e-12 on {n_ref} samples.\n")
+    print("| method | compile s | traj/s | time / floor (wall) | time / floor (CPU) | error |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for label, c, t, tc, e in rows:
+        ratio_cpu = "-" if tc is None else f"{tc / floor_cpu:.2f}"
+        print(
+            f"| {label} | {c:.1f} | {batch / t:.0f} | {t / floor_wall:.2f} | {ratio_cpu} | "
+            f"{e:.1e} |"
+        )
+
+
+def interleaved(runs: dict, repeats: int):
+    """`(wall, cpu)`: the median wall and process CPU seconds of each of `runs` over
+    `repeats` rounds, each round running every one in turn (so that a busy spell of
+    the machine falls on all of them)."""
+    wall = {k: [] for k in runs}
+    cpu = {k: [] for k in runs}
+    for _ in range(repeats):
+        for k, f in runs.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            f()
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
+    return (
+        {k: float(np.median(v)) for k, v in wall.items()},
+        {k: float(np.median(v)) for k, v in cpu.items()},
+    )
 
 
 # -- memory --------------------------------------------------------------------------
