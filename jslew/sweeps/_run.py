@@ -16,7 +16,7 @@ program, locally or as Dask tasks, each chunk persisted as it finishes.
   outputs (XLA partitions one program; the loop's stopping test becomes a
   cross-device reduction, so every device steps until the slowest sample of the
   whole chunk is done). `sharding = "auto"` takes `shard_map`, the faster in
-  median and the steadier in `benchmarks/README.md`.
+  median and the steadier (`benchmarks/README.md`, "sweep").
 - **Dask.** Chunks need no communication, so each is one task
   (`client.submit`, `retries=config.retries`); a worker compiles the program once
   per process, computes, writes the chunk file into the shared output folder and
@@ -54,7 +54,7 @@ from ._store import SWEEP_FILES, SweepStore
 from ._summaries import SUMMARIES, resolve_eig, summary_grid, sweep_function, trace_times
 
 #: The sharding `auto` takes on several devices: the faster in median and the
-#: steadier on a busy host (benchmarks/README.md, "sweep").
+#: steadier on a busy host in 4 runs on a 2-core VM (benchmarks/README.md, "sweep").
 DEFAULT_SHARDING = "shard_map"
 #: Largest chunk per device that `memory_mb` may choose, by platform. On CPU the
 #: throughput of a chunk, lockstep or vmapped, peaks near 256 samples and falls beyond
