@@ -891,6 +891,8 @@ def close_loop(
 
             def removal(n, state, n_cand=n_cand, comp=comp):
                 fit_, values_ = state
+                if n not in by_name:  # the model order: its own refit decided it
+                    return Removal(False, math.inf, f"{n} stays: the model order is not re-tested")
                 reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **fit_kw)
                 if not reduced.converged:
                     return Removal(
@@ -924,7 +926,8 @@ def close_loop(
             dropped = [n for n in selected if n not in survivors]
             selected[:] = survivors
             for n in selected:
-                selected_values[n] = _effect_values(current, by_name[n].refit)
+                if n in by_name:
+                    selected_values[n] = _effect_values(current, by_name[n].refit)
             reasons.extend(said)
             elimination.extend(said)
             if dropped:
