@@ -684,6 +684,7 @@ def close_loop(
     selected_values: dict[str, dict[str, float]] = {}
     rounds = []
     by_name = {s.name: s for s in specs}
+    by_name[MODEL_ORDER.name] = MODEL_ORDER  # a pick with no parameters of its own
     if "gear_compliance" in by_name:
         by_name["backlash"] = BACKLASH
     # (chosen, alternative, the alternative's refit, BIC difference, the fit it was
@@ -891,7 +892,7 @@ def close_loop(
 
             def removal(n, state, n_cand=n_cand, comp=comp):
                 fit_, values_ = state
-                if n not in by_name:  # the model order: its own refit decided it
+                if n == MODEL_ORDER.name:  # its own refit decided it
                     return Removal(False, math.inf, f"{n} stays: the model order is not re-tested")
                 reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **fit_kw)
                 if not reduced.converged:
@@ -926,7 +927,7 @@ def close_loop(
             dropped = [n for n in selected if n not in survivors]
             selected[:] = survivors
             for n in selected:
-                if n in by_name:
+                if n != MODEL_ORDER.name:
                     selected_values[n] = _effect_values(current, by_name[n].refit)
             reasons.extend(said)
             elimination.extend(said)
