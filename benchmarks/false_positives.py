@@ -54,7 +54,7 @@ def main():
     ]
     truth = jslew.LabTruth(parameters={"C_v": 2e-5}, n_modes=2)
     noise = jslew.LabNoise(relative=0.005, ar1=args.ar1, hum=args.hum, hum_hz=60.0)
-    real = loop.estimate_noise
+    real = loop.noise_for_tests
     family = {"prewhitened": 0, "plain": 0}
     pvals: dict[str, list[float]] = {"prewhitened": [], "plain": []}
     t_start = time.perf_counter()
@@ -67,11 +67,11 @@ def main():
         current = comp.fit(base.free, starts=1, throw=False, rtol=1e-6, atol=1e-8, max_steps=60)
         line = [f"seed {seed:3d}: baseline error {current.error:.4g}"]
         for kind, model in (("prewhitened", real), ("plain", white_noise_model)):
-            loop.estimate_noise = model
+            loop.noise_for_tests = model
             try:
                 scores, untestable = loop._score_all(current, base, [], {}, specs)
             finally:
-                loop.estimate_noise = real
+                loop.noise_for_tests = real
             level = args.alpha / max(1, len(scores) + len(untestable))
             ps = {n: sc.p_value for n, (_, sc) in scores.items()}
             pvals[kind] += list(ps.values())

@@ -4,6 +4,7 @@ and prewhitened score tests, the verdict and the residual's signature."""
 
 from __future__ import annotations
 
+import itertools
 from types import SimpleNamespace
 
 import numpy as np
@@ -12,7 +13,14 @@ import pytest
 import jslew
 from fitting.loop._selection import Removal, aliases, backward_eliminate, separation
 from fitting.loop._verdict import judge
-from fitting.statistics._noise import blocks, estimate_noise, noise_floor, whiten, whiteness
+from fitting.statistics._noise import (
+    blocks,
+    estimate_noise,
+    noise_floor,
+    noise_for_tests,
+    whiten,
+    whiteness,
+)
 from fitting.statistics._score import bic, keep_effect, score_test
 
 T = np.arange(401) / 50.0  # 8 s at 50 Hz
@@ -166,7 +174,7 @@ def test_coloured_noise_floor_and_score_p_values_are_calibrated():
     for seed in range(200):
         y = NOISE.apply(CLEAN, np.random.default_rng(seed), T)
         r = y - CLEAN
-        nm = estimate_noise(r, 0.02)
+        nm = noise_for_tests(r, 0.02)  # as the loop's score tests whiten
         hum_found.append(any(abs(f - 10.0) < 0.3 for f in nm.hum_hz))
         if seed < 40:
             res = fake_fit({("air", "air"): {"e_o1": (y, CLEAN)}})
@@ -181,6 +189,25 @@ def test_coloured_noise_floor_and_score_p_values_are_calibrated():
     assert np.mean(plain < 0.05) > 0.15  # uncorrected: miscalibrated (measured 0.25)
     assert np.mean(white < 0.05) < 0.09, np.mean(white < 0.05)  # nominal 0.05
     assert np.mean(white < 0.01) < 0.03, np.mean(white < 0.01)
+
+
+def test_tests_keep_the_colour_only_where_it_describes_the_residual():
+    """The score tests' noise model (`noise_for_tests`): on AR(1) noise with hum the
+    colour is kept (lag-one 0.6 truth); where a broad misfit dominates white noise,
+    the residual's own AR(1) fit is the misfit's spectrum (phi far from the truth 0)
+    and the tests take the noise as white."""
+    kept = []
+    for seed in range(40):
+        r = NOISE.apply(CLEAN, np.random.default_rng(seed), T) - CLEAN
+        kept.append(noise_for_tests(r, 0.02).phi)
+    assert np.mean(np.abs(np.array(kept) - 0.6) < 0.15) >= 0.95, kept
+    slow = np.sin(2 * np.pi * 0.42 * T + 0.2) * np.exp(-0.25 * T) - CLEAN
+    ring = 0.3 * np.sin(2 * np.pi * 3.1 * T) * np.exp(-0.4 * T)
+    for amp, seed in itertools.product((0.05, 0.2), range(5)):
+        white = jslew.LabNoise(relative=0.005).apply(CLEAN, np.random.default_rng(seed)) - CLEAN
+        r = white + amp * (slow + ring)
+        assert estimate_noise(r, 0.02).phi > 0.2, (amp, seed)
+        assert noise_for_tests(r, 0.02).phi == 0.0, (amp, seed)
 
 
 def test_prewhitened_whiteness_passes_coloured_noise_and_fails_a_misfit():

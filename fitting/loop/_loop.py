@@ -71,7 +71,7 @@ from ..optimisation._optimise import evaluate
 from ..optimisation._result import FitResult
 from ..problem._problem import Experiment, FreeParameter, Problem, record_parameter
 from ..statistics import _diagnostics as diag
-from ..statistics._noise import blocks, describe_noise, estimate_noise, noise_floor, whiten
+from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_tests, whiten
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
 from ._departures import departure_specs, model_order_indicated, refit_model_order
 from ._extrapolate import extrapolation
@@ -506,14 +506,25 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
         raise InvalidInput(f"score tests: the current model's simulation failed ({failed})")
     # Prewhitening (`fitting.statistics._noise`): each fitted channel of each trace by the noise
     # model of its own residual, so that the tests stay calibrated for coloured noise
-    # and mains hum.
+    # and mains hum. The noise model is estimated from the residual with every
+    # candidate's column projected out (`_noise_part`), not from the residual itself: a
+    # misfit an effect explains is not noise.
     dts = [
         float(np.median(np.diff(np.asarray(ef.measured.t, float)))) for ef in current.experiments
     ]
+    noise_part = _noise_part(
+        r,
+        [jacobians[()]]
+        + [
+            jacobians[key][:, [column[n] for name in names for n in tests[name].tested]]
+            for key, names in points.items()
+            if key in jacobians and key != () and names
+        ],
+    )
     pieces = []
     for k, _, sl in rows(layout):
         if np.any(r[sl] != 0):
-            pieces.append((sl, estimate_noise(r[sl], dts[k])))
+            pieces.append((sl, noise_for_tests(noise_part[sl], dts[k])))
 
     def white(x):
         return np.concatenate([whiten(x[sl], nm) for sl, nm in pieces], axis=0)
@@ -535,6 +546,31 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
             one_sided = [s.one_sided(n) for n in s.tested]
             out[name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
     return out, failed
+
+
+def _noise_part(r: np.ndarray, columns: Sequence[np.ndarray]) -> np.ndarray:
+    """The residual `r` less its least-squares projection on `columns` (the current
+    model's Jacobian and every candidate's tested columns): what no candidate (nor the
+    fitted parameters) can explain, the part the noise model is estimated from.
+
+    Why: the noise model fitted to the residual itself calls a broad misfit noise. After
+    gear compliance, on backlash data, the backlash misfit's spectrum made every gauge
+    channel look like AR(1) noise at the grid's edge (phi = 0.9); whitening by that
+    spectrum took the misfit out of the test it belongs to (the gap's statistic fell
+    from ~1500 to ~14) and let a high-frequency candidate rank first. Under the null
+    the projection removes a few dozen of thousands of degrees of freedom, so the noise
+    estimate is unchanged to first order (the noise's colour is not in any column);
+    under an alternative in the library it removes the misfit's first-order part. A
+    misfit outside the library stays, and makes the tests conservative (module
+    docstring of `fitting.statistics._noise`, Limits). Columns are scaled to unit norm
+    and solved by SVD least squares (rank-deficient where candidates alias)."""
+    x = np.concatenate([np.asarray(c, float) for c in columns], axis=1)
+    norms = np.linalg.norm(x, axis=0)
+    x = x[:, norms > 0] / norms[norms > 0]
+    if x.shape[1] == 0:
+        return r
+    beta, *_ = np.linalg.lstsq(x, r, rcond=1e-10)
+    return r - x @ beta
 
 
 def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter:

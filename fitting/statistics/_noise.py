@@ -85,6 +85,9 @@ HUM_HALF_WIDTH = 3
 HUM_ALARM = 1e-3
 #: Lags of the whiteness test.
 WHITENESS_LAGS = 20
+#: `noise_for_tests` keeps the colour only where the residual whitened by it passes
+#: the whiteness test at this level: below it the spectrum estimated is a misfit's.
+COLOUR_FIT_ALPHA = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,6 +204,30 @@ def estimate_noise(r, dt: float, mains: Sequence[float] = MAINS_HZ) -> BlockNois
         hum_hz=tuple(sorted(set(round(f, 6) for f in hum_hz))),
         hum_variance=max(0.0, hum_var),
     )
+
+
+def noise_for_tests(r, dt: float, mains: Sequence[float] = MAINS_HZ) -> BlockNoise:
+    """The noise model the score tests whiten by: `estimate_noise`'s, with its colour
+    kept only where it describes `r` (the residual whitened by it passes the
+    Ljung-Box test, `WHITENESS_LAGS` lags, at `COLOUR_FIT_ALPHA`); otherwise white at
+    the same variance, hum lines kept.
+
+    Why: where a misfit dominates the residual at every frequency (an effect not yet
+    in the model, against noise 0.5 % of the signal), the AR(1) fit is the misfit's
+    spectrum, at the grid's edge; whitening by it weights the tests towards high
+    frequencies, where a broad low-frequency misfit is smallest, and ranks a
+    high-frequency candidate first. Such a residual fails the whiteness test by many
+    orders of magnitude; coloured noise the model describes passes it (the level is
+    far below the tests' alpha, so a coloured-noise block is taken as white in about
+    one of 1000). The plain (white) test it falls back to is the one the loop used
+    before coloured noise was modelled: its variance is the misfit's too, so it errs
+    towards fewer rejections."""
+    nm = estimate_noise(r, dt, mains)
+    if nm.phi == 0.0:
+        return nm
+    if whiteness_test(whitened_series(r, nm), WHITENESS_LAGS).p_value >= COLOUR_FIT_ALPHA:
+        return nm
+    return dataclasses.replace(nm, phi=0.0, innovation=nm.innovation / (1 - nm.phi**2))
 
 
 def whiten(x: np.ndarray, noise: BlockNoise) -> np.ndarray:
