@@ -165,6 +165,15 @@ def _traces(exps, parameters=None, effects=(), n_modes=3, seed=1, relative=0.005
     return [run.traces[e.name] for e in exps]
 
 
+@eqx.filter_jit
+def _residuals(u, layout):
+    return score_residuals(u, layout)[0]
+
+
+#: The Jacobian compiled once (the finite differences beside it reuse `_residuals`).
+_jacobian = eqx.filter_jit(score_jacobian)
+
+
 def test_record_parameters_null_truth_and_jacobian():
     exps = _experiments({"delay": 0.03, "actual_slew_deg": 31.0}, {"delay": -0.02}, 4.0, 25.0)
     traces = _traces(exps, parameters={"C_v": 0.0}, relative=0.0)  # the preset's C_v
@@ -175,18 +184,18 @@ def test_record_parameters_null_truth_and_jacobian():
     assert list(prob.initial) == [2.78, 0.0, 0.0, 30.0]
     layout = prob.layout()
     null = jnp.asarray(prob.coordinates(dict(zip(prob.names, prob.initial, strict=True))))
-    r0, _ = score_residuals(jnp.asarray([math.log(2.78)]), plain.layout())
-    r1, _ = score_residuals(null, layout)
+    r0 = _residuals(jnp.asarray([math.log(2.78)]), plain.layout())
+    r1 = _residuals(null, layout)
     np.testing.assert_array_equal(np.asarray(r1), np.asarray(r0))  # exactly canonical
     at_truth = {"C1": 2.78, "delay@air": 0.03, "delay@vacuum": -0.02, "slew_deg@air": 31.0}
     truth = jnp.asarray(prob.coordinates(at_truth))
-    assert float(jnp.linalg.norm(score_residuals(truth, layout)[0])) < 1e-6
+    assert float(jnp.linalg.norm(_residuals(truth, layout))) < 1e-6
     for u in (null, truth):
-        _, jac, _ = score_jacobian(u, layout)
+        _, jac, _ = _jacobian(u, layout)
         for j in range(1, 4):
             h = 1e-6 * max(1.0, abs(float(u[j])))
             e = jnp.zeros(4).at[j].set(h)
-            fd = (score_residuals(u + e, layout)[0] - score_residuals(u - e, layout)[0]) / (2 * h)
+            fd = (_residuals(u + e, layout) - _residuals(u - e, layout)) / (2 * h)
             assert float(jnp.linalg.norm(jac[:, j] - fd) / jnp.linalg.norm(fd)) < 1e-4, names[j]
 
 
@@ -247,11 +256,6 @@ def _baseline(data):
     scores, failed = L._score_all(fit, base, [], {}, specs)
     assert not failed, failed
     return base, specs, comp, fit, scores
-
-
-@eqx.filter_jit
-def _residuals(u, layout):
-    return score_residuals(u, layout)[0]
 
 
 def test_composite_at_the_null_is_the_canonical_model():
