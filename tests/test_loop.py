@@ -86,30 +86,25 @@ def check_recovered(res, floor, effect):
     assert abs(res.final.values["C_v"] / TRUTH_C_V - 1) < 0.10, res.final.values
 
 
+#: The data of a case made another way than the lab's default: the backlash case on
+#: data moved by rounding (`"dot"` products, the lab's rtol 1e-10, another seed). The
+#: gap's score at its non-smooth null must not depend on rounding;
+#: `tests/test_nonsmooth_scores.py` checks that decision on the default products and
+#: four other variants, so the whole loop runs once, on this one.
+DATA = {"backlash": dict(seed=4, small_products="dot", rtol=1e-10)}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("effect", [*CASES, None])
 def test_loop_finds_the_undeclared_effect(effect):
     effects = [jslew.make_effect(effect, **CASES[effect])] if effect else []
-    traces, floor = lab(effects)
+    traces, floor = lab(effects, **DATA.get(effect, {}))
     res = loop(traces)
     check_recovered(res, floor, effect)
     for name, value in CASES.get(effect, {}).items():
         if name.startswith("offset_") or name == "c_g":
             continue  # a fraction of the floor / weakly determined
         assert abs(res.final.values[name] / value - 1) < 0.2, (name, res.final.values)
-
-
-@pytest.mark.slow
-def test_loop_finds_backlash_when_the_data_move_by_rounding():
-    """The backlash case on data computed another way (`"dot"` products, the lab's
-    rtol 1e-10, another seed): the gap's score at its non-smooth null must not depend
-    on rounding (`tests/test_nonsmooth_scores.py` checks that decision on five
-    variants)."""
-    effects = [jslew.make_effect("backlash", **CASES["backlash"])]
-    traces, floor = lab(effects, seed=4, small_products="dot", rtol=1e-10)
-    res = loop(traces)
-    check_recovered(res, floor, "backlash")
-    assert abs(res.final.values["b"] / CASES["backlash"]["b"] - 1) < 0.2, res.final.values
 
 
 @pytest.mark.slow

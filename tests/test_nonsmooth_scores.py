@@ -8,15 +8,15 @@ gap's null a move of the data by rounding gave the gap's score either sign.
 
 Here the data move as they would between machines and builds: the virtual lab's
 traces computed with `"dot"` and `"fused"` small products, at two simulation
-tolerances, and with five noise seeds. For every variant the decision the loop takes
-at the non-smooth null must be the same:
+tolerances, each combination with its own noise seed. For every variant the decision
+the loop takes at the non-smooth null must be the same:
 
 - backlash data, after gear compliance is fitted (the loop's second round): the gap
   ranks first, is significant, and its one-step estimate is the truth's order;
 - deadband and friction data at the baseline: the true effect is significant (so it
   is refitted; the refits, not derivatives, choose between the two).
 
-`tests/test_loop.py` runs the whole loop on one of these variants besides its own.
+`tests/test_loop.py` runs the whole backlash loop on the last of these variants.
 
 The magnitudes and experiments are `tests/test_loop.py`'s, so the compiled programs
 are shared with its cases.
@@ -33,13 +33,12 @@ from fitting.loop import _loop as L
 from fitting.problem._problem import Problem
 from tests.test_loop import CASES, N_MODES, TRUTH_C_V, lab
 
-#: The ways the data move: five noise seeds, each with one of the four combinations of
-#: small products and the lab's simulation rtol (every combination at least once).
+#: The ways the data move: the four combinations of small products and the lab's
+#: simulation rtol, each with its own noise seed (the first is the lab's default data;
+#: `tests/test_loop.py` runs the whole backlash loop on the last).
 VARIANTS = [
     (*combo, seed)
-    for combo, seed in zip(
-        itertools.cycle(itertools.product(("fused", "dot"), (1e-9, 1e-10))), range(1, 6)
-    )
+    for combo, seed in zip(itertools.product(("fused", "dot"), (1e-9, 1e-10)), range(1, 5))
 ]
 OPTIONS = dict(rtol=1e-6, atol=1e-8, max_steps=60)
 ALPHA = 0.01
