@@ -18,7 +18,15 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def pytest_collection_modifyitems(config, items):
-    """The long close-the-loop cases first (stable otherwise), so that the two xdist
-    workers (`pyproject.toml`) start them at once and finish together instead of one
-    running the longest case alone at the end."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """The long close-the-loop cases first, the bundled example's (the longest) at their
+    head, the rest in file order. The two xdist workers (`pyproject.toml`) schedule by
+    work stealing: each starts on half the list, and a worker that runs out takes half
+    of the other's queue, so the long cases end up spread over both instead of one
+    worker running them alone at the end (as under `--dist load`, in a 40-minute run
+    whose workers used 55 and 10 minutes of CPU)."""
+    items.sort(
+        key=lambda item: (
+            item.get_closest_marker("slow") is None,
+            "test_example.py" not in item.nodeid,
+        )
+    )

@@ -38,7 +38,9 @@ from tests.test_loop import CASES, N_MODES, TRUTH_C_V, lab
 #: `tests/test_loop.py` runs the whole backlash loop on the last).
 VARIANTS = [
     (*combo, seed)
-    for combo, seed in zip(itertools.product(("fused", "dot"), (1e-9, 1e-10)), range(1, 5))
+    for combo, seed in zip(
+        itertools.product(("fused", "dot"), (1e-9, 1e-10)), range(1, 5), strict=True
+    )
 ]
 OPTIONS = dict(rtol=1e-6, atol=1e-8, max_steps=60)
 ALPHA = 0.01
