@@ -40,8 +40,10 @@ final set is then swapped into the final joint fit and its BIC difference measur
 there; those within 10 are reported with what measurement would separate them.
 
 **Coloured noise.** The score tests run on residuals and Jacobians prewhitened per
-channel by the noise model of the residual itself (`fitting.statistics._noise`: an AR(1)
-spectrum and mains-hum lines from the periodogram), and the effective sample size of
+channel by a noise model of the residual (`fitting.statistics._noise`: an AR(1) spectrum
+and mains-hum lines from the periodogram), estimated with every candidate's column
+projected out and its colour kept only where it describes what is left
+(`noise_for_tests`; `_noise_part` says why), and the effective sample size of
 the likelihood ratio uses the larger of the residual's lag-one correlation and the
 noise model's. The noise floor is that model's noise variance (hum included).
 

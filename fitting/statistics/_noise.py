@@ -40,8 +40,9 @@ plain one.
 **Limits.** Colour is estimated only from blocks of at least `MIN_COLOUR_BINS` bins,
 and $\phi \le 0.9$: a residual dominated by a broad low-frequency misfit (a short
 record, or a baseline far from the data) looks like strongly coloured noise, which
-makes the tests conservative there and overstates the floor (the whiteness test
-still sees the misfit's lines).
+overstates the floor (the whiteness test still sees the misfit's lines). The score
+tests therefore whiten by `noise_for_tests`, which keeps the colour only where it
+describes the residual.
 
 **Whiteness** (`whiteness`): the Ljung-Box test (20 lags) of each block's whitened
 residual, brought back to the time domain, Bonferroni-corrected over blocks: coloured
