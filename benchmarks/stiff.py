@@ -52,10 +52,11 @@ import fitting.loop._loop as loop  # noqa: E402
 import jslew  # noqa: E402
 from fitting.problem._problem import Problem  # noqa: E402
 from jslew.internal import lockstep  # noqa: E402
+from tests import test_loop  # noqa: E402
 
-N_MODES = 4
-C_V = 2e-5
-TRUTH = {"b": 2e-3, "1/k_g": 3e-4, "c_g": 2.0}
+N_MODES = test_loop.N_MODES
+C_V = test_loop.TRUTH_C_V
+TRUTH = test_loop.CASES["backlash"]
 OLD_PROBE = {"1/k_g": 1e-4, "c_g": 100.0}
 NEW_PROBE = {"1/k_g": 1e-4, "c_g": 10.0}
 FIT = dict(rtol=1e-6, atol=1e-8, max_steps=60)  # close_loop's fit settings
@@ -81,27 +82,8 @@ def model(atmosphere, b, compliance, c_g):
 
 
 def lab():
-    experiments = tuple(
-        jslew.LabExperiment(
-            atmosphere=atm,
-            controller="output_feedback",
-            slew_deg=30.0,
-            duration=10.0,
-            rate=40.0,
-            channels=("e_p", "e_o1", "e_o2", "e_a"),
-        )
-        for atm in ("air", "vacuum")
-    )
-    truth = jslew.LabTruth(
-        effects=(jslew.make_effect("backlash", **TRUTH),),
-        parameters={"C_v": C_V},
-        n_modes=N_MODES,
-        drag="full",
-    )
-    run = jslew.lab_traces(
-        experiments, truth, noise=jslew.LabNoise(relative=0.005), seed=1, rtol=1e-9, atol=1e-11
-    )
-    return list(run.traces.values())
+    """`tests/test_loop.py`'s backlash case (its experiments, truth and noise, seed 1)."""
+    return test_loop.lab([jslew.make_effect("backlash", **TRUTH)])[0]
 
 
 def stiffness_and_steps():
