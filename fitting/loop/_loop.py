@@ -562,10 +562,11 @@ def _noise_part(r: np.ndarray, columns: Sequence[np.ndarray]) -> np.ndarray:
     from ~1500 to ~14) and let a high-frequency candidate rank first. Under the null
     the projection removes a few dozen of thousands of degrees of freedom, so the noise
     estimate is unchanged to first order (the noise's colour is not in any column);
-    under an alternative in the library it removes the misfit's first-order part. A
-    misfit outside the library stays, and makes the tests conservative (module
-    docstring of `fitting.statistics._noise`, Limits). Columns are scaled to unit norm
-    and solved by SVD least squares (rank-deficient where candidates alias)."""
+    under an alternative in the library it removes the misfit's first-order part. What
+    it leaves (a misfit outside the library, or not first order in its column: the
+    backlash case kept phi at 0.7-0.9) `noise_for_tests` recognises and takes as white.
+    Columns are scaled to unit norm and solved by SVD least squares (rank-deficient
+    where candidates alias)."""
     x = np.concatenate([np.asarray(c, float) for c in columns], axis=1)
     norms = np.linalg.norm(x, axis=0)
     x = x[:, norms > 0] / norms[norms > 0]
