@@ -21,6 +21,8 @@ import pathlib
 
 import pytest
 
+import jslew
+
 GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "example_closeloop.json"
 
 
@@ -57,6 +59,18 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
     # times its value, in identity coordinates).
     assert 0 < rep["stderr_before"]["C_v"] < 0.2 * rep["params_before"]["C_v"]
     assert not any("C_v is not established" in w for w in rep["warnings"]), rep["warnings"]
+    # What the loop names is the example's truth (jslew/examples/truth.json: gear
+    # compliance, 5 modes against the fit's 3): each selected effect is in it, the model
+    # order grew to its count, and the model's effects stand at the final estimates.
+    truth = json.loads(
+        (pathlib.Path(jslew.__file__).parent / "examples" / "truth.json").read_text()
+    )["truth"]
+    assert set(rep["selected_effects"]) <= {e["name"] for e in truth["effects"]} | {"n_modes"}
+    assert rep["model"]["n_modes"] == truth["n_modes"], rep["model"]["n_modes"]
+    for effect in rep["model"]["effects"]:
+        for name, value in effect["parameters"].items():
+            if name in rep["params_after"]:
+                assert value == rep["params_after"][name], (effect["name"], name)
     # The result is the reference's.
     assert rep["selected_effects"] == ref["selected_effects"]
     assert rep["explained"] == ref["explained"]

@@ -11,7 +11,14 @@ import numpy as np
 import pytest
 
 import jslew
-from fitting.loop._selection import Removal, aliases, backward_eliminate, separation
+from fitting.loop._selection import (
+    EXCHANGE_BIC,
+    Removal,
+    aliases,
+    backward_eliminate,
+    exchange_aliases,
+    separation,
+)
 from fitting.loop._verdict import judge
 from fitting.statistics._noise import (
     blocks,
@@ -101,6 +108,56 @@ def test_two_candidates_that_fit_alike_are_aliases_and_a_worse_one_is_not():
         assert 0 <= found[other] < 10
     finally:
         REGRESSORS.pop("b_alike")
+
+
+def test_an_alias_that_fits_the_final_model_better_is_exchanged_for_the_pick():
+    """`a` imitates `b` and part of `c` together, so beside nothing else it beats `b`
+    (found first, `b` its alias); once `c` is in, `b` is what the data hold: swapped
+    into the final fit it lowers the BIC, replaces `a`, and `a` is no alias (far
+    worse). Where the data hold `a` itself, the swap does not pay and nothing moves.
+    Over noise seeds, and with the swap's BIC difference checked against the rule."""
+    REGRESSORS["a_mix"] = (
+        REGRESSORS["b"] + 0.8 * REGRESSORS["c"] + 0.1 * np.sin(2 * np.pi * 2.3 * T)
+    )
+    try:
+        for seed in range(5):
+            noise = 0.05 * np.random.default_rng(10 + seed).standard_normal(T.size)
+            for truth, exchanged in ((["b", "c"], True), (["a_mix", "c"], False)):
+                y = sum(REGRESSORS[n] for n in truth) + noise
+                fit_a, fit_b = linear_fit(y, ["a_mix"]), linear_fit(y, ["b"])
+
+                def delta_bic(other, state, y=y):
+                    return bic(other.cost, y.size, 1 + len(other.names)) - bic(
+                        state.cost, y.size, 1 + len(state.names)
+                    )
+
+                if exchanged:  # the round's comparison, beside nothing else
+                    assert 0 < delta_bic(fit_b, fit_a), seed
+                calls = []
+
+                def swap(chosen, alt, alt_fit, state, picks, y=y, calls=calls):
+                    calls.append((chosen, alt, picks))
+                    return linear_fit(y, [alt if n == chosen else n for n in picks])
+
+                final = linear_fit(y, ["a_mix", "c"])
+                found = [("a_mix", "b", fit_b, delta_bic(fit_b, fit_a), fit_a)]
+                picks, state, settled, reasons = exchange_aliases(
+                    found, ["a_mix", "c"], final, swap, delta_bic
+                )
+                assert calls[0] == ("a_mix", "b", ("a_mix", "c")), calls
+                swapped = linear_fit(y, ["b", "c"])
+                if exchanged:
+                    assert delta_bic(swapped, final) <= -EXCHANGE_BIC, seed
+                    assert picks == ["b", "c"] and state.names == ("b", "c"), (seed, picks)
+                    assert len(reasons) == 1 and reasons[0].startswith("exchange: b"), reasons
+                    # a is measured against the new model without another swap: far worse.
+                    assert len(calls) == 1 and settled == [], (calls, settled)
+                else:
+                    assert delta_bic(swapped, final) > 0, seed
+                    assert picks == ["a_mix", "c"] and state is final and reasons == []
+                    assert all(s[3] >= 10 for s in settled) or settled == [], settled
+    finally:
+        REGRESSORS.pop("a_mix")
 
 
 def fake_fit(label_channels, error=None):

@@ -35,9 +35,17 @@ One round:
    of the survivors, every parameter free: the final model is the same whatever the
    order in which its effects were found.
 
+**Model order** is a candidate of every round where the residual's spectrum asks for
+it (a line near or above the highest modelled mode) or where the round is about to keep
+a candidate and the current estimate simulated with one mode more, not refitted,
+already passes the keep rule; kept, it can grow again in a later round
+(`fitting.loop._departures`).
+
 Rounds repeat until nothing significant remains. Each alias of a pick still in the
 final set is then swapped into the final joint fit and its BIC difference measured
-there; those within 10 are reported with what measurement would separate them.
+there (`fitting.loop._selection.exchange_aliases`): one lower by 2 or more replaces the
+pick (the exchange step: an early pick can imitate what the later ones leave), and
+those within 10 are reported with what measurement would separate them.
 
 **Coloured noise.** The score tests run on residuals and Jacobians prewhitened per
 channel by a noise model of the residual (`fitting.statistics._noise`: an AR(1) spectrum
@@ -84,9 +92,10 @@ from ._selection import (
     aliases,
     backward_eliminate,
     evidence_sentence,
+    exchange_aliases,
     separation,
 )
-from ._verdict import judge
+from ._verdict import judge, more_modes_blocks, residual_error
 
 #: Baseline free parameters (signed coordinates for those whose truth may be 0).
 BASELINE = (
@@ -857,7 +866,15 @@ def close_loop(
             )
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
         order_report = _model_order(
-            current, selected_values, n_cand, alpha, refit_starts, fit_kw, say, index
+            current,
+            selected_values,
+            n_cand,
+            alpha,
+            refit_starts,
+            fit_kw,
+            say,
+            index,
+            kept[0][0] if kept else None,
         )
         if order_report is not None:
             reports.append(order_report[0])
@@ -920,7 +937,8 @@ def close_loop(
             selected.remove(smaller)
             selected_values.pop(smaller)
             reasons.append(f"{name} holds {smaller}: it replaces it")
-        selected.append(name)
+        if name not in selected:  # the model order can grow more than once
+            selected.append(name)
         selected_values[name] = _effect_values(refit, spec.refit)
         current = refit
         if name == "n_modes":  # the model order grows: later rounds use its composite
@@ -975,33 +993,43 @@ def close_loop(
                     f"final set after the re-tests: {', '.join(selected)} (fitted jointly)"
                 )
     timings["loop"] = time.perf_counter() - t_all
+
     # Aliases of the final set: each alternative a round found, swapped in for the pick
-    # it rivals, against the final joint fit.
+    # it rivals, against the final joint fit; one that pays there replaces the pick.
+    def swap(chosen, alt, alt_fit, state, picks):
+        if MODEL_ORDER.name in (chosen, alt):  # a structure, not a composite's slot
+            return None
+        t0 = time.perf_counter()
+        say(f"alias check: {alt} in place of {chosen}")
+        values = {
+            n: _effect_values(state, by_name[n].refit) for n in picks if n != MODEL_ORDER.name
+        }
+        swapped = _swap(
+            comp,
+            state,
+            by_name[chosen],
+            by_name[alt],
+            alt_fit,
+            values,
+            refit_starts,
+            **fit_kw,
+        )
+        timings[f"alias check {alt} for {chosen}"] = time.perf_counter() - t0
+        return swapped if swapped.converged else None
+
+    def delta_bic(other, state):
+        n_ref = _n_eff(state.n_obs, _lag1(state))
+        return _bic(other, n_ref) - _bic(state, n_ref)
+
+    selected, current, settled, exchanged = exchange_aliases(
+        found, selected, current, swap, delta_bic
+    )
+    elimination.extend(exchanged)
+    selected_values = {
+        n: _effect_values(current, by_name[n].refit) for n in selected if n != MODEL_ORDER.name
+    }
     alias_list = []
-    for chosen, alt, alt_fit, delta, measured_against in found:
-        if chosen not in selected or alt in selected:
-            continue
-        if measured_against is not current:
-            t0 = time.perf_counter()
-            say(f"alias check: {alt} in place of {chosen}")
-            swapped = _swap(
-                comp,
-                current,
-                by_name[chosen],
-                by_name[alt],
-                alt_fit,
-                selected_values,
-                refit_starts,
-                **fit_kw,
-            )
-            timings[f"alias check {alt} for {chosen}"] = time.perf_counter() - t0
-            if not swapped.converged:
-                continue
-            alt_fit = swapped
-            n_ref = _n_eff(current.n_obs, _lag1(current))
-            delta = _bic(alt_fit, n_ref) - _bic(current, n_ref)
-        if abs(delta) >= ALIAS_BIC:
-            continue
+    for chosen, alt, alt_fit, delta in settled:
         alt_set = tuple(alt if n == chosen else n for n in selected)
         alias_list.append(
             Alias(
@@ -1065,7 +1093,7 @@ def close_loop(
         verdict=verdict,
         vacuum_from_air=vfa,
         timings=timings,
-        problem_config=current.context.problem.describe(),
+        problem_config=_final_config(current),
         verdict_label=judged.label,
         aliases=tuple(alias_list),
         elimination=tuple(elimination),
@@ -1085,16 +1113,63 @@ def close_loop(
 MODEL_ORDER = CandidateSpec("n_modes", (), {}, {})
 
 
-def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, index):
-    """The model-order candidate of one round (`fitting.loop._departures`): where the
-    residual's spectrum asks for it, the current model refitted with one mode more and
-    judged by the same likelihood-ratio and BIC rule as an effect with one parameter.
-    Returns `None` where not indicated, else `(report, kept entry or None)`."""
-    indicated, why = model_order_indicated(current, current.context.problem)
-    if not indicated:
-        return None
+def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, index, rival):
+    """The model-order candidate of one round (`fitting.loop._departures`): the current
+    model refitted with one mode more and judged by the same likelihood-ratio and BIC
+    rule as an effect with one parameter, where either the residual's spectrum asks for
+    it (`model_order_indicated`) or, once the round is about to keep a candidate
+    (`rival`: its name, else `None`), the current estimate simulated with one mode more
+    and not refitted already passes that rule. The refit starts from that estimate and
+    Levenberg-Marquardt only accepts steps that lower the cost, so the second sign is a
+    sufficient one: it lets a truncated model order compete with the small effects that
+    would otherwise imitate the next mode (a motor inductance or a mass scale in place
+    of a fifth mode), at the price of one simulation. Returns `None` where neither sign
+    was looked for, else `(report, kept entry or None)`."""
     t_c = time.perf_counter()
     n = current.context.problem.n_modes
+    indicated, why = model_order_indicated(current, current.context.problem)
+    if not indicated and rival is not None:
+        more = more_modes_blocks(current, extra=1)
+        if more is None:
+            return None
+        n_eff = _n_eff(current.n_obs, _lag1(current))
+        dec = keep_effect(
+            current.cost,
+            residual_error(more) ** 2,
+            n_eff,
+            1,
+            len(current.names),
+            n_candidates=n_cand,
+            alpha=alpha,
+            n_one_sided=0,
+            name=f"{n + 1} modes",
+        )
+        sim = (
+            f"{why}; {rival} is about to be kept, and the current estimate simulated "
+            f"with {n + 1} modes (not refitted) gives error {residual_error(more):.4g}: "
+            f"{dec.reason}"
+        )
+        if not dec.keep:
+            return (
+                CandidateReport(
+                    effect="n_modes",
+                    score=math.nan,
+                    p_value=math.nan,
+                    dof=1,
+                    direction={},
+                    identifiable=True,
+                    error_if_added=residual_error(more),
+                    error_if_added_method=(
+                        f"the current estimate simulated with {n + 1} modes (no refit)"
+                    ),
+                    decision=f"not refitted: {sim}",
+                    seconds=time.perf_counter() - t_c,
+                ),
+                None,
+            )
+        indicated, why = True, sim
+    if not indicated:
+        return None
     say(f"round {index + 1}: refit with {n + 1} modes")
     refit = refit_model_order(current, dict(selected_values), starts=starts, **fit_kw)
     keep = None
@@ -1132,6 +1207,18 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
         seconds=time.perf_counter() - t_c,
     )
     return report, keep
+
+
+def _final_config(result: FitResult) -> dict:
+    """`result`'s problem configuration (`Problem.describe`) with each effect's free
+    parameters at their estimates: the problem holds the values its effects were
+    switched on at, which for a free parameter is where the fit started."""
+    config = result.context.problem.describe()
+    for effect in config["effects"]:
+        effect["parameters"] = {
+            n: float(result.values.get(n, v)) for n, v in effect["parameters"].items()
+        }
+    return config
 
 
 def _silent(_: str) -> None:

@@ -14,6 +14,11 @@ tell apart), and what measurement would separate two aliases.
   size) differ by less than `ALIAS_BIC` explain the data about equally well: the
   report names both and the evidence between them (Kass & Raftery 1995: a BIC
   difference under 10 is not "very strong" evidence).
+- **Exchange** (`exchange_aliases`). At the end each alias is swapped into the final
+  joint fit for the pick it rivals; one that lowers the BIC there by `EXCHANGE_BIC` or
+  more replaces the pick (found early, beside fewer effects, a pick can be an
+  imitation of what the later picks leave: friction for a dead zone before the
+  calibration is in), and the pick becomes its alias.
 - **Separation** (`separation`). Where the two sets' fitted predictions differ most,
   against the noise: by trace (atmosphere, slew), channel, and before or after the
   slew's transient; plus, for the effects whose physics says so (`SIGNATURES`), the
@@ -21,12 +26,13 @@ tell apart), and what measurement would separate two aliases.
 
 **References.** Kass & Raftery (1995), "Bayes factors", JASA 90, section 3.2 (the
 BIC scale); Miller (2002), *Subset Selection in Regression*, ch. 3 (forward selection
-with backward elimination, "stepwise").
+with backward elimination, "stepwise", and the exchange step).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -99,6 +105,74 @@ def backward_eliminate(
             f"{weakest} removed: the later picks make it redundant (the weakest of "
             f"{', '.join(dropped)}); the others are tested again without it"
         )
+
+
+#: An alias swapped into the final joint fit replaces the pick it rivals where its BIC
+#: is lower by at least this much (Kass & Raftery's "positive" evidence, $2 \ln B \ge 2$);
+#: a smaller difference either way is no evidence, and the pick stays, an alias.
+EXCHANGE_BIC = 2.0
+
+
+def exchange_aliases(
+    found: Sequence[tuple[str, str, object, float, object]],
+    picks: Sequence[str],
+    state,
+    swap: Callable[[str, str, object, object, tuple[str, ...]], object | None],
+    delta_bic: Callable[[object, object], float],
+    limit: float = ALIAS_BIC,
+) -> tuple[list[str], object, list[tuple[str, str, object, float]], list[str]]:
+    """Settle the aliases the rounds found against the final model: the exchange step
+    of a stepwise selection. Each alternative is swapped in for the pick it rivals in
+    the final joint fit; where that lowers the BIC by `EXCHANGE_BIC` or more the
+    alternative replaces the pick (the rounds compared them beside fewer effects, and
+    an early pick may be an imitation of what the later ones leave), and every pair is
+    measured again against the new model, until no swap pays.
+
+    **Arguments:**
+
+    - `found`: `(chosen, alternative, the alternative's fit, BIC difference, the state
+      that difference was measured against)` for each alias a round found.
+    - `picks`, `state`: the final selection and its joint fit.
+    - `swap`: `swap(chosen, alternative, alternative's fit, state, picks)` refits
+      `state` (the fit of `picks`) with the alternative in the chosen's place; `None`
+      where that is not a result.
+    - `delta_bic`: `delta_bic(other, state)`, other's BIC minus state's.
+    - `limit`: the alias threshold (`ALIAS_BIC`).
+
+    **Returns:** `(picks, state, aliases, reasons)`: the selection and its fit after the
+    exchanges, the aliases of that selection as `(chosen, alternative, its fit, BIC
+    difference)` with the difference below `limit` (negative where the alternative fits
+    slightly better, by less than `EXCHANGE_BIC`), and one sentence per exchange.
+    """
+    picks = list(picks)
+    measured = {(c, a): (fit, delta, against) for c, a, fit, delta, against in found}
+    reasons: list[str] = []
+    settled: list[tuple[str, str, object, float]] = []
+    for _ in range(len(measured) + 1):  # each exchange lowers the BIC: it ends
+        settled, exchanged = [], False
+        for (chosen, alt), (fit, delta, against) in list(measured.items()):
+            if chosen not in picks or alt in picks:
+                continue
+            if against is not state:
+                swapped = swap(chosen, alt, fit, state, tuple(picks))
+                delta = math.inf if swapped is None else float(delta_bic(swapped, state))
+                fit = fit if swapped is None else swapped
+                measured[(chosen, alt)] = (fit, delta, state)
+            if delta <= -EXCHANGE_BIC:
+                reasons.append(
+                    f"exchange: {alt} in place of {chosen}: swapped into the final joint "
+                    f"fit it lowers the BIC by {-delta:.1f} (>= {EXCHANGE_BIC:g}); "
+                    f"{alt} is selected and {chosen} is its alias"
+                )
+                picks[picks.index(chosen)] = alt
+                measured[(alt, chosen)] = (state, -delta, fit)
+                state = fit
+                exchanged = True
+                break
+            settled.append((chosen, alt, fit, delta))
+        if not exchanged:
+            break
+    return picks, state, [s for s in settled if s[3] < limit], reasons
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,11 +287,13 @@ def _transient_end(t: np.ndarray, y: np.ndarray) -> float:
 
 __all__ = [
     "ALIAS_BIC",
+    "EXCHANGE_BIC",
     "SIGNATURES",
     "Alias",
     "Removal",
     "aliases",
     "backward_eliminate",
     "evidence_sentence",
+    "exchange_aliases",
     "separation",
 ]

@@ -215,7 +215,8 @@ def more_modes_blocks(result, extra: int = MORE_MODES) -> list[Block] | None:
     return out
 
 
-def _error(bs: Sequence[Block]) -> float:
+def residual_error(bs: Sequence[Block]) -> float:
+    """The MODEL-SPEC section 9 error of residual blocks (the fits' `error`)."""
     return float(math.sqrt(np.mean([np.mean(b.r**2) / np.var(b.y) for b in bs])))
 
 
@@ -249,7 +250,7 @@ def judge(final, baseline, selected: Sequence[str], *, model_order: bool = True)
     if at_floor and model_order:
         more = more_modes_blocks(final)
         if more is not None:
-            e_m, f_m = _error(more), _floor(more)
+            e_m, f_m = residual_error(more), _floor(more)
             w_m = whiteness(more)
             n_more = final.context.problem.n_modes + MORE_MODES
             check = {
@@ -313,4 +314,12 @@ def judge(final, baseline, selected: Sequence[str], *, model_order: bool = True)
     )
 
 
-__all__ = ["FLOOR_FACTOR", "MORE_MODES", "Verdict", "judge", "more_modes_blocks", "signature"]
+__all__ = [
+    "FLOOR_FACTOR",
+    "MORE_MODES",
+    "Verdict",
+    "judge",
+    "more_modes_blocks",
+    "residual_error",
+    "signature",
+]

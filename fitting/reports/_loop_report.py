@@ -4,6 +4,7 @@ renamed into place once every one is written). The folder's other files are kept
 
 from __future__ import annotations
 
+import math
 import os
 
 from jslew.internal import atomic_paths, check_folder_target, save_figure, write_text
@@ -36,11 +37,15 @@ METHOD = {
     "Bonferroni over channels); where only the whiteness fails, the same estimate with 2 more "
     "modes is tried (model order); otherwise unexplained, with the residual's signature",
     "aliases": "candidate sets whose BICs (one effective sample size) differ by less than 10, "
-    "each swapped into the final joint fit",
+    "each swapped into the final joint fit (one lower there by 2 or more replaced the pick: "
+    "see elimination)",
     "selected_details": "each selected effect's parameters at the final joint fit: estimate, "
     "standard error and 95 % interval (transform-mapped) in physical units",
     "vacuum_from_air": "air traces fitted alone (vacuum held out), vacuum traces predicted "
     "and scored with the section 9 error; before: baseline model, after: selected effects",
+    "model": "the final fit's configuration: its model order (n_modes, grown by the loop "
+    "where selected), the effects with their free parameters at the final estimates, and "
+    "each free parameter's transform and starting value (free[].initial)",
 }
 
 
@@ -285,7 +290,8 @@ def plot_candidates(rep: dict, path: str) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    cands = rep["candidates"]
+    # Candidates without a score test (the model order, an untestable one) have no bar.
+    cands = [c for c in rep["candidates"] if c["score"] is not None and math.isfinite(c["score"])]
     fig = Figure(figsize=(7, 0.5 * len(cands) + 1.5))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
