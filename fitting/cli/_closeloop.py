@@ -45,7 +45,13 @@ def register(sub) -> None:
     p.add_argument("--modes", type=int, default=3, help="fit model's number of modes")
     p.add_argument("--drag", choices=("full", "reduced"), default="full")
     p.add_argument("--alpha", type=finite_float, default=0.01, help="significance level")
-    p.add_argument("--max-rounds", type=int, default=3)
+    p.add_argument(
+        "--max-rounds",
+        type=int,
+        default=3,
+        help="rounds that grow the selection (a round whose re-tests remove an earlier "
+        "pick is not counted; at most twice this many in all)",
+    )
     p.add_argument("--starts", type=int, default=2, help="multistart count per fit")
     p.add_argument(
         "--quiet",

@@ -681,8 +681,11 @@ def close_loop(
       `fitting.Problem`'s (`rtol`, `atol` shortcuts for those fields of `options`;
       `options.max_steps` is the ODE's step limit, not `max_steps` below).
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
-    - `max_rounds`: at most this many rounds (each adds at most one effect; re-tests
-      may remove earlier ones).
+    - `max_rounds`: at most this many rounds that grow the selection (each adds at
+      most one pick). A round whose re-tests remove an earlier pick (the new pick made
+      it redundant: it was an imitation) exchanges one pick for another and is not
+      counted, so an imitation found early does not cost the loop the round in which
+      the last departure would be found; at most `2 * max_rounds` rounds in all.
     - `refit_top`: how many significant candidates (by score p-value) are refitted per
       round; default all of them (refits share one compiled program, so each costs its
       solver steps only).
@@ -740,7 +743,11 @@ def close_loop(
     found: list[tuple[str, str, FitResult, float, FitResult]] = []
     elimination: list[str] = []
     n_cand = 1
-    for index in range(max_rounds):
+    counted = 0  # the rounds that grew the selection (or stopped the loop)
+    for index in range(2 * max_rounds):
+        if counted >= max_rounds:
+            break
+        counted += 1
         t0 = time.perf_counter()
         say(f"round {index + 1}: diagnostics")
         diagnostics = _diagnostics(current, current.context.problem)
@@ -991,6 +998,11 @@ def close_loop(
             if dropped:
                 reasons.append(
                     f"final set after the re-tests: {', '.join(selected)} (fitted jointly)"
+                )
+                counted -= 1
+                reasons.append(
+                    "this round exchanged a pick for another: it does not count against "
+                    f"max_rounds ({max_rounds})"
                 )
     timings["loop"] = time.perf_counter() - t_all
 
