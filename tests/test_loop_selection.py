@@ -141,7 +141,7 @@ def test_an_alias_that_fits_the_final_model_better_is_exchanged_for_the_pick():
 
                 final = linear_fit(y, ["a_mix", "c"])
                 found = [("a_mix", "b", fit_b, delta_bic(fit_b, fit_a), fit_a)]
-                picks, state, settled, reasons = exchange_aliases(
+                picks, state, settled, reasons, pairs = exchange_aliases(
                     found, ["a_mix", "c"], final, swap, delta_bic
                 )
                 assert calls[0] == ("a_mix", "b", ("a_mix", "c")), calls
@@ -152,6 +152,9 @@ def test_an_alias_that_fits_the_final_model_better_is_exchanged_for_the_pick():
                     assert len(reasons) == 1 and reasons[0].startswith("exchange: b"), reasons
                     # a is measured against the new model without another swap: far worse.
                     assert len(calls) == 1 and settled == [], (calls, settled)
+                    back = [p for p in pairs if p[:2] == ("b", "a_mix")]
+                    assert len(back) == 1 and back[0][3] >= EXCHANGE_BIC, pairs
+                    assert back[0][2] is final and back[0][4] is state
                 else:
                     assert delta_bic(swapped, final) > 0, seed
                     assert picks == ["a_mix", "c"] and state is final and reasons == []

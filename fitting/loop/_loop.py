@@ -705,7 +705,8 @@ def close_loop(
       tests"`, then `"round k: refit <candidate>"` for each candidate refitted, and
       `"round k: re-test earlier picks (...)"` once a round adds a second pick or more;
       then `"alias check: <alternative> in place of <pick>"` for each alias measured
-      against the final fit, then `"vacuum from air ..."`. `None` (default): silent.
+      against the final fit (and `"re-test every pick after the exchange (...)"` where
+      one replaced its pick), then `"vacuum from air ..."`. `None` (default): silent.
       (`jslew closeloop` prints them to stderr with the elapsed time.)
     """
     say = progress if progress is not None else _silent
@@ -952,37 +953,9 @@ def close_loop(
             base = base.replace(n_modes=refit.context.problem.n_modes)
             comp = _composite_model(base, specs, base.free)
         if len(selected) > 1:
-            say(f"round {index + 1}: re-test earlier picks ({', '.join(selected[:-1])})")
-
-            def removal(n, state, n_cand=n_cand, comp=comp):
-                fit_, values_ = state
-                if n == MODEL_ORDER.name:  # its own refit decided it
-                    return Removal(False, math.inf, f"{n} stays: the model order is not re-tested")
-                reduced = _without(comp, fit_, by_name[n], values_, refit_starts, **fit_kw)
-                if not reduced.converged:
-                    return Removal(
-                        False, math.inf, f"{n} stays: the fit without it did not converge"
-                    )
-                n_eff = _n_eff(fit_.n_obs, _lag1(fit_))
-                dec = keep_effect(
-                    reduced.cost,
-                    fit_.cost,
-                    n_eff,
-                    len(fit_.names) - len(reduced.names),
-                    len(reduced.names),
-                    n_candidates=n_cand,
-                    alpha=alpha,
-                    n_one_sided=_one_sided_count(by_name[n], fit_.names, reduced.names),
-                    name=n,
-                )
-                rest = {m: v for m, v in values_.items() if m != n}
-                return Removal(
-                    not dec.keep,
-                    dec.lr.statistic,
-                    f"re-test of {n} beside the later picks: {dec.reason}",
-                    (reduced, rest),
-                )
-
+            earlier = ", ".join(n for n in selected if n != name)
+            say(f"round {index + 1}: re-test earlier picks ({earlier})")
+            removal = _removal(comp, by_name, n_cand, alpha, refit_starts, fit_kw)
             t0 = time.perf_counter()
             survivors, (current, selected_values), said = backward_eliminate(
                 selected, [name], (current, dict(selected_values)), removal
@@ -1033,10 +1006,28 @@ def close_loop(
         n_ref = _n_eff(state.n_obs, _lag1(state))
         return _bic(other, n_ref) - _bic(state, n_ref)
 
-    selected, current, settled, exchanged = exchange_aliases(
-        found, selected, current, swap, delta_bic
-    )
-    elimination.extend(exchanged)
+    # After an exchange every pick is re-tested beside the new one (the picks made to
+    # make up for the imitation it replaced may be redundant now), and the aliases are
+    # settled again where that removed one.
+    for _ in range(len(selected) + 1):
+        selected, current, settled, exchanged, found = exchange_aliases(
+            found, selected, current, swap, delta_bic
+        )
+        elimination.extend(exchanged)
+        if not exchanged or len(selected) < 2:
+            break
+        say(f"re-test every pick after the exchange ({', '.join(selected)})")
+        t0 = time.perf_counter()
+        values = {
+            n: _effect_values(current, by_name[n].refit) for n in selected if n != MODEL_ORDER.name
+        }
+        rule = _removal(comp, by_name, n_cand, alpha, refit_starts, fit_kw, "after the exchange")
+        survivors, (current, _), said = backward_eliminate(selected, [], (current, values), rule)
+        timings["re-tests after the exchange"] = time.perf_counter() - t0
+        elimination.extend(said)
+        if survivors == selected:
+            break
+        selected = survivors
     selected_values = {
         n: _effect_values(current, by_name[n].refit) for n in selected if n != MODEL_ORDER.name
     }
@@ -1219,6 +1210,41 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
         seconds=time.perf_counter() - t_c,
     )
     return report, keep
+
+
+def _removal(comp, by_name, n_cand, alpha, starts, fit_kw, beside="beside the later picks"):
+    """The re-test of a pick for `backward_eliminate`: the state `(fit, effect values)`
+    refitted without the pick, and the selection rule on the two (the model order is
+    decided by its own refit and stays)."""
+
+    def removal(n, state):
+        fit_, values_ = state
+        if n == MODEL_ORDER.name:
+            return Removal(False, math.inf, f"{n} stays: the model order is not re-tested")
+        reduced = _without(comp, fit_, by_name[n], values_, starts, **fit_kw)
+        if not reduced.converged:
+            return Removal(False, math.inf, f"{n} stays: the fit without it did not converge")
+        n_eff = _n_eff(fit_.n_obs, _lag1(fit_))
+        dec = keep_effect(
+            reduced.cost,
+            fit_.cost,
+            n_eff,
+            len(fit_.names) - len(reduced.names),
+            len(reduced.names),
+            n_candidates=n_cand,
+            alpha=alpha,
+            n_one_sided=_one_sided_count(by_name[n], fit_.names, reduced.names),
+            name=n,
+        )
+        rest = {m: v for m, v in values_.items() if m != n}
+        return Removal(
+            not dec.keep,
+            dec.lr.statistic,
+            f"re-test of {n} {beside}: {dec.reason}",
+            (reduced, rest),
+        )
+
+    return removal
 
 
 def _final_config(result: FitResult) -> dict:

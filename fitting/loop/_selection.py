@@ -120,7 +120,7 @@ def exchange_aliases(
     swap: Callable[[str, str, object, object, tuple[str, ...]], object | None],
     delta_bic: Callable[[object, object], float],
     limit: float = ALIAS_BIC,
-) -> tuple[list[str], object, list[tuple[str, str, object, float]], list[str]]:
+) -> tuple[list[str], object, list[tuple[str, str, object, float]], list[str], list[tuple]]:
     """Settle the aliases the rounds found against the final model: the exchange step
     of a stepwise selection. Each alternative is swapped in for the pick it rivals in
     the final joint fit; where that lowers the BIC by `EXCHANGE_BIC` or more the
@@ -139,10 +139,12 @@ def exchange_aliases(
     - `delta_bic`: `delta_bic(other, state)`, other's BIC minus state's.
     - `limit`: the alias threshold (`ALIAS_BIC`).
 
-    **Returns:** `(picks, state, aliases, reasons)`: the selection and its fit after the
-    exchanges, the aliases of that selection as `(chosen, alternative, its fit, BIC
-    difference)` with the difference below `limit` (negative where the alternative fits
-    slightly better, by less than `EXCHANGE_BIC`), and one sentence per exchange.
+    **Returns:** `(picks, state, aliases, reasons, found)`: the selection and its fit
+    after the exchanges, the aliases of that selection as `(chosen, alternative, its
+    fit, BIC difference)` with the difference below `limit` (negative where the
+    alternative fits slightly better, by less than `EXCHANGE_BIC`), one sentence per
+    exchange, and every pair as measured last (`found`'s form, an exchanged pick's
+    pair the other way round included: to settle again after the selection changes).
     """
     picks = list(picks)
     measured = {(c, a): (fit, delta, against) for c, a, fit, delta, against in found}
@@ -172,7 +174,8 @@ def exchange_aliases(
             settled.append((chosen, alt, fit, delta))
         if not exchanged:
             break
-    return picks, state, [s for s in settled if s[3] < limit], reasons
+    pairs = [(c, a, fit, delta, against) for (c, a), (fit, delta, against) in measured.items()]
+    return picks, state, [s for s in settled if s[3] < limit], reasons, pairs
 
 
 @dataclasses.dataclass(frozen=True)
