@@ -302,10 +302,15 @@ def main():
     unknown = [c for c in args.cases if c not in CASES]
     if unknown:
         ap.error(f"no case {unknown[0]!r}; the cases are {', '.join(CASES)}")
-    rows = []
+    rows, refused = [], []
     for name in args.cases:
         print(f"{name}: {CASES[name].what}", file=sys.stderr, flush=True)
-        row = run_case(name, CASES[name], args.seed)
+        try:
+            row = run_case(name, CASES[name], args.seed)
+        except jslew.JslewError as exc:  # the loop's refusal is a result, not a crash
+            refused.append(name)
+            print(f"{name}: refused: {exc}", flush=True)
+            continue
         rows.append(row)
         print(
             f"{name}: selected {row['selected']} aliases {row['aliases']}; missing "
@@ -320,6 +325,8 @@ def main():
                 f.write(json.dumps(row) + "\n")
     print(markdown(rows))
     print(f"{sum(r['right'] for r in rows)} of {len(rows)} right")
+    if refused:
+        print(f"refused by the loop (not right): {', '.join(refused)}")
 
 
 if __name__ == "__main__":
