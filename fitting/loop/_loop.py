@@ -1130,15 +1130,11 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
     was looked for, else `(report, kept entry or None)`."""
     t_c = time.perf_counter()
     n = current.context.problem.n_modes
-    indicated, why = model_order_indicated(current, current.context.problem)
-    if not indicated and rival is not None:
-        more = more_modes_blocks(current, extra=1)
-        if more is None:
-            return None
-        n_eff = _n_eff(current.n_obs, _lag1(current))
-        dec = keep_effect(
+
+    def rule(cost, n_eff):  # the keep rule of an effect with one parameter
+        return keep_effect(
             current.cost,
-            residual_error(more) ** 2,
+            cost,
             n_eff,
             1,
             len(current.names),
@@ -1147,29 +1143,36 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
             n_one_sided=0,
             name=f"{n + 1} modes",
         )
+
+    def report(error, method, decision, refit=None):
+        return CandidateReport(
+            effect="n_modes",
+            score=math.nan,
+            p_value=math.nan,
+            dof=1,
+            direction={},
+            identifiable=True,
+            error_if_added=error,
+            error_if_added_method=method,
+            refit=refit,
+            decision=decision,
+            seconds=time.perf_counter() - t_c,
+        )
+
+    indicated, why = model_order_indicated(current, current.context.problem)
+    if not indicated and rival is not None:
+        more = more_modes_blocks(current, extra=1)
+        if more is None:
+            return None
+        dec = rule(residual_error(more) ** 2, _n_eff(current.n_obs, _lag1(current)))
         sim = (
             f"{why}; {rival} is about to be kept, and the current estimate simulated "
             f"with {n + 1} modes (not refitted) gives error {residual_error(more):.4g}: "
             f"{dec.reason}"
         )
         if not dec.keep:
-            return (
-                CandidateReport(
-                    effect="n_modes",
-                    score=math.nan,
-                    p_value=math.nan,
-                    dof=1,
-                    direction={},
-                    identifiable=True,
-                    error_if_added=residual_error(more),
-                    error_if_added_method=(
-                        f"the current estimate simulated with {n + 1} modes (no refit)"
-                    ),
-                    decision=f"not refitted: {sim}",
-                    seconds=time.perf_counter() - t_c,
-                ),
-                None,
-            )
+            method = f"the current estimate simulated with {n + 1} modes (no refit)"
+            return report(residual_error(more), method, f"not refitted: {sim}"), None
         indicated, why = True, sim
     if not indicated:
         return None
@@ -1178,17 +1181,7 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
     keep = None
     if refit.converged:
         n_eff = _n_eff(refit.n_obs, _lag1(refit))
-        dec = keep_effect(
-            current.cost,
-            refit.cost,
-            n_eff,
-            1,
-            len(current.names),
-            n_candidates=n_cand,
-            alpha=alpha,
-            n_one_sided=0,
-            name=f"{n + 1} modes",
-        )
+        dec = rule(refit.cost, n_eff)
         decision = f"{why}: refitted with {n + 1} modes; {dec.reason}"
         if dec.keep:
             keep = ("n_modes", refit, MODEL_ORDER, n_eff, 1)
@@ -1196,20 +1189,7 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
     else:
         decision = f"{why}: the refit with {n + 1} modes did not converge ({refit.status})"
         error, method = None, "refit did not converge"
-    report = CandidateReport(
-        effect="n_modes",
-        score=math.nan,
-        p_value=math.nan,
-        dof=1,
-        direction={},
-        identifiable=True,
-        error_if_added=error,
-        error_if_added_method=method,
-        refit=refit,
-        decision=decision,
-        seconds=time.perf_counter() - t_c,
-    )
-    return report, keep
+    return report(error, method, decision, refit), keep
 
 
 def _removal(comp, by_name, n_cand, alpha, starts, fit_kw, beside="beside the later picks"):
