@@ -121,6 +121,23 @@ def test_loop_finds_bending_drag_for_a_reduced_drag_model():
 
 
 @pytest.mark.slow
+def test_a_baseline_whose_linear_drag_runs_to_zero_is_refitted_signed():
+    """Air data with no linear drag (C1 = 0, the quadratic C2 of `full` drag at 0 too):
+    C1's log coordinate has no minimum, so Levenberg-Marquardt runs it towards 0 and
+    the baseline does not converge (a tip mass under torque shaping does the same with
+    C1 > 0 in the truth). The loop refits the baseline with C1 signed, says so, and
+    goes on: here with nothing to find, C1 at its truth within its standard errors."""
+    traces, floor = lab([], parameters={"C1": 0.0})
+    res = close_loop(traces, n_modes=N_MODES, max_rounds=1, starts=1, vacuum_from_air=False)
+    assert any("refitted with C1 signed" in w for w in res.warnings), res.warnings
+    assert res.baseline.converged
+    c1, se = res.baseline.values["C1"], res.baseline.stderr["C1"]
+    assert abs(c1) < 4 * se, (c1, se)
+    assert res.selected == (), [r.reasons for r in res.rounds]
+    assert res.final.error <= 1.5 * floor and res.explained, res.verdict
+
+
+@pytest.mark.slow
 def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
     """A heavier panel (rho + 15 %, in air and vacuum alike: no library effect is
     that) must come out as unexplained, with the residual's signature, and any effect

@@ -135,7 +135,8 @@ def test_an_alias_that_fits_the_final_model_better_is_exchanged_for_the_pick():
                     assert 0 < delta_bic(fit_b, fit_a), seed
                 calls = []
 
-                def swap(chosen, alt, alt_fit, state, picks, y=y, calls=calls):
+                def swap(changes, state, picks, y=y, calls=calls):
+                    ((chosen, alt, _),) = changes  # one pair: no joint swap
                     calls.append((chosen, alt, picks))
                     return linear_fit(y, [alt if n == chosen else n for n in picks])
 
@@ -161,6 +162,52 @@ def test_an_alias_that_fits_the_final_model_better_is_exchanged_for_the_pick():
                     assert all(s[3] >= 10 for s in settled) or settled == [], settled
     finally:
         REGRESSORS.pop("a_mix")
+
+
+def test_two_imitations_that_only_pay_swapped_together_are_exchanged_jointly():
+    """The refused torque-shaping case of benchmarks/realistic.py, as BICs: the rounds
+    picked a filter pole `a` (alias: the gain `k_p`, picked later), then a mass scale
+    `rho` (alias: `point_mass`). Neither swap pays alone (dropping `a`, or the point
+    mass beside `a`), together they do: the joint exchange takes them, says so, and
+    measures the replaced picks again as aliases of the new set. Where the joint set
+    is no better, nothing moves."""
+    for gain, moves in ((-500.0, True), (5.0, False)):
+        bics = {
+            frozenset({"a", "rho", "k_p"}): 0.0,
+            frozenset({"a", "point_mass", "k_p"}): 8.0,
+            frozenset({"rho", "k_p"}): 60.0,
+            frozenset({"point_mass", "k_p"}): gain,
+        }
+        calls = []
+
+        def swap(changes, state, picks, calls=calls):
+            new = {c: a for c, a, _ in changes}
+            calls.append(tuple((c, a) for c, a, _ in changes))
+            return frozenset(new.get(n, n) for n in picks)
+
+        def delta_bic(other, state, bics=bics):
+            return bics.get(other, 100.0) - bics.get(state, 100.0)
+
+        start = frozenset({"a", "rho", "k_p"})
+        found = [("a", "k_p", None, 7.7, None), ("rho", "point_mass", None, 8.5, None)]
+        picks, state, settled, reasons, pairs = exchange_aliases(
+            found, ["a", "rho", "k_p"], start, swap, delta_bic
+        )
+        # The single swap that is not a removal is measured first; the pair whose
+        # alternative is a pick only joins the joint swap.
+        assert calls[0] == (("rho", "point_mass"),), calls
+        assert (("a", "k_p"), ("rho", "point_mass")) in calls, calls
+        if moves:
+            assert sorted(picks) == ["k_p", "point_mass"] and state == set(picks), picks
+            assert len(reasons) == 1 and reasons[0].startswith("joint exchange:"), reasons
+            assert "a dropped (k_p is in)" in reasons[0], reasons
+            assert "point_mass in place of rho" in reasons[0], reasons
+            back = {p[:2]: p for p in pairs}
+            assert back[("point_mass", "rho")][4] == state, pairs  # re-measured
+            assert settled == [], settled  # both far worse than the new set
+        else:
+            assert picks == ["a", "rho", "k_p"] and state == start and reasons == []
+            assert [s[:2] for s in settled] == [("rho", "point_mass")], settled
 
 
 def fake_fit(label_channels, error=None):

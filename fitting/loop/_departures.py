@@ -44,6 +44,7 @@ import math
 import numpy as np
 
 import jslew
+from jslew.internal import PAST_TIP
 
 from ..optimisation._composite import Composite
 from ..optimisation._result import FitResult
@@ -57,12 +58,13 @@ CONTROLLER = ("k_p", "k_1", "k_2", "k_3")
 #: at the tip is 1 % of the panel's 12 kg; 10 N m/rad against the first mode's
 #: modal stiffness EI beta_1^4 / l^3 ~ 70 N m).
 POINT_MASS_START = 0.1
-#: The bounded coordinate of a point mass's or spring's station x/l: past the tip, so
+#: The bounded coordinate of a point mass's or spring's station x/l: the effect's
+#: range, on the panel or a rigid bracket past the tip (`jslew.internal.PAST_TIP`), so
 #: that a mass at the tip itself (a target) is an interior point of the coordinate
-#: (measured: 7 LM steps to 0.9997 +- 0.0002 for a 0.3 kg tip mass; bounded at 1 the
-#: coordinate runs off and the refit stops at its step limit); a trial past the tip
-#: breaks the effect's rule (x/l in [0, 1]), is not simulated and is a rejected step.
-STATION = (0.0, 1.05)
+#: and of the model (bounded at 1, the coordinate runs off and the refit stops at its
+#: step limit; with the effect's rule ending at 1 inside the coordinate, trials past
+#: the tip are rejected steps and a refit walking into it stops short).
+STATION = (0.0, PAST_TIP)
 POINT_SPRING_START = 10.0
 
 

@@ -79,7 +79,13 @@ from ..optimisation._composite import Composite
 from ..optimisation._layout import rows, score_residuals
 from ..optimisation._optimise import evaluate
 from ..optimisation._result import FitResult
-from ..problem._problem import Experiment, FreeParameter, Problem, record_parameter
+from ..problem._problem import (
+    POSITIVE_PARAMETERS,
+    Experiment,
+    FreeParameter,
+    Problem,
+    record_parameter,
+)
 from ..statistics import _diagnostics as diag
 from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_tests, whiten
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
@@ -103,6 +109,27 @@ BASELINE = (
     FreeParameter("C2", transform="identity", initial=0.0),
     FreeParameter("C_v", transform="identity", initial=1e-5),
 )
+
+
+def _signed_baseline(free) -> tuple[tuple[FreeParameter, ...], tuple[str, ...]] | None:
+    """`free` with the baseline's parameters that are in a log coordinate made signed
+    (identity, started at their preset), and their names; `None` where there are none."""
+    own = {p.name for p in BASELINE}
+    logs = tuple(
+        p.name
+        for p in free
+        if p.name in own
+        and p.transform in (None, "log")
+        and p.lower is None
+        and p.upper is None
+        and p.name in POSITIVE_PARAMETERS
+    )
+    if not logs:
+        return None
+    return (
+        tuple(dataclasses.replace(p, transform="identity") if p.name in logs else p for p in free),
+        logs,
+    )
 
 
 def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
@@ -298,8 +325,9 @@ class LoopResult:
     each), `signature` (the residual's, where not plainly explained), `best_imitation`
     (where unexplained with effects selected), `model_order` (the check with more
     modes, where made), `whiteness` (per channel `(trace, channel, Q, p)`), `white`,
-    `noise` (each channel's noise model) and `effect_parameters` (each selected
-    effect's fitted parameters)."""
+    `noise` (each channel's noise model), `effect_parameters` (each selected
+    effect's fitted parameters) and `warnings` (the loop's own cautions, in words: a
+    baseline refitted in signed coordinates)."""
 
     rounds: list[Round]
     selected: tuple[str, ...]
@@ -321,6 +349,7 @@ class LoopResult:
     white: bool | None = None
     noise: dict = dataclasses.field(default_factory=dict)
     effect_parameters: dict = dataclasses.field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
 
 
 def _effect_values(result: FitResult, names) -> dict[str, float]:
@@ -701,12 +730,14 @@ def close_loop(
     - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
       before and after.
     - `progress`: called with one line of text as each stage starts, in this order:
-      `"baseline fit ..."`; per round `"round k: diagnostics"`, `"round k: score
+      `"baseline fit ..."` (and `"baseline fit again (C1 signed ...)"` where the first
+      did not converge); per round `"round k: diagnostics"`, `"round k: score
       tests"`, then `"round k: refit <candidate>"` for each candidate refitted, and
       `"round k: re-test earlier picks (...)"` once a round adds a second pick or more;
       then `"alias check: <alternative> in place of <pick>"` for each alias measured
-      against the final fit (and `"re-test every pick after the exchange (...)"` where
-      one replaced its pick), then `"vacuum from air ..."`. `None` (default): silent.
+      against the final fit (several joined by " and " in a joint swap; and `"re-test
+      every pick after the exchange (...)"` where one replaced its pick), then
+      `"vacuum from air ..."`. `None` (default): silent.
       (`jslew closeloop` prints them to stderr with the elapsed time.)
     """
     say = progress if progress is not None else _silent
@@ -728,6 +759,36 @@ def close_loop(
     t0 = time.perf_counter()
     say(f"baseline fit ({', '.join(base.names)} free; {starts} start(s))")
     current = comp.fit(base.free, starts=starts, throw=False, **fit_kw)
+    loop_warnings = []
+    signed = _signed_baseline(base.free) if not current.converged else None
+    if signed is not None:
+        # A log coordinate has no minimum where the data want the parameter at or below
+        # 0 (C1 with the drag held elsewhere: a tip mass under torque shaping, as the
+        # reduced drag model on an output-feedback slew); a signed one has, and the
+        # score tests need the baseline at a stationary point.
+        free, names = signed
+        ran = ", ".join(f"{n} = {current.values[n]:.3g}" for n in names)
+        say(f"baseline fit again ({', '.join(names)} signed; {starts} start(s))")
+        base = base.replace(free=free)
+        comp = _composite_model(base, specs, base.free)
+        again = comp.fit(base.free, starts=starts, throw=False, **fit_kw)
+        if again.converged:
+            values = ", ".join(
+                f"{n} = {again.values[n]:.4g} +- {again.stderr.get(n, math.nan):.2g}" for n in names
+            )
+            loop_warnings.append(
+                f"the baseline fit with {', '.join(names)} positive (log coordinate) did "
+                f"not converge ({current.status}: {ran} after {max_steps} steps, running "
+                f"towards 0); refitted with {', '.join(names)} signed: {values}; every "
+                "later fit keeps the signed coordinate"
+                + (
+                    ". A negative drag coefficient is not physical: the baseline holds the "
+                    "drag where a missing departure is"
+                    if any(again.values[n] < 0 for n in names)
+                    else ""
+                )
+            )
+        current = again
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
         raise InvalidInput(f"the baseline fit did not converge ({current.status}): no loop")
@@ -981,25 +1042,24 @@ def close_loop(
 
     # Aliases of the final set: each alternative a round found, swapped in for the pick
     # it rivals, against the final joint fit; one that pays there replaces the pick.
-    def swap(chosen, alt, alt_fit, state, picks):
-        if MODEL_ORDER.name in (chosen, alt):  # a structure, not a composite's slot
+    def swap(changes, state, picks):
+        if any(MODEL_ORDER.name in (c, a) for c, a, _ in changes):  # a structure, not a slot
             return None
         t0 = time.perf_counter()
-        say(f"alias check: {alt} in place of {chosen}")
+        words = " and ".join(f"{a} in place of {c}" for c, a, _ in changes)
+        say(f"alias check: {words}")
         values = {
             n: _effect_values(state, by_name[n].refit) for n in picks if n != MODEL_ORDER.name
         }
         swapped = _swap(
             comp,
             state,
-            by_name[chosen],
-            by_name[alt],
-            alt_fit,
+            [(by_name[c], by_name[a], fit) for c, a, fit in changes],
             values,
             refit_starts,
             **fit_kw,
         )
-        timings[f"alias check {alt} for {chosen}"] = time.perf_counter() - t0
+        timings[f"alias check {words}"] = time.perf_counter() - t0
         return swapped if swapped.converged else None
 
     def delta_bic(other, state):
@@ -1109,6 +1169,7 @@ def close_loop(
         effect_parameters={
             n: [p for p in by_name[n].refit if p in current.names] for n in selected
         },
+        warnings=tuple(loop_warnings),
     )
 
 
@@ -1296,27 +1357,32 @@ def _without(
 def _swap(
     comp: Composite,
     current: FitResult,
-    out: CandidateSpec,
-    into: CandidateSpec,
-    into_fit: FitResult,
+    changes: Sequence[tuple[CandidateSpec, CandidateSpec, FitResult]],
     selected_values: dict[str, dict[str, float]],
     starts: int,
     **fit_options,
 ) -> FitResult:
-    """`current` refitted with `into`'s effect in place of `out`'s: `into`'s parameters
-    from `into_fit` (its refit in the round that found it), the rest from `current`."""
-    drop = set(out.refit) - set(into.refit)
+    """`current` (the fit of the effects in `selected_values`) refitted with each
+    `(out, into, into_fit)` of `changes` applied: `into`'s effect in place of `out`'s,
+    `into`'s parameters from `into_fit` (its refit in the round that found it) unless
+    `into` is in `current` already (then `out` only goes), the rest from `current`."""
+    outs = {out.name for out, _, _ in changes}
+    effects = {n: v for n, v in selected_values.items() if n not in outs}
+    new = [(into, fit) for _, into, fit in changes if into.name not in effects]
+    stay = {q for v in effects.values() for q in v} | {q for into, _ in new for q in into.refit}
+    drop = {q for out, _, _ in changes for q in out.refit} - stay
     free = [
         dataclasses.replace(p, initial=float(current.values[p.name]))
         for p in current.context.problem.free
         if p.name not in drop
     ]
     have = {p.name for p in free}
-    for n, default in into.refit.items():
-        if n not in have:
-            free.append(_refit_parameter(into, n, float(into_fit.values.get(n, default))))
-    effects = {n: v for n, v in selected_values.items() if n != out.name}
-    effects[into.name] = _effect_values(into_fit, into.refit)
+    for into, into_fit in new:
+        for n, default in into.refit.items():
+            if n not in have:
+                free.append(_refit_parameter(into, n, float(into_fit.values.get(n, default))))
+                have.add(n)
+        effects[into.name] = _effect_values(into_fit, into.refit)
     return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
 
 

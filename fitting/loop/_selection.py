@@ -32,6 +32,7 @@ with backward elimination, "stepwise", and the exchange step).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Callable, Sequence
 
@@ -113,11 +114,16 @@ def backward_eliminate(
 EXCHANGE_BIC = 2.0
 
 
+#: At most this many alias pairs are combined in the joint exchange (2^4 - 5 = 11
+#: joint refits at most).
+JOINT_PAIRS = 4
+
+
 def exchange_aliases(
     found: Sequence[tuple[str, str, object, float, object]],
     picks: Sequence[str],
     state,
-    swap: Callable[[str, str, object, object, tuple[str, ...]], object | None],
+    swap: Callable[[tuple[tuple[str, str, object], ...], object, tuple[str, ...]], object | None],
     delta_bic: Callable[[object, object], float],
     limit: float = ALIAS_BIC,
 ) -> tuple[list[str], object, list[tuple[str, str, object, float]], list[str], list[tuple]]:
@@ -126,16 +132,22 @@ def exchange_aliases(
     the final joint fit; where that lowers the BIC by `EXCHANGE_BIC` or more the
     alternative replaces the pick (the rounds compared them beside fewer effects, and
     an early pick may be an imitation of what the later ones leave), and every pair is
-    measured again against the new model, until no swap pays.
+    measured again against the new model, until no swap pays. Where no single swap
+    pays, the pairs are swapped together (`joint_changes`): two early picks can each
+    be an imitation that only the other's alternative exposes (a filter pole for a
+    gain, then a mass scale for a tip mass beside the pole), so that each alternative
+    alone loses to the pick it rivals. The lowest BIC of those joint refits, lower by
+    `EXCHANGE_BIC` or more, replaces its picks the same way.
 
     **Arguments:**
 
     - `found`: `(chosen, alternative, the alternative's fit, BIC difference, the state
       that difference was measured against)` for each alias a round found.
     - `picks`, `state`: the final selection and its joint fit.
-    - `swap`: `swap(chosen, alternative, alternative's fit, state, picks)` refits
-      `state` (the fit of `picks`) with the alternative in the chosen's place; `None`
-      where that is not a result.
+    - `swap`: `swap(changes, state, picks)` refits `state` (the fit of `picks`) with
+      each `(chosen, alternative, alternative's fit)` of `changes` applied: the
+      alternative in the chosen's place (where the alternative is a pick already, the
+      chosen only goes); `None` where that is not a result.
     - `delta_bic`: `delta_bic(other, state)`, other's BIC minus state's.
     - `limit`: the alias threshold (`ALIAS_BIC`).
 
@@ -150,13 +162,14 @@ def exchange_aliases(
     measured = {(c, a): (fit, delta, against) for c, a, fit, delta, against in found}
     reasons: list[str] = []
     settled: list[tuple[str, str, object, float]] = []
-    for _ in range(len(measured) + 1):  # each exchange lowers the BIC: it ends
+    tried: set = set()  # joint changes measured against a state, by picks
+    for _ in range(len(measured) + 2):  # each exchange lowers the BIC: it ends
         settled, exchanged = [], False
         for (chosen, alt), (fit, delta, against) in list(measured.items()):
             if chosen not in picks or alt in picks:
                 continue
             if against is not state:
-                swapped = swap(chosen, alt, fit, state, tuple(picks))
+                swapped = swap(((chosen, alt, fit),), state, tuple(picks))
                 delta = math.inf if swapped is None else float(delta_bic(swapped, state))
                 fit = fit if swapped is None else swapped
                 measured[(chosen, alt)] = (fit, delta, state)
@@ -172,10 +185,58 @@ def exchange_aliases(
                 exchanged = True
                 break
             settled.append((chosen, alt, fit, delta))
-        if not exchanged:
+        if exchanged:
+            continue
+        best = None
+        for changes in joint_changes(list(measured), picks):
+            key = (tuple(picks), changes)
+            if key in tried:
+                continue
+            tried.add(key)
+            fits = tuple((c, a, measured[(c, a)][0]) for c, a in changes)
+            swapped = swap(fits, state, tuple(picks))
+            if swapped is None:
+                continue
+            delta = float(delta_bic(swapped, state))
+            if best is None or delta < best[0]:
+                best = (delta, changes, swapped)
+        if best is None or best[0] > -EXCHANGE_BIC:
             break
+        delta, changes, swapped = best
+        words = " and ".join(
+            f"{a} in place of {c}" if a not in picks else f"{c} dropped ({a} is in)"
+            for c, a in changes
+        )
+        reasons.append(
+            f"joint exchange: {words}: no one of these swaps pays alone, together in the "
+            f"final joint fit they lower the BIC by {-delta:.1f} (>= {EXCHANGE_BIC:g}); "
+            "the replaced picks are their aliases"
+        )
+        new = {c: a for c, a in changes}
+        picks = list(dict.fromkeys(new.get(n, n) for n in picks))
+        for c, a in changes:  # each replaced pick measured again against the new model
+            measured[(a, c)] = (state, math.nan, None)
+        state = swapped
     pairs = [(c, a, fit, delta, against) for (c, a), (fit, delta, against) in measured.items()]
     return picks, state, [s for s in settled if s[3] < limit], reasons, pairs
+
+
+def joint_changes(pairs: Sequence[tuple[str, str]], picks: Sequence[str]):
+    """The joint swaps of `exchange_aliases`: every set of two or more alias pairs
+    `(chosen, alternative)` whose chosen are picks, each pick replaced at most once and
+    no alternative replaced in the same set (an alternative that is a pick already, or
+    that replaces two picks, stands for dropping the chosen beside it), over the first
+    `JOINT_PAIRS` such pairs in the order found."""
+    usable = [(c, a) for c, a in pairs if c in picks and c != a][:JOINT_PAIRS]
+    out = []
+    for k in range(2, len(usable) + 1):
+        for combo in itertools.combinations(usable, k):
+            chosen = [c for c, _ in combo]
+            alts = [a for _, a in combo]
+            if len(set(chosen)) < k or set(chosen) & set(alts):
+                continue
+            out.append(tuple(combo))
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -291,6 +352,7 @@ def _transient_end(t: np.ndarray, y: np.ndarray) -> float:
 __all__ = [
     "ALIAS_BIC",
     "EXCHANGE_BIC",
+    "JOINT_PAIRS",
     "SIGNATURES",
     "Alias",
     "Removal",
@@ -298,5 +360,6 @@ __all__ = [
     "backward_eliminate",
     "evidence_sentence",
     "exchange_aliases",
+    "joint_changes",
     "separation",
 ]

@@ -13,7 +13,8 @@ package imports from jslew only `jslew` (the public API) and `jslew.internal`
 - Compilation: `filter_jit` (`equinox.filter_jit` with jslew's compiler options,
   for functions called from the host only: fits, lab traces, sweep chunks).
 - Parameters: `parameter_checks` (the model's parameter rules as a boolean vector,
-  traceable: a solve's invalid-parameter status).
+  traceable: a solve's invalid-parameter status); `PAST_TIP` (the farthest station
+  of a point mass or spring, as a fraction of the span: a fit's bound).
 - Solving: `lockstep` (the lockstep engine of `jslew.simulate_batch`: a batch of
   members as one ODE, with their forward sensitivities on request) and its result
   `Lockstep`; `linearise_leaves` (a function's output leaves with their derivatives,
@@ -40,6 +41,7 @@ from ..io._atomic import (
     write_text as write_text,
 )
 from ..model._parameters import parameter_checks as parameter_checks
+from ..model.effects._point_mass import PAST_TIP as PAST_TIP
 from ..solve._compile import filter_jit as filter_jit
 from ..solve._lockstep import (
     Lockstep as Lockstep,
@@ -49,6 +51,7 @@ from ..solve._lockstep import (
 from ..solve._options import solve_options as solve_options
 
 __all__ = [
+    "PAST_TIP",
     "Lockstep",
     "add_mapping_options",
     "atomic_path",

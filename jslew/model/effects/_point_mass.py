@@ -12,6 +12,13 @@ $b = (x_m, \phi_1(x_m), \dots, \phi_n(x_m))$:
 
 It carries no stiffness, no drag and no gravity (the slew is horizontal).
 
+**Station.** On the panel, $0 \le \xi_m \le 1$, or on a rigid bracket past its free
+tip up to `PAST_TIP`: at the free end $\phi_i'' = \phi_i''' = 0$, so the beam
+functions continued past $\xi = 1$ are the bracket's rigid motion
+$\phi_i(l) + (x - l)\phi_i'(l)$ to third order in the overhang. A fitted station
+then has the tip (a target) inside its range: with the range ending at the tip, a
+fit of a tip mass walks into the rule and stops there, short of the minimum.
+
 **Null.** $m = 0$ adds 0 to every entry: exactly the canonical model, at any
 station (the station is then not determined: the score test takes $m$ at the tip).
 """
@@ -29,6 +36,10 @@ from .._modes import mode_shapes
 from .._validation import as_float
 from ._base import AbstractStructureEffect
 
+#: The farthest station of a concentrated mass or spring, as a fraction of the span:
+#: 5 % past the tip, on a rigid bracket (module docstring).
+PAST_TIP = 1.05
+
 if TYPE_CHECKING:
     from .._model import SlewModel
     from .._panel import Structure
@@ -40,8 +51,8 @@ class PointMass(AbstractStructureEffect):
     **Fields:**
 
     - `mass`: $m$, kg (null 0; parameter `m_p`).
-    - `xi`: its station as a fraction $x_m/l$ of the span, in [0, 1] (default 1: the
-      tip; parameter `xi_p`).
+    - `xi`: its station as a fraction $x_m/l$ of the span, in [0, `PAST_TIP`] (past 1:
+      on a rigid bracket beyond the tip; default 1: the tip; parameter `xi_p`).
     """
 
     mass: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
@@ -52,7 +63,13 @@ class PointMass(AbstractStructureEffect):
     settings: ClassVar[tuple[str, ...]] = ()
 
     rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("mass") + (
-        v.Bound("xi", 0.0, 1.0, text="the mass must sit on the panel: x_m/l in [0, 1]"),
+        v.Bound(
+            "xi",
+            0.0,
+            PAST_TIP,
+            text=f"the mass must sit on the panel or a bracket at its tip: x_m/l in "
+            f"[0, {PAST_TIP:g}]",
+        ),
     )
 
     def structure(self, structure: Structure, model: SlewModel) -> Structure:

@@ -23,6 +23,7 @@ from .. import _validation as v
 from .._modes import beta_roots, mode_slopes
 from .._validation import as_float
 from ._base import AbstractStructureEffect
+from ._point_mass import PAST_TIP
 
 if TYPE_CHECKING:
     from .._model import SlewModel
@@ -35,8 +36,10 @@ class PointSpring(AbstractStructureEffect):
     **Fields:**
 
     - `k_r`: its stiffness, N m/rad (null 0; parameter `k_r`).
-    - `xi`: its station as a fraction $x_r/l$ of the span, in [0, 1] (default 1: the
-      tip; parameter `xi_r`).
+    - `xi`: its station as a fraction $x_r/l$ of the span, in [0, `PAST_TIP`] (past 1:
+      on a rigid bracket beyond the tip, whose slope is the tip's: the beam functions'
+      slopes continue so to third order, `jslew.model.effects._point_mass`; default 1:
+      the tip; parameter `xi_r`).
     """
 
     k_r: Float[Array, ""] = eqx.field(default=0.0, converter=as_float)
@@ -47,7 +50,13 @@ class PointSpring(AbstractStructureEffect):
     settings: ClassVar[tuple[str, ...]] = ()
 
     rules: ClassVar[tuple[v.Rule, ...]] = v.non_negative("k_r") + (
-        v.Bound("xi", 0.0, 1.0, text="the spring must sit on the panel: x_r/l in [0, 1]"),
+        v.Bound(
+            "xi",
+            0.0,
+            PAST_TIP,
+            text=f"the spring must sit on the panel or a bracket at its tip: x_r/l in "
+            f"[0, {PAST_TIP:g}]",
+        ),
     )
 
     def structure(self, structure: Structure, model: SlewModel) -> Structure:
