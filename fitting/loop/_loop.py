@@ -36,16 +36,19 @@ One round:
    order in which its effects were found.
 
 **Model order** is a candidate of every round where the residual's spectrum asks for
-it (a line near or above the highest modelled mode) or where the round is about to keep
-a candidate and the current estimate simulated with one mode more, not refitted,
-already passes the keep rule; kept, it can grow again in a later round
-(`fitting.loop._departures`).
+it (a line near or above the highest modelled mode) or where a candidate is
+significant and the current estimate simulated with one mode more, not refitted,
+already passes the keep rule; its refit, where kept, is the round's pick before any
+effect is refitted (a truncated model's residual is what the effects would imitate),
+and it can grow again in a later round (`fitting.loop._departures`).
 
 Rounds repeat until nothing significant remains. Each alias of a pick still in the
 final set is then swapped into the final joint fit and its BIC difference measured
 there (`fitting.loop._selection.exchange_aliases`): one lower by 2 or more replaces the
-pick (the exchange step: an early pick can imitate what the later ones leave), and
-those within 10 are reported with what measurement would separate them.
+pick (the exchange step: an early pick can imitate what the later ones leave); where no
+single swap pays, the aliases are swapped together (two imitations can each hide the
+other's alternative); those within 10 are reported with what measurement would
+separate them.
 
 **Coloured noise.** The score tests run on residuals and Jacobians prewhitened per
 channel by a noise model of the residual (`fitting.statistics._noise`: an AR(1) spectrum
@@ -851,6 +854,27 @@ def close_loop(
                 i,
             ),
         )
+        # The model order first: where a candidate is significant and the model with
+        # one mode more is kept (the current estimate simulated with it already passes
+        # the keep rule, or the spectrum asks for it), the round takes the mode and
+        # refits nothing else. A truncated model's residual is what every effect
+        # would be fitted to and imitate (with 3 of 5 modes nearly every departure is
+        # significant); each effect is tested again on the larger model next round.
+        significant = [name for name, _ in ranked if name in will_refit]
+        order_report = None
+        if significant:
+            order_report = _model_order(
+                current,
+                selected_values,
+                n_cand,
+                alpha,
+                refit_starts,
+                fit_kw,
+                say,
+                index,
+                significant[0],
+            )
+        order_first = order_report is not None and order_report[1] is not None
         best_error, best_floor, best_drop, best_name = math.inf, 0.0, 0.0, None
         for rank in order:
             name, (spec, sc) = ranked[rank]
@@ -863,7 +887,12 @@ def close_loop(
             t_c = time.perf_counter()
             smaller = SUBSUMES.get(name)
             drop_pred = e0**2 - predicted[name] ** 2
-            if name in will_refit and smaller in will_refit:
+            if name in will_refit and order_first:
+                decision = (
+                    f"not refitted: the model order comes first ({order_report[0].decision}"
+                    "); the effects are tested again on the larger model in the next round"
+                )
+            elif name in will_refit and smaller in will_refit:
                 decision = (
                     f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
                     f"refitted first, and {name}'s extra parameters are score-tested at "
@@ -934,17 +963,10 @@ def close_loop(
                 )
             )
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
-        order_report = _model_order(
-            current,
-            selected_values,
-            n_cand,
-            alpha,
-            refit_starts,
-            fit_kw,
-            say,
-            index,
-            kept[0][0] if kept else None,
-        )
+        if not significant:  # the spectrum's sign only
+            order_report = _model_order(
+                current, selected_values, n_cand, alpha, refit_starts, fit_kw, say, index, None
+            )
         if order_report is not None:
             reports.append(order_report[0])
             if order_report[1] is not None:
@@ -1181,14 +1203,15 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
     """The model-order candidate of one round (`fitting.loop._departures`): the current
     model refitted with one mode more and judged by the same likelihood-ratio and BIC
     rule as an effect with one parameter, where either the residual's spectrum asks for
-    it (`model_order_indicated`) or, once the round is about to keep a candidate
-    (`rival`: its name, else `None`), the current estimate simulated with one mode more
-    and not refitted already passes that rule. The refit starts from that estimate and
+    it (`model_order_indicated`) or, where a candidate is significant (`rival`: the
+    top-ranked one, else `None`), the current estimate simulated with one mode more and
+    not refitted already passes that rule. The refit starts from that estimate and
     Levenberg-Marquardt only accepts steps that lower the cost, so the second sign is a
-    sufficient one: it lets a truncated model order compete with the small effects that
-    would otherwise imitate the next mode (a motor inductance or a mass scale in place
-    of a fifth mode), at the price of one simulation. Returns `None` where neither sign
-    was looked for, else `(report, kept entry or None)`."""
+    sufficient one, at the price of one simulation. A kept refit is the round's pick,
+    taken before any effect is refitted (`close_loop`): the small effects would
+    otherwise imitate the next mode (a motor inductance or a mass scale in place of a
+    fifth mode). Returns `None` where neither sign was looked for, else `(report, kept
+    entry or None)`."""
     t_c = time.perf_counter()
     n = current.context.problem.n_modes
 
@@ -1227,7 +1250,7 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
             return None
         dec = rule(residual_error(more) ** 2, _n_eff(current.n_obs, _lag1(current)))
         sim = (
-            f"{why}; {rival} is about to be kept, and the current estimate simulated "
+            f"{why}; {rival} is significant, and the current estimate simulated "
             f"with {n + 1} modes (not refitted) gives error {residual_error(more):.4g}: "
             f"{dec.reason}"
         )

@@ -18,7 +18,9 @@ tell apart), and what measurement would separate two aliases.
   joint fit for the pick it rivals; one that lowers the BIC there by `EXCHANGE_BIC` or
   more replaces the pick (found early, beside fewer effects, a pick can be an
   imitation of what the later picks leave: friction for a dead zone before the
-  calibration is in), and the pick becomes its alias.
+  calibration is in), and the pick becomes its alias. Where no single swap pays, the
+  pairs are swapped together (`joint_changes`): two imitations can each hide the
+  other's alternative.
 - **Separation** (`separation`). Where the two sets' fitted predictions differ most,
   against the noise: by trace (atmosphere, slew), channel, and before or after the
   slew's transient; plus, for the effects whose physics says so (`SIGNATURES`), the
