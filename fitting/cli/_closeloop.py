@@ -122,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
         say(f"writing the report into {out}")
     rep = write_loop_report(res, out)
     print(f"error before: {rep['error_before']:.4g}  (baseline fit, MODEL-SPEC section 9)")
+    for w in res.warnings:  # the loop's own (a baseline refitted signed)
+        print(f"warning: {w}")
     print(
         f"error after:  {rep['error_after']:.4g}  (with {', '.join(res.selected) or 'no effect'})"
     )
