@@ -56,7 +56,7 @@ def _canned(monkeypatch):
         for stage in ("baseline fit", "round 1: diagnostics", "round 1: score tests"):
             if say is not None:
                 say(stage)
-        return SimpleNamespace(selected=(), rounds=[], baseline=None, final=None)
+        return SimpleNamespace(selected=(), rounds=[], baseline=None, final=None, warnings=())
 
     report = {
         "error_before": 0.5,

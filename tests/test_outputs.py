@@ -59,7 +59,9 @@ def _tiny_figure(result, path, **kwargs):
 def canned_closeloop(monkeypatch):
     """`jslew closeloop` with its 1-2 minutes of fitting replaced by a canned
     result; everything from the path check to the files written is the real one."""
-    res = SimpleNamespace(selected=("gear_compliance",), rounds=[], baseline=None, final=None)
+    res = SimpleNamespace(
+        selected=("gear_compliance",), rounds=[], baseline=None, final=None, warnings=()
+    )
     monkeypatch.setattr(fitting.loop._loop, "close_loop", lambda traces, **kw: res)
     monkeypatch.setattr(loop_report, "loop_report", lambda r: dict(REPORT))
     monkeypatch.setattr(loop_report, "plot_fit", _tiny_figure)
