@@ -889,8 +889,9 @@ def close_loop(
             drop_pred = e0**2 - predicted[name] ** 2
             if name in will_refit and order_first:
                 decision = (
-                    f"not refitted: the model order comes first ({order_report[0].decision}"
-                    "); the effects are tested again on the larger model in the next round"
+                    "not refitted: the model order comes first (the n_modes row: its refit "
+                    "is kept); the effects are tested again on the larger model in the "
+                    "next round"
                 )
             elif name in will_refit and smaller in will_refit:
                 decision = (
