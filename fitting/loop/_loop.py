@@ -82,13 +82,7 @@ from ..optimisation._composite import Composite
 from ..optimisation._layout import rows, score_residuals
 from ..optimisation._optimise import evaluate
 from ..optimisation._result import FitResult
-from ..problem._problem import (
-    POSITIVE_PARAMETERS,
-    Experiment,
-    FreeParameter,
-    Problem,
-    record_parameter,
-)
+from ..problem._problem import Experiment, FreeParameter, Problem, record_parameter
 from ..statistics import _diagnostics as diag
 from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_tests, whiten
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
@@ -118,15 +112,7 @@ def _signed_baseline(free) -> tuple[tuple[FreeParameter, ...], tuple[str, ...]] 
     """`free` with the baseline's parameters that are in a log coordinate made signed
     (identity, started at their preset), and their names; `None` where there are none."""
     own = {p.name for p in BASELINE}
-    logs = tuple(
-        p.name
-        for p in free
-        if p.name in own
-        and p.transform in (None, "log")
-        and p.lower is None
-        and p.upper is None
-        and p.name in POSITIVE_PARAMETERS
-    )
+    logs = tuple(p.name for p in free if p.name in own and p.resolved_transform().kind == "log")
     if not logs:
         return None
     return (
