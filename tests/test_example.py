@@ -10,8 +10,10 @@ optimiser's stopping point, so they must agree within 1e-3 of their standard err
 the vacuum prediction (not a minimum) to 1e-6 relative. The selection and the order
 of the candidates must be the same.
 
-The same run holds the command's contract: progress on stderr, one line a stage; the
-report's JSON keys and files; a missing input refused with exit status 2.
+The same run holds the command's contract: progress on stderr, one line a stage (a
+line for each refit as it starts, exactly those the report's rounds say were
+refitted); the report's JSON keys and files; a missing input refused with exit
+status 2.
 """
 
 from __future__ import annotations
@@ -41,6 +43,22 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
     assert stages[1:3] == ["round 1: diagnostics", "round 1: score tests"], err
     assert stages[-2].startswith("vacuum from air"), err
     assert stages[-1] == f"writing the report into {out}", err
+    # A line for each refit as it starts, exactly the refits each round's report holds
+    # (its candidates' rows say whether they were refitted; the model order's row is
+    # "refit with n modes").
+    for rd in rep["rounds"]:
+        head = f"round {rd['round']}: refit "
+        said = sorted(
+            "n_modes" if s.startswith(head + "with ") else s.removeprefix(head)
+            for s in stages
+            if s.startswith(head)
+        )
+        refitted = sorted(
+            c["effect"]
+            for c in rd["candidates"]
+            if c["error_if_added_method"].startswith(("refitted", "refit did not converge"))
+        )
+        assert said == refitted and said, (rd["round"], said, refitted)
     for key in (
         "error_before",
         "error_after",

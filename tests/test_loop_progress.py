@@ -1,6 +1,8 @@
-"""The loop's progress (issue 14 item 8): `close_loop` reports each stage as it starts
-through its `progress` callback, and `jslew closeloop` prints them to stderr with the
-elapsed time (silent with `--quiet`), its stdout unchanged."""
+"""The loop's progress (issue 14 item 8): `jslew closeloop` prints the stages that
+`close_loop` reports through its `progress` callback to stderr with the elapsed time
+(silent with `--quiet`), its stdout unchanged. That `close_loop` reports every stage as
+it starts, a line for each refit and exactly the refits its rounds hold, is checked on
+the bundled example's whole run (`tests/test_example.py`), not on a loop of its own."""
 
 from __future__ import annotations
 
@@ -9,40 +11,9 @@ from types import SimpleNamespace
 
 import fitting.loop._loop
 import fitting.reports._loop_report as loop_report
-import jslew
-from fitting import close_loop
 from jslew.cli._main import main
 
 STAGE = re.compile(r"^\[ *\d+\.\d s\] (.+)$")
-
-
-def test_close_loop_reports_its_stages_in_order():
-    """One round on short traces (2 s at 20 Hz, 2 modes) holding sensor offsets: the
-    baseline fit, the round's diagnostics and score tests, a line for each candidate
-    refitted (exactly those the round's report says were refitted) and the
-    vacuum-from-air fits."""
-    experiments = tuple(
-        jslew.LabExperiment(atmosphere=a, duration=2.0, rate=20.0) for a in ("air", "vacuum")
-    )
-    truth = jslew.LabTruth(
-        effects=[jslew.make_effect("sensor_offset", offset_e_p=0.02, offset_e_o1=0.004)],
-        parameters={"C_v": 2e-5},
-        n_modes=2,
-    )
-    run = jslew.lab_traces(experiments, truth, noise=jslew.LabNoise(relative=0.005), seed=1)
-    stages: list[str] = []
-    res = close_loop(
-        list(run.traces.values()), n_modes=2, max_rounds=1, starts=1, progress=stages.append
-    )
-    assert stages[0].startswith("baseline fit (C1, C2, C_v free"), stages
-    assert stages[1:3] == ["round 1: diagnostics", "round 1: score tests"], stages
-    assert stages[-1].startswith("vacuum from air"), stages
-    refits = [s.removeprefix("round 1: refit ") for s in stages[3:-1]]
-    assert all(s.startswith("round 1: refit ") for s in stages[3:-1]), stages
-    refitted = {c.effect for c in res.rounds[0].candidates if c.refit is not None}
-    assert sorted(refits) == sorted(refitted) and len(refits) == len(refitted), (stages, refitted)
-    assert "sensor_offset" in refits
-    assert res.vacuum_from_air is not None
 
 
 def _canned(monkeypatch):
