@@ -414,11 +414,15 @@ def _era_shift(ef, dt: float) -> list[str]:
 
 
 #: The probe of a singular null (a rigid mesh: the exact null is a `where` with no
-#: derivative): 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz, first-mode shift 1.7 %,
-#: linear in 1/k_g), damped (c_g = 100 N m s/rad, ~27 % of critical) so that the
-#: Jacobian is not dominated by an undamped mesh ringing; b = 0 with a compliance is
-#: gear_compliance exactly, so backlash's gap is tested there too.
-TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 100.0}
+#: derivative): 1/k_g = 1e-4 rad/(N m) (mesh mode 57 Hz with 3 modes, 87 Hz with 4:
+#: the hub side's inertia falls with the modes kept; first-mode shift 1.7 %, linear in
+#: 1/k_g), damped (c_g = 10 N m s/rad: 16-33 % of critical for 3-5 modes) so that the
+#: Jacobian is not dominated by an undamped mesh ringing. More damping overdamps the
+#: mesh into a stiff mode: at c_g = 100 a real eigenvalue near -2500 1/s (4 modes)
+#: limits the explicit solver by stability, 4x the steps of c_g = 10
+#: (`benchmarks/stiff.py`). b = 0 with a compliance is gear_compliance exactly, so
+#: backlash's gap is tested there too.
+TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 10.0}
 
 
 def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
