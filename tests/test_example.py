@@ -1,7 +1,7 @@
 """The bundled example's close-the-loop result does not move when the house is
 rebuilt: `jslew closeloop --example` against the reference in
 tests/data/example_closeloop.json (made by tests/data/make_example_golden.py from the
-commit named in it, before the issue-13 restructure).
+commit named in it).
 
 Tolerances say what "unchanged" means without sitting on rounding: the fitted error
 figures are minima, insensitive to first order to the last bits of the solver's
