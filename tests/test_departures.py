@@ -31,6 +31,7 @@ import scipy.optimize
 import jslew
 from fitting.loop import _loop as L
 from fitting.loop._departures import model_order_indicated, refit_model_order
+from fitting.loop._verdict import more_modes_blocks, residual_error
 from fitting.optimisation._layout import score_jacobian, score_residuals
 from fitting.problem._problem import FreeParameter, Problem
 from fitting.statistics._score import keep_effect
@@ -315,6 +316,16 @@ def test_departure_is_found_and_one_refit_recovers_it(case):
     est, se = refit.values[param], refit.stderr[param]
     assert abs(est - value) < 4 * se, (case, est, se, value)
     assert refit.error < 1.1 * L.noise_floor(refit), (refit.error, L.noise_floor(refit))
+    if case in ("delay", "slew_deg"):
+        # A record's parameter is no SlewModel parameter: the verdict's and the model
+        # order's re-simulation applies it as the fit does (it once refused it), so
+        # with no mode added its residuals are the fit's (to the solvers' tolerance;
+        # the delay or the logged slew left out, the error would be the baseline's).
+        same = more_modes_blocks(refit, extra=0)
+        assert same is not None
+        error = residual_error(same)
+        assert abs(error / refit.error - 1) < 1e-4, (error, refit.error)
+        assert more_modes_blocks(refit, extra=1) is not None
 
 
 @pytest.mark.slow

@@ -28,11 +28,14 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
+import equinox as eqx
+import jax.numpy as jnp
 import numpy as np
 
 import jslew
-from jslew.internal import filter_jit
+from jslew.internal import filter_jit, lockstep
 
+from ..problem._problem import record_parameter
 from ..statistics._noise import Block, blocks, estimate_noise, noise_floor, whiteness
 from ._selection import _transient_end
 
@@ -182,16 +185,36 @@ def signature(bs: Sequence[Block]) -> dict:
 
 
 @filter_jit
-def _outputs(model, ts, slew_deg, rtol, atol):
-    s = jslew.simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, throw=False)
-    return s.outputs, s.status
+def _outputs(model, ts, slew_deg, delay, options, signed):
+    """One record's outputs and status, solved as the fits solve it
+    (`jslew.internal.lockstep`, a batch of one): the sign rules of the fit's signed
+    coordinates waived (`signed`: a `C2` or `C_v` fitted across 0), the record shifted
+    by its trigger delay `delay` (s; `None`: none)."""
+    batch = eqx.filter_vmap(lambda _: model)(jnp.zeros(1))
+    solved = lockstep(
+        lambda _: batch,
+        jnp.zeros(0),
+        ts,
+        jnp.reshape(slew_deg, (1,)),
+        options,
+        delay=None if delay is None else (lambda _: jnp.reshape(delay, (1,))),
+        signed=signed,
+    )
+    return {c: x[0] for c, x in solved.outputs.items()}, solved.status[0]
 
 
 def more_modes_blocks(result, extra: int = MORE_MODES) -> list[Block] | None:
     """The residual blocks of `result`'s estimate simulated with `extra` more panel
-    modes, or `None` if a simulation failed."""
+    modes (with `extra=0`, `result`'s own residuals), or `None` if a simulation
+    failed. The records are solved as the fits solve them: a record's own parameters
+    (MODEL-SPEC section 7a: `delay@<record>`, `slew_deg@<record>`; no `SlewModel`
+    parameter) act on it as in the fits (`fitting.problem._problem`), and the sign rule
+    of a parameter fitted in a signed coordinate is waived (the fits' `signed`)."""
     problem = result.context.problem
     more = problem.replace(n_modes=problem.n_modes + extra)
+    signed = tuple(
+        n for n, t in zip(more.names, more.transforms, strict=True) if t.kind == "identity"
+    )
     out = []
     for k, (e, ef) in enumerate(zip(more.experiments, result.experiments, strict=True)):
         if ef.held_out or ef.model is None:
@@ -199,10 +222,20 @@ def more_modes_blocks(result, extra: int = MORE_MODES) -> list[Block] | None:
         values = {
             n: result.values[n] for n, a in zip(more.names, more.applies(k), strict=False) if a
         }
-        model = jslew.set_parameters(more.models[k], values, check=False)
-        t_all = np.asarray(e.trace.t, float)
+        record = {
+            record_parameter(n)[0]: float(v)
+            for n, v in values.items()
+            if record_parameter(n) is not None
+        }
+        own = {n: v for n, v in values.items() if record_parameter(n) is None}
+        model = jslew.set_parameters(more.models[k], own, check=False)
         outputs, status = _outputs(
-            model, t_all, np.asarray(e.slew_deg, float), problem.rtol, problem.atol
+            model,
+            np.asarray(e.trace.t, float),
+            np.asarray(record.get("slew_deg", e.slew_deg), float),
+            None if "delay" not in record else np.asarray(record["delay"], float),
+            more.options,
+            signed,
         )
         if int(status) != 0:
             return None
