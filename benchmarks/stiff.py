@@ -3,11 +3,11 @@ whether an implicit solver or a change of the mesh probe takes fewer.
 
     python benchmarks/stiff.py [--implicit-seconds 0.5] [--repeats 3]
 
-The data are `tests/test_loop.py`'s backlash case: the virtual lab's 4-mode panel
-(`full` drag, C_v = 2e-5) with a gap b = 2e-3 rad in a mesh of compliance 3e-4 rad/(N m)
-and damping 2 N m s/rad, air and vacuum, `output_feedback`, 10 s at 40 Hz, 0.5 % noise.
-Every solve here is at the fits' settings (Dopri8, rtol 1e-8, atol 1e-10) unless it
-says otherwise.
+The data are `tests/test_loop.py`'s backlash case with 4 modes (the suite's has 3): the
+virtual lab's 4-mode panel (`full` drag, C_v = 2e-5) with a gap b = 2e-3 rad in a mesh
+of compliance 3e-4 rad/(N m) and damping 2 N m s/rad, air and vacuum,
+`output_feedback`, 10 s at 40 Hz, 0.5 % noise. Every solve here is at the fits'
+settings (Dopri8, rtol 1e-8, atol 1e-10) unless it says otherwise.
 
 1. **Stiffness** (`jslew.state_matrix`): the fastest eigenvalue of the fit model at the
    points the loop solves: the rigid baseline, the truth, the mesh probe of the score
@@ -54,7 +54,9 @@ from fitting.problem._problem import Problem  # noqa: E402
 from jslew.internal import lockstep  # noqa: E402
 from tests import test_loop  # noqa: E402
 
-N_MODES = test_loop.N_MODES
+#: The measurements in benchmarks/README.md (stiff) are of 4-mode data and models
+#: (`tests/test_loop.py`'s cases had 4 modes then; 3 now).
+N_MODES = 4
 C_V = test_loop.TRUTH_C_V
 TRUTH = test_loop.CASES["backlash"]
 OLD_PROBE = {"1/k_g": 1e-4, "c_g": 100.0}
@@ -83,7 +85,7 @@ def model(atmosphere, b, compliance, c_g):
 
 def lab():
     """`tests/test_loop.py`'s backlash case (its experiments, truth and noise, seed 1)."""
-    return test_loop.lab([jslew.make_effect("backlash", **TRUTH)])[0]
+    return test_loop.lab([jslew.make_effect("backlash", **TRUTH)], n_modes=N_MODES)[0]
 
 
 def stiffness_and_steps():

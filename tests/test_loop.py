@@ -1,12 +1,16 @@
 """Close the loop on data holding an effect the data do not declare (issue 5).
 
-Each case: virtual-lab traces (truth: 4 modes, `full` drag, C_v = 2e-5, 0.5 % noise,
-10 s at 40 Hz, air and vacuum) holding one section 7 effect; the loop, on a 4-mode
+Each case: virtual-lab traces (truth: 3 modes, `full` drag, C_v = 2e-5, 0.5 % noise,
+10 s at 40 Hz, air and vacuum) holding one section 7 effect; the loop, on a 3-mode
 model, must select that effect and no other, bring the error to within 1.5x the noise
 floor (the error of the noise-free truth against the noisy data) from at least 3x it,
 and recover C1 and C_v within 10 %. A control with no effect selects nothing. The
-fit model has the truth's 4 modes: with 3, the truncation error against the 4-mode
-truth alone is 2.2x the floor (measured), so no effect could pass. The magnitudes are
+fit model has the truth's modes: with one fewer, the truncation error alone is above
+the floor (2.2x, a 3-mode fit of a 4-mode truth, measured), so no effect could pass;
+3 rather than 4 because the fourth mode doubles the solver's steps (265 against 521
+accepted steps of a 10 s air slew at the loop's rtol 1e-6) and so the cases' time,
+and it is the order of the realistic cases (`benchmarks/realistic.py`) and of
+`tests/test_departures.py`. The magnitudes are
 chosen so that each effect is visible (error before >= 3x the floor, asserted) yet
 physical: a mesh compliance that lowers the first mode a few per cent, a gap of 0.1
 degree, friction of a few per cent of the stall torque, a 0.4 V dead zone, the
@@ -33,7 +37,7 @@ EXPERIMENTS = tuple(
     )
     for atm in ("air", "vacuum")
 )
-N_MODES = 4
+N_MODES = 3
 
 CASES = {  # the longest first (see conftest.py)
     "backlash": {"b": 2e-3, "1/k_g": 3e-4, "c_g": 2.0},
@@ -46,12 +50,14 @@ CASES = {  # the longest first (see conftest.py)
 }
 
 
-def lab(effects, seed=1, parameters=None, small_products=None, rtol=1e-9):
+def lab(
+    effects, seed=1, parameters=None, small_products=None, rtol=1e-9, n_modes=N_MODES, drag="full"
+):
     truth = jslew.LabTruth(
         effects=tuple(effects),
         parameters={"C_v": TRUTH_C_V, **(parameters or {})},
-        n_modes=N_MODES,
-        drag="full",
+        n_modes=n_modes,
+        drag=drag,
     )
     run = jslew.lab_traces(
         EXPERIMENTS,
@@ -139,12 +145,16 @@ def test_a_baseline_whose_linear_drag_runs_to_zero_is_refitted_signed():
 
 @pytest.mark.slow
 def test_effect_outside_the_library_is_not_a_confident_wrong_answer():
-    """A heavier panel (rho + 15 %, in air and vacuum alike: no library effect is
-    that) must come out as unexplained, with the residual's signature, and any effect
-    selected labelled the library's best imitation."""
-    traces, floor = lab([], seed=3, parameters={"rho": 3.08 * 1.15})
+    """Air drag that ignores the panel's bending velocity (the `reduced` law in the
+    truth) against a `full` fit model: no candidate of a `full` model changes the drag
+    law (`bending_drag` is offered to `reduced` models, whose law lacks the term), so
+    the data must come out as unexplained, with the residual's signature, and any
+    effect selected labelled the library's best imitation. (A heavier panel, rho +
+    15 %, this test's truth before the section 7a departures joined the library, is
+    inside it now: on these data the loop selects `rho` and ends at the floor.)"""
+    traces, floor = lab([], seed=3, drag="reduced")
     # One round, the two best candidates refitted: every candidate is significant
-    # here and none reaches the floor, so refitting all would only cost time (200 s).
+    # here and none reaches the floor, so refitting all would only cost time.
     res = close_loop(
         traces, n_modes=N_MODES, max_rounds=1, starts=1, refit_top=2, vacuum_from_air=False
     )

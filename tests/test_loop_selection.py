@@ -334,10 +334,10 @@ def test_prewhitened_whiteness_passes_coloured_noise_and_fails_a_misfit():
 
 
 def test_verdict_is_unexplained_with_its_signature_where_the_library_cannot_explain():
-    """Lab traces of a heavier panel (rho + 15 %: outside this branch's library),
-    scored against the canonical model: the verdict says unexplained, names the
-    strain channels, both atmospheres, the transient, and labels the selected effect
-    an imitation. The canonical model against its own noisy traces is explained."""
+    """Lab traces of a heavier panel (rho + 15 %), scored unfitted against the
+    canonical model (a misfit in both atmospheres): the verdict says unexplained,
+    names the strain channels, both atmospheres, the transient, and labels the
+    selected effect an imitation. The canonical model against its own noisy traces is explained."""
     experiments = [
         jslew.LabExperiment(atmosphere=a, duration=8.0, rate=50.0, channels=("e_p", "e_o1"))
         for a in ("air", "vacuum")
