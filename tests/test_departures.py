@@ -319,8 +319,8 @@ def test_departure_is_found_and_one_refit_recovers_it(case):
     if case in ("delay", "slew_deg"):
         # A record's parameter is no SlewModel parameter: the verdict's and the model
         # order's re-simulation applies it as the fit does (it once refused it), so
-        # with no mode added its residuals are the fit's (to the solvers' tolerance;
-        # the delay or the logged slew left out, the error would be the baseline's).
+        # with no mode added its residuals are the fit's, to the solvers' tolerance
+        # (with the delay or the fitted slew left out they are another model's).
         same = more_modes_blocks(refit, extra=0)
         assert same is not None
         error = residual_error(same)
