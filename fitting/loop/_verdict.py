@@ -32,10 +32,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-import jslew
 from jslew.internal import filter_jit, lockstep
 
-from ..problem._problem import record_parameter
+from ..optimisation._layout import signed_names
 from ..statistics._noise import Block, blocks, estimate_noise, noise_floor, whiteness
 from ._selection import _transient_end
 
@@ -212,28 +211,18 @@ def more_modes_blocks(result, extra: int = MORE_MODES) -> list[Block] | None:
     of a parameter fitted in a signed coordinate is waived (the fits' `signed`)."""
     problem = result.context.problem
     more = problem.replace(n_modes=problem.n_modes + extra)
-    signed = tuple(
-        n for n, t in zip(more.names, more.transforms, strict=True) if t.kind == "identity"
-    )
+    signed = signed_names(more)
     out = []
     for k, (e, ef) in enumerate(zip(more.experiments, result.experiments, strict=True)):
         if ef.held_out or ef.model is None:
             continue
-        values = {
-            n: result.values[n] for n, a in zip(more.names, more.applies(k), strict=False) if a
-        }
-        record = {
-            record_parameter(n)[0]: float(v)
-            for n, v in values.items()
-            if record_parameter(n) is not None
-        }
-        own = {n: v for n, v in values.items() if record_parameter(n) is None}
-        model = jslew.set_parameters(more.models[k], own, check=False)
+        key = more.record_keys[k]
+        delay = result.values.get(f"delay@{key}")
         outputs, status = _outputs(
-            model,
+            more.model(k, result.values, check=False),
             np.asarray(e.trace.t, float),
-            np.asarray(record.get("slew_deg", e.slew_deg), float),
-            None if "delay" not in record else np.asarray(record["delay"], float),
+            np.asarray(result.values.get(f"slew_deg@{key}", e.slew_deg), float),
+            None if delay is None else np.asarray(delay, float),
             more.options,
             signed,
         )

@@ -181,10 +181,11 @@ def values(layout: Layout, u: Float[Array, " k"]) -> Float[Array, " p"]:
     return jnp.where(s.free, v, s.pinned)
 
 
-def signed_names(layout: Layout) -> tuple[str, ...]:
-    """The parameters fitted in a signed (identity) coordinate: the caller's word that
-    they may cross their physical bound (`C2`, `C_v` whose truth may be 0), so the
-    solves check only their finiteness."""
+def signed_names(layout) -> tuple[str, ...]:
+    """The parameters fitted in a signed (identity) coordinate of `layout` (a `Layout`,
+    or the `fitting.Problem` it is built from): the caller's word that they may cross
+    their physical bound (`C2`, `C_v` whose truth may be 0), so the solves check only
+    their finiteness."""
     pairs = zip(layout.names, layout.transforms, strict=True)
     return tuple(n for n, t in pairs if isinstance(t, Identity))
 

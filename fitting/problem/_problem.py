@@ -500,9 +500,13 @@ class Problem:
         model = self.models[atms.index("air")] if "air" in atms else self.models[0]
         return float(jslew.get_parameter(model, name))
 
-    def model(self, k: int, values: Mapping[str, float] | None = None) -> jslew.SlewModel:
+    def model(
+        self, k: int, values: Mapping[str, float] | None = None, *, check: bool = True
+    ) -> jslew.SlewModel:
         """Experiment `k`'s model with the free parameters at `values` (default: their
-        initial values), each where it applies."""
+        initial values), each where it applies; a record's own parameters (no
+        `SlewModel` parameter) are left out. `check=False`: the construction rules are
+        not re-run (`jslew.set_parameters`), for an estimate in a signed coordinate."""
         values = (
             dict(zip(self.names, self.initial, strict=True)) if values is None else dict(values)
         )
@@ -511,7 +515,7 @@ class Problem:
             for n, a in zip(self.names, self.applies(k), strict=True)
             if a and record_parameter(n) is None
         }
-        return jslew.set_parameters(self.models[k], own) if own else self.models[k]
+        return jslew.set_parameters(self.models[k], own, check=check) if own else self.models[k]
 
     def coordinates(self, values: Mapping[str, float] | Sequence[float]) -> np.ndarray:
         """The fit coordinates $u$ of parameter values (a mapping or a sequence in
