@@ -29,6 +29,7 @@ host, and a traced `equinox.error_if` is such a callback. The CLI's programs car
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from pathlib import Path
 
@@ -42,8 +43,19 @@ def filter_jit(fun):
     project calls from the host only (fits, lab traces, sweep chunks): JAX refuses
     compiler options on a jit nested in another trace, so `jslew.simulate` and the
     other functions users may call inside their own `jax.jit` keep plain
-    `equinox.filter_jit`. The CLI sets the option process-wide (`jslew.cli._main`)."""
-    return eqx.filter_jit(fun, compiler_options=COMPILER_OPTIONS)
+    `equinox.filter_jit`. The CLI sets the option process-wide (`jslew.cli._main`).
+
+    Where the CLI's cache is on (`use_persistent_cache`), a call is first looked up by
+    what it is traced from (`jslew.solve._executables`): a hit skips the tracing too."""
+    from ._executables import cached_call
+
+    jitted = eqx.filter_jit(fun, compiler_options=COMPILER_OPTIONS)
+
+    @functools.wraps(fun)
+    def call(*args, **kwargs):
+        return cached_call(fun, jitted, args, kwargs)
+
+    return call
 
 
 def set_process_flags() -> None:
@@ -79,11 +91,18 @@ def use_persistent_cache(folder: str | os.PathLike) -> None:
     and load them from there. Call it before JAX compiles anything: JAX decides once per
     process whether it uses the cache. The cache key is JAX's: the program, the JAX
     version, the backend and its compile options, `XLA_FLAGS` included
-    (`jax._src.cache_key`). A folder that cannot be made is an `OSError`."""
+    (`jax._src.cache_key`). A folder that cannot be made is an `OSError`.
+
+    The host-called programs (`filter_jit`: the fits, the lab's traces) are kept as well
+    in `folder/programs`, keyed by what they are traced from
+    (`jslew.solve._executables`), so that a hit needs no tracing either."""
     import jax
+
+    from ._executables import use_executable_cache
 
     folder = Path(folder)
     folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    use_executable_cache(folder / "programs")
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_SECS)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
