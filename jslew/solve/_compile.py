@@ -55,6 +55,7 @@ def filter_jit(fun):
     def call(*args, **kwargs):
         return cached_call(fun, jitted, args, kwargs)
 
+    call.lower = jitted.lower  # equinox's ahead-of-time lowering, uncached
     return call
 
 

@@ -30,6 +30,7 @@ against the program's (shapes and dtypes) by `jax.stages.Compiled` on every call
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import functools
@@ -41,6 +42,7 @@ import sys
 import tempfile
 import threading
 import types
+import zlib
 from pathlib import Path
 
 import equinox as eqx
@@ -264,11 +266,14 @@ def _fingerprint(x, out: list, seen: set) -> None:
 
 def _compile(fun, args, kwargs, key: str):
     """Trace, lower and compile `fun` for this call, keep it in memory and write it to
-    the folder; None where the program cannot be kept (the caller then calls `jitted`)."""
+    the folder; None where it is left to `jitted` (and so to JAX's cache): a call
+    `jax.jit` refuses, or a program marked before as one that cannot be written."""
     from jax.experimental import serialize_executable
 
     from ._compile import COMPILER_OPTIONS
 
+    if (_folder / f"{key}.jax").exists():
+        return None
     dynamic, static = eqx.partition((args, kwargs), eqx.is_array)
     box = []
 
@@ -279,31 +284,53 @@ def _compile(fun, args, kwargs, key: str):
         return out_dyn
 
     try:
-        compiled = jax.jit(flat, compiler_options=COMPILER_OPTIONS).lower(dynamic).compile()
+        lowered = jax.jit(flat, compiler_options=COMPILER_OPTIONS).lower(dynamic)
     except Exception:  # refused by jax.jit where filter_jit would take it: filter_jit's turn
         return None
+    with _without_jax_cache():
+        compiled = lowered.compile()
     entry = (compiled, box[0])
+    with _lock:
+        _memory[key] = entry
     unloaded = getattr(compiled._executable, "_unloaded_executable", None)
-    if (
-        unloaded is None
-        or getattr(unloaded, "host_callbacks", None)
-        or getattr(unloaded, "ordered_effects", None)
-        or getattr(unloaded, "unordered_effects", None)
-    ):
-        return entry
     try:
+        if (
+            unloaded is None
+            or getattr(unloaded, "host_callbacks", None)
+            or getattr(unloaded, "ordered_effects", None)
+            or getattr(unloaded, "unordered_effects", None)
+        ):
+            raise ValueError("a program that calls the host")
         payload, _, out_tree = serialize_executable.serialize(compiled)
         # Tree structures are stored as instances (placeholders for the leaves) and
         # rebuilt on load: a pickled structure of equinox Modules loses the identity of
         # equinox's sentinel for static fields, and does not unflatten.
         out_template = jax.tree_util.tree_unflatten(out_tree, [0] * out_tree.num_leaves)
-        data = pickle.dumps((FORMAT, key, payload, out_template, box[0]))
-    except Exception:  # not serializable (constants, a backend without it): memory only
+        data = zlib.compress(pickle.dumps((FORMAT, key, payload, out_template, box[0])), 1)
+    except Exception:  # not serializable (constants, callbacks): JAX's cache's from now on
+        _write(_folder / f"{key}.jax", b"")
         return entry
-    with _lock:
-        _memory[key] = entry
     _write(_folder / f"{key}.program", data)
     return entry
+
+
+@contextlib.contextmanager
+def _without_jax_cache():
+    """JAX's persistent cache off for the block. An executable JAX loaded from that
+    cache serializes without its kernels (a program that fails when loaded again, in
+    another process: "Function ..._kernel not found", seen on XLA:CPU), so the programs
+    this module writes are compiled afresh. JAX decides once whether it uses its cache
+    (`reset_cache` makes it decide again, before the block and after)."""
+    from jax.experimental.compilation_cache import compilation_cache
+
+    before = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)
+    compilation_cache.reset_cache()
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_compilation_cache", before)
+        compilation_cache.reset_cache()
 
 
 def _load(key: str, dynamic):
@@ -319,7 +346,7 @@ def _load(key: str, dynamic):
     if not _custom_calls_ready():
         return None
     try:
-        fmt, stored_key, payload, out_template, out_static = pickle.loads(data)
+        fmt, stored_key, payload, out_template, out_static = pickle.loads(zlib.decompress(data))
         if fmt != FORMAT or stored_key != key:
             return None
         in_tree = jax.tree_util.tree_structure(((dynamic,), {}))
