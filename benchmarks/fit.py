@@ -14,7 +14,8 @@ per channel (seeded), channels e_p, e_o1, e_o2, e_a.
 Then the fit in fresh processes, as a command meets it (issue 15): `fitting.fit` as the
 first call of a new process (imports excluded) with no compilation cache, with an empty
 one (the CLI's set-up, `jslew.solve._compile`: it writes the programs) and with that one
-again (it loads them); and the whole `jslew fit` command on the same traces
+again (it loads them: the fit's program from jslew's own cache, `jslew.solve._executables`,
+without tracing it); and the whole `jslew fit` command on the same traces
 (`--starts 1`, from the same start: the joint fit, the air-only fit and the vacuum
 predicted from it), wall time of the process, with `--no-cache`, an empty cache and
 that cache again.
@@ -141,9 +142,14 @@ def child_fit(air: str, vacuum: str, cache: str, launched: str) -> None:
     from jslew.solve._compile import host_checks, set_process_flags, use_persistent_cache
 
     set_process_flags()
-    hits = []
+    from jslew.solve import _executables as programs
+
+    hits, loaded = [], []
     monitoring.register_event_listener(
         lambda event, **kw: hits.append(event) if event.endswith("/cache_hits") else None
+    )
+    monitoring.register_event_listener(
+        lambda event, **kw: loaded.append(event) if event == programs.LOADED else None
     )
     if cache != "-":
         use_persistent_cache(cache)
@@ -165,15 +171,14 @@ def child_fit(air: str, vacuum: str, cache: str, launched: str) -> None:
                 "cost": result.cost,
                 "iterations": result.iterations,
                 "cache_hits": len(hits),
+                "programs_loaded": len(loaded),
             }
         )
     )
 
 
 def _folder_size(folder: str) -> tuple[int, int]:
-    if not os.path.isdir(folder):
-        return 0, 0
-    files = [os.path.join(folder, f) for f in os.listdir(folder)]
+    files = [os.path.join(d, f) for d, _, names in os.walk(folder) for f in names]
     return len(files), sum(os.path.getsize(f) for f in files)
 
 
@@ -262,7 +267,9 @@ def main() -> None:
     print("fresh processes, fitting.fit as the first call (imports excluded):")
     for name in ("fit no cache", "fit cold", "fit warm"):
         r = fresh[name]
-        extra = f", {r['cache_hits']} cache hits" if r["cache_hits"] else ""
+        extra = f", {r['cache_hits']} JAX cache hits" if r["cache_hits"] else ""
+        if r.get("programs_loaded"):
+            extra += f", {r['programs_loaded']} program loaded (no tracing)"
         if "cache_files" in r:
             extra += f", wrote {r['cache_files']} files ({r['cache_bytes'] / 1e6:.2f} MB)"
         print(
