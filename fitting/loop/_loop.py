@@ -142,7 +142,8 @@ class CandidateSpec:
     - `refit`: the parameters freed when the effect is refitted, with default starts.
     - `signed`: parameters that may take either sign (two-sided test).
     - `air_only`: acts in air only (needs an air trace).
-    - `upper`: upper bounds (a bounded coordinate) of some refit parameters.
+    - `upper`: upper bounds (a bounded coordinate) of some refit parameters;
+      `lower`: their lower bounds where not 0.
     - `restart`: starts for parameters already free (the baseline's) when this effect
       is refitted, where the current estimate is a poor start for it.
     - `secant`: tested parameters whose null is not smooth (a gap, a dead zone, a
@@ -168,6 +169,7 @@ class CandidateSpec:
     signed: tuple[str, ...] = ()
     air_only: bool = False
     upper: dict[str, float] = dataclasses.field(default_factory=dict)
+    lower: dict[str, float] = dataclasses.field(default_factory=dict)
     restart: dict[str, float] = dataclasses.field(default_factory=dict)
     secant: dict[str, float] = dataclasses.field(default_factory=dict)
     effect: str | None = None
@@ -194,6 +196,21 @@ class CandidateSpec:
 #: 1e-4 rad against gaps of 1e-3).
 SECANT = {"T_c": 0.03, "e_0": 0.01, "b": 1e-4}
 
+#: The gear mesh a refit may reach (both transmission candidates: one effect holds
+#: them), as bounded coordinates. A mesh stiffer than 1/k_g = 1e-5 rad/(N m) (ten
+#: times the score test's probe: mode ~180 Hz, first-mode shift ~0.17 %) is rigid for a
+#: slew sampled at 50-100 Hz, and the structure departures (EI) hold so small a shift;
+#: a mesh damped beyond c_g = 40 N m s/rad (about critical at the probe's stiffness) is
+#: no gear mesh. Beyond either the explicit solve is stiff, and refits of wrong
+#: transmission candidates ran there (on the realistic three-effect case: to 1/k_g
+#: 4.4e-7 with c_g 0.8, and to c_g 699; 155 and 175 s, the rest of that loop ~150 s).
+#: A 4-mode 5 s slew at `jslew.simulate`'s tolerances takes 510 steps rigid, 2448 at
+#: (1e-5, 1), 12134 at (4.4e-7, 0.8), 17998 at c_g 700 (tests/test_stiff_probe.py).
+#: The bounds stop such a walk; they do not make every mesh inside cheap (the stiffest
+#: undamped corner, 1e-5 with c_g -> 0, takes 18x the rigid steps).
+MESH_LOWER = {"1/k_g": 1e-5}
+MESH_UPPER = {"1/k_g": 1e-2, "c_g": 40.0}
+
 
 def candidate_specs(
     channels: Sequence[str], drag: str, problem: Problem | None = None
@@ -205,7 +222,14 @@ def candidate_specs(
     specs = [
         # Rigid mesh: differentiate at 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz,
         # first-mode shift 1.7 %, linear in 1/k_g).
-        CandidateSpec("gear_compliance", ("1/k_g",), {"1/k_g": 1e-4}, {"1/k_g": 3e-4, "c_g": 1.0}),
+        CandidateSpec(
+            "gear_compliance",
+            ("1/k_g",),
+            {"1/k_g": 1e-4},
+            {"1/k_g": 3e-4, "c_g": 1.0},
+            upper=MESH_UPPER,
+            lower=MESH_LOWER,
+        ),
         CandidateSpec(
             "coulomb_friction", ("T_c",), {"T_c": 0.0}, {"T_c": 0.1}, secant={"T_c": SECANT["T_c"]}
         ),
@@ -253,6 +277,8 @@ BACKLASH = CandidateSpec(
     {"b": 0.0},
     {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0},
     secant={"b": SECANT["b"]},
+    upper=MESH_UPPER,
+    lower=MESH_LOWER,
 )
 
 #: Nested candidates: the key holds the value's law at a null of its own (backlash at
@@ -618,7 +644,9 @@ def _refit_parameter(spec: CandidateSpec, n: str, start: float) -> FreeParameter
         return FreeParameter(n, initial=inside, lower=lo, upper=hi)
     upper = spec.upper.get(n)
     if upper is not None:
-        return FreeParameter(n, initial=min(float(start), 0.5 * upper), lower=0.0, upper=upper)
+        lower = spec.lower.get(n, 0.0)
+        start = min(max(float(start), 2.0 * lower), 0.5 * upper)
+        return FreeParameter(n, initial=start, lower=lower, upper=upper)
     return FreeParameter(n, initial=float(start))
 
 
