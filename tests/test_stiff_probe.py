@@ -52,7 +52,7 @@ def test_probe_costs_the_explicit_solver_about_what_the_rigid_mesh_costs():
 
 def test_the_refits_mesh_bounds_keep_it_off_the_stiff_solves_a_wrong_refit_ran_to():
     """A transmission refit may not leave `MESH_LOWER` / `MESH_UPPER`: at the box's
-    corners with a gear mesh's damping (c_g from 1 to the bound) Dopri8 takes under 6x
+    corners with a gear mesh's damping (c_g from 1 to the bound) Dopri8 takes under 10x
     the rigid mesh's steps, where the two refits of wrong transmission candidates on
     the realistic three-effect case ended before the bounds (1/k_g 4.4e-7 with c_g 0.8;
     c_g 699 at 7.8e-5) take over 20x. The same program as the test above."""
@@ -65,6 +65,6 @@ def test_the_refits_mesh_bounds_keep_it_off_the_stiff_solves_a_wrong_refit_ran_t
     rigid = steps(0.0, 0.0)
     lo, hi, c_hi = MESH_LOWER["1/k_g"], MESH_UPPER["1/k_g"], MESH_UPPER["c_g"]
     for corner in ((lo, 1.0), (lo, c_hi), (hi, 1.0), (hi, c_hi)):
-        assert steps(*corner) < 6 * rigid, (corner, steps(*corner), rigid)
+        assert steps(*corner) < 10 * rigid, (corner, steps(*corner), rigid)
     for walked in ((4.4e-7, 0.81), (7.8e-5, 699.0)):
         assert steps(*walked) > 20 * rigid, (walked, steps(*walked), rigid)

@@ -199,17 +199,20 @@ SECANT = {"T_c": 0.03, "e_0": 0.01, "b": 1e-4}
 #: The gear mesh a refit may reach (both transmission candidates: one effect holds
 #: them), as bounded coordinates. A mesh stiffer than 1/k_g = 1e-5 rad/(N m) (ten
 #: times the score test's probe: mode ~180 Hz, first-mode shift ~0.17 %) is rigid for a
-#: slew sampled at 50-100 Hz, and the structure departures (EI) hold so small a shift;
-#: a mesh damped beyond c_g = 40 N m s/rad (about critical at the probe's stiffness) is
-#: no gear mesh. Beyond either the explicit solve is stiff, and refits of wrong
-#: transmission candidates ran there (on the realistic three-effect case: to 1/k_g
-#: 4.4e-7 with c_g 0.8, and to c_g 699; 155 and 175 s, the rest of that loop ~150 s).
-#: A 4-mode 5 s slew at `jslew.simulate`'s tolerances takes 510 steps rigid, 2448 at
-#: (1e-5, 1), 12134 at (4.4e-7, 0.8), 17998 at c_g 700 (tests/test_stiff_probe.py).
-#: The bounds stop such a walk; they do not make every mesh inside cheap (the stiffest
-#: undamped corner, 1e-5 with c_g -> 0, takes 18x the rigid steps).
+#: slew sampled at 50-100 Hz, and the structure departures (EI) hold so small a shift.
+#: The damping may reach c_g = 150 N m s/rad, an overdamped mesh: gear compliance
+#: imitating a backlash gap (the loop's way to backlash: the compliance first, its gap
+#: tested at that estimate) fits c_g = 47 at 1/k_g = 5.5e-4 on tests/test_loop.py's
+#: backlash data; 150 is three times that. Beyond either bound the explicit solve is
+#: stiff, and refits of wrong transmission candidates ran there (on the realistic
+#: three-effect case: to 1/k_g 4.4e-7 with c_g 0.8, and to c_g 699; 155 and 175 s, the
+#: rest of that loop ~150 s). A 4-mode 5 s slew at `jslew.simulate`'s tolerances takes
+#: 510 steps rigid, at most 3857 at the bounds' corners with c_g >= 1, 12134 at
+#: (4.4e-7, 0.8), 17998 at c_g 700 (tests/test_stiff_probe.py). The bounds stop such a
+#: walk; they do not make every mesh inside cheap (the stiffest undamped corner, 1e-5
+#: with c_g -> 0, takes 18x the rigid steps).
 MESH_LOWER = {"1/k_g": 1e-5}
-MESH_UPPER = {"1/k_g": 1e-2, "c_g": 40.0}
+MESH_UPPER = {"1/k_g": 1e-2, "c_g": 150.0}
 
 
 def candidate_specs(
