@@ -21,6 +21,23 @@ from jslew.solve._solve import _simulate
 CALLBACK = re.compile(r"custom_call @\w*callback")
 
 
+def tiny_problem(n=7, offset=0.0, **problem_kw):
+    """A fit of C1 to an air record of `n` samples over 0.6 s (1 mode by default)."""
+    t = np.linspace(0.0, 0.6, n)
+    trace = jslew.Trace(
+        t=t,
+        channels={"e_p": np.sin(t) + offset, "e_a": np.cos(t)},
+        atmosphere="air",
+        controller="output_feedback",
+        slew_deg=30.0,
+    )
+    return fitting.Problem(
+        [fitting.Experiment(trace, atmosphere="air")],
+        [fitting.FreeParameter("C1", initial=2.0)],
+        **{"n_modes": 1, **problem_kw},
+    )
+
+
 def test_the_fit_and_simulate_lower_without_host_callbacks_under_host_checks():
     def check(message):  # a new message is a new trace (it is a static argument)
         return jax.jit(lambda x: eqx.error_if(x, x < 0, message)).lower(1.0).as_text()
@@ -33,18 +50,7 @@ def test_the_fit_and_simulate_lower_without_host_callbacks_under_host_checks():
     # know equinox's mode: a check traced outside the block with the same shapes and
     # message would come back with its callback.
     t = np.linspace(0.0, 0.6, 7)
-    trace = jslew.Trace(
-        t=t,
-        channels={"e_p": np.sin(t), "e_a": np.cos(t)},
-        atmosphere="air",
-        controller="output_feedback",
-        slew_deg=30.0,
-    )
-    problem = fitting.Problem(
-        [fitting.Experiment(trace, atmosphere="air")],
-        [fitting.FreeParameter("C1", initial=2.0)],
-        n_modes=1,
-    )
+    problem = tiny_problem()
     u0s = np.atleast_2d(problem.coordinates(problem.initial))
     solver = make_solver("levenberg_marquardt")
     f = jnp.asarray

@@ -12,6 +12,7 @@ import sys
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_compile_cache import tiny_problem
 
 import fitting
 import jslew
@@ -88,24 +89,9 @@ def test_what_changes_the_trace_changes_the_key(change, keyable):
 def test_the_key_states_the_fit_and_its_settings():
     """The layout of a fit is keyed, and its static settings (modes, tolerances, the
     solver's step limit) and the data's length are in the key, the data's values not."""
-    problems = {}
 
     def key(n_modes=1, rtol=1e-8, n=7, offset=0.0, max_steps=100):
-        t = np.linspace(0.0, 0.6, n)
-        trace = jslew.Trace(
-            t=t,
-            channels={"e_p": np.sin(t) + offset, "e_a": np.cos(t)},
-            atmosphere="air",
-            controller="output_feedback",
-            slew_deg=30.0,
-        )
-        problem = fitting.Problem(
-            [fitting.Experiment(trace, atmosphere="air")],
-            [fitting.FreeParameter("C1", initial=2.0)],
-            n_modes=n_modes,
-            rtol=rtol,
-        )
-        problems[len(problems)] = problem
+        problem = tiny_problem(n, offset, n_modes=n_modes, rtol=rtol)
         u0s = np.atleast_2d(problem.coordinates(problem.initial))
         solver = fitting.optimisation._optimise.make_solver("levenberg_marquardt")
         pin = fitting.optimisation._optimise.no_pin(1)
