@@ -40,7 +40,6 @@ import os
 import pickle
 import sys
 import tempfile
-import threading
 import types
 import zlib
 from pathlib import Path
@@ -70,7 +69,6 @@ _JAX_SETTINGS = (
 
 _folder: Path | None = None
 _memory: dict[str, tuple] = {}
-_lock = threading.Lock()
 
 
 class _Refused(Exception):
@@ -290,8 +288,7 @@ def _compile(fun, args, kwargs, key: str):
     with _without_jax_cache():
         compiled = lowered.compile()
     entry = (compiled, box[0])
-    with _lock:
-        _memory[key] = entry
+    _memory[key] = entry
     unloaded = getattr(compiled._executable, "_unloaded_executable", None)
     try:
         if (
@@ -355,8 +352,7 @@ def _load(key: str, dynamic):
     except Exception:  # another format, a truncated file: a miss, rewritten on compile
         return None
     entry = (compiled, out_static)
-    with _lock:
-        _memory[key] = entry
+    _memory[key] = entry
     return entry
 
 
