@@ -453,6 +453,18 @@ def _era_shift(ef, dt: float) -> list[str]:
 #: backlash's gap is tested there too.
 TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 10.0}
 
+#: A second start for the refit of a nested candidate once its smaller law is
+#: selected: the parameters the two share at the smaller law's probe (the mesh above),
+#: the nested law's own from its score as usual. The first start, the smaller law's
+#: estimate, is an imitation when the larger law is the truth: gear compliance fitted
+#: to a backlash gap is a soft overdamped mesh, how soft depending on the slew
+#: (tests/test_loop.py's backlash data: 1/k_g 5.5e-4, c_g 47 under output feedback,
+#: from which the backlash refit reaches the truth; 2.27e-3, c_g 97 under torque
+#: shaping, from which it does not converge in 60 steps, C1 running to 0 at 36x the
+#: noise floor, while from the probe it reaches the truth in 24). The refit keeps the
+#: converged start of lower cost.
+NESTED_START = {"backlash": TRANSMISSION_PROBE}
+
 
 def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
     """The candidates the fitted experiments can show (air-only ones need an air trace)
@@ -673,10 +685,12 @@ def _refit(
     score: ScoreResult,
     selected_values: dict[str, dict[str, float]],
     starts: int,
+    shared_at: dict[str, float] | None = None,
     **fit_options,
 ) -> FitResult:
-    """Refit `current`'s parameters (from its estimate) plus `spec`'s (from the score's
-    one-step estimate, else their defaults), inside the composite model."""
+    """Refit `current`'s parameters (from its estimate; those in `shared_at` from
+    there instead) plus `spec`'s (from the score's one-step estimate, else their
+    defaults), inside the composite model."""
     free = [
         dataclasses.replace(p, initial=float(spec.restart.get(p.name, current.values[p.name])))
         for p in current.context.problem.free
@@ -699,7 +713,46 @@ def _refit(
     effects[spec.name] = {n: v for n, v in selected_values.get(SUBSUMES.get(spec.name), {}).items()}
     if spec.name not in jslew.EFFECTS:  # a departure: its values name its holder, if any
         effects[spec.name] = starts_at
+    if shared_at is not None:
+        free = [
+            dataclasses.replace(p, initial=shared_at[p.name]) if p.name in shared_at else p
+            for p in free
+        ]
     return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
+
+
+def _refit_candidate(
+    comp: Composite,
+    current: FitResult,
+    spec: CandidateSpec,
+    score: ScoreResult,
+    selected_values: dict[str, dict[str, float]],
+    starts: int,
+    **fit_options,
+) -> tuple[FitResult, str]:
+    """`_refit`, and for a nested candidate whose smaller law is selected a second
+    start (`NESTED_START`): the converged one of lower cost, with a note of the starts
+    for the report ("" where there was one)."""
+    args = (comp, current, spec, score, selected_values, starts)
+    refit = _refit(*args, **fit_options)
+    if spec.name not in NESTED_START or SUBSUMES[spec.name] not in selected_values:
+        return refit, ""
+    shared = {n: v for n, v in NESTED_START[spec.name].items() if n in current.values}
+    other = _refit(*args, shared_at=shared, **fit_options)
+    where = ", ".join(f"{n} {v:g}" for n, v in shared.items())
+    if other.converged and (not refit.converged or other.cost < refit.cost):
+        return other, (
+            f"from the score test's probe mesh ({where}); the start at "
+            f"{SUBSUMES[spec.name]}'s estimate "
+            + ("reached a higher cost" if refit.converged else "did not converge")
+        )
+    if refit.converged:
+        return refit, (
+            f"from {SUBSUMES[spec.name]}'s estimate; the start at the score test's "
+            f"probe mesh ({where}) "
+            + ("reached the same or a higher cost" if other.converged else "did not converge")
+        )
+    return refit, ""
 
 
 def close_loop(
@@ -935,9 +988,13 @@ def close_loop(
                 )
             elif name in will_refit:
                 say(f"round {index + 1}: refit {name}")
-                refit = _refit(comp, current, spec, sc, selected_values, refit_starts, **fit_kw)
+                refit, starts_note = _refit_candidate(
+                    comp, current, spec, sc, selected_values, refit_starts, **fit_kw
+                )
                 if refit.converged:
                     error, method = refit.error, "refitted with its parameters free"
+                    if starts_note:
+                        method += f" ({starts_note})"
                     n_eff = _n_eff(refit.n_obs, _lag1(refit))
                     k_extra = len(refit.names) - len(current.names)
                     dec = keep_effect(
