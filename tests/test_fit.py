@@ -342,6 +342,26 @@ def test_transforms_are_classes_and_the_class_is_the_compiled_structure():
         make_transform("logit")
 
 
+def test_an_estimate_at_a_bound_restarts_just_inside_it():
+    """A bounded estimate whose logistic saturated is its bound in floating point (the
+    loop's mesh damping at 150 on tests/test_loop's dead-zone data under torque
+    shaping; the restart from it was refused): `FreeParameter.restarted` starts it
+    1e-6 of the range inside, where the coordinate is finite; values inside, and
+    unbounded ranges, are left as they are."""
+    from fitting.problem._transform import make_transform
+
+    bounded = make_transform("bounded", 0.0, 150.0)
+    at_bound = float(bounded.value(40.0))
+    assert at_bound == 150.0 and not bounded.admits(at_bound)
+    p = fitting.FreeParameter("c_g", initial=1.0, lower=0.0, upper=150.0)
+    for value, start in ((at_bound, 150.0 - 1.5e-4), (0.0, 1.5e-4), (-3.0, 1.5e-4), (7.0, 7.0)):
+        q = p.restarted(value)
+        assert q.initial == pytest.approx(start, rel=1e-12) and bounded.admits(q.initial)
+        assert math.isfinite(bounded.coordinate(q.initial))
+        assert (q.name, q.lower, q.upper) == (p.name, p.lower, p.upper)
+    assert fitting.FreeParameter("C1").restarted(0.0).initial == 0.0  # log: admits decides
+
+
 EXAMPLES = os.path.join(os.path.dirname(jslew.__file__), "examples")
 
 

@@ -26,17 +26,23 @@ import jslew
 from fitting import close_loop
 
 TRUTH_C_V = 2e-5
-EXPERIMENTS = tuple(
-    jslew.LabExperiment(
-        atmosphere=atm,
-        controller="output_feedback",
-        slew_deg=30.0,
-        duration=10.0,
-        rate=40.0,
-        channels=("e_p", "e_o1", "e_o2", "e_a"),
+
+
+def experiments(controller="output_feedback"):
+    """The cases' records: air and vacuum, a 30 degree slew of `controller`."""
+    return tuple(
+        jslew.LabExperiment(
+            atmosphere=atm,
+            controller=controller,
+            slew_deg=30.0,
+            duration=10.0,
+            rate=40.0,
+            channels=("e_p", "e_o1", "e_o2", "e_a"),
+        )
+        for atm in ("air", "vacuum")
     )
-    for atm in ("air", "vacuum")
-)
+
+
 N_MODES = 3
 
 CASES = {  # the longest first (see conftest.py)
@@ -51,7 +57,14 @@ CASES = {  # the longest first (see conftest.py)
 
 
 def lab(
-    effects, seed=1, parameters=None, small_products=None, rtol=1e-9, n_modes=N_MODES, drag="full"
+    effects,
+    seed=1,
+    parameters=None,
+    small_products=None,
+    rtol=1e-9,
+    n_modes=N_MODES,
+    drag="full",
+    controller="output_feedback",
 ):
     truth = jslew.LabTruth(
         effects=tuple(effects),
@@ -60,7 +73,7 @@ def lab(
         drag=drag,
     )
     run = jslew.lab_traces(
-        EXPERIMENTS,
+        experiments(controller),
         truth,
         noise=jslew.LabNoise(relative=0.005),
         seed=seed,
@@ -107,6 +120,14 @@ def test_loop_finds_the_undeclared_effect(effect):
     traces, floor = lab(effects, **DATA.get(effect, {}))
     res = loop(traces)
     check_recovered(res, floor, effect)
+    if effect == "backlash":  # refitted from both starts, the report says which won
+        method = next(
+            c.error_if_added_method
+            for r in res.rounds
+            for c in r.candidates
+            if c.effect == "backlash" and c.refit is not None
+        )
+        assert "probe mesh" in method and "gear_compliance's estimate" in method, method
     for name, value in CASES.get(effect, {}).items():
         if name.startswith("offset_") or name == "c_g":
             continue  # a fraction of the floor / weakly determined

@@ -54,6 +54,13 @@ def register(sub) -> None:
     )
     p.add_argument("--starts", type=int, default=2, help="multistart count per fit")
     p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="refits of a round run at once, on threads (default: the CPUs this process "
+        "may use, at most 4; the result does not depend on it)",
+    )
+    p.add_argument(
         "--quiet",
         action="store_true",
         help="no progress lines on stderr (one a stage of the loop, with the elapsed time)",
@@ -95,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInput(f"--modes = {args.modes}: must be >= 1")
     if not 0 < args.alpha < 1:
         raise InvalidInput(f"--alpha = {args.alpha}: must be in (0, 1)")
+    if args.workers is not None and args.workers < 1:
+        raise InvalidInput(f"--workers = {args.workers}: must be >= 1")
     traces = []
     for atm, path in (("air", args.air), ("vacuum", args.vacuum)):
         if path:
@@ -117,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         max_rounds=args.max_rounds,
         starts=args.starts,
         progress=say,
+        workers=args.workers,
     )
     if say is not None:
         say(f"writing the report into {out}")

@@ -38,7 +38,6 @@ one mode more (one extra compilation).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -196,7 +195,7 @@ def refit_model_order(
     composite's base holds the free parameters that need no effect (the model's own
     and the records'); an effect's (`e_0`, `c_s_e_o1`) exist only with it."""
     prob = current.context.problem
-    free = [dataclasses.replace(p, initial=float(current.values[p.name])) for p in prob.free]
+    free = [p.restarted(current.values[p.name]) for p in prob.free]
     n = prob.n_modes + 1
     plain = set()
     for e in prob.experiments:

@@ -86,6 +86,7 @@ from ..problem._problem import Experiment, FreeParameter, Problem, record_parame
 from ..statistics import _diagnostics as diag
 from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_tests, whiten
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
+from ._ahead import RunAhead, default_workers
 from ._departures import departure_specs, model_order_indicated, refit_model_order
 from ._extrapolate import extrapolation
 from ._selection import (
@@ -692,7 +693,7 @@ def _refit(
     there instead) plus `spec`'s (from the score's one-step estimate, else their
     defaults), inside the composite model."""
     free = [
-        dataclasses.replace(p, initial=float(spec.restart.get(p.name, current.values[p.name])))
+        p.restarted(spec.restart.get(p.name, current.values[p.name]))
         for p in current.context.problem.free
     ]
     step = dict(zip(spec.tested, np.asarray(score.constrained_direction), strict=False))
@@ -774,6 +775,7 @@ def close_loop(
     max_steps: int = 60,
     vacuum_from_air: bool = True,
     progress: Callable[[str], None] | None = None,
+    workers: int | None = None,
 ) -> LoopResult:
     """Run the loop on measured traces (air and/or vacuum, any controller).
 
@@ -816,8 +818,18 @@ def close_loop(
       every pick after the exchange (...)"` where one replaced its pick), then
       `"vacuum from air ..."`. `None` (default): silent.
       (`jslew closeloop` prints them to stderr with the elapsed time.)
+    - `workers`: how many of a round's refits run at once, on threads
+      (`fitting.loop._ahead`); default `fitting.loop._ahead.default_workers()`, the
+      CPUs this process may use, at most 4. The result does not depend on it: the refits
+      are decided in the same order and each is the same pure function of the round's
+      state; a refit started and then passed over costs its time and is dropped. With
+      several, the `"round k: refit <candidate>"` lines come as each refit starts,
+      ahead of the decisions.
     """
     say = progress if progress is not None else _silent
+    workers = default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise InvalidInput(f"close_loop: workers must be at least 1, not {workers}")
     timings = {}
     t_all = time.perf_counter()
     base = Problem(
@@ -950,97 +962,119 @@ def close_loop(
             )
         order_first = order_report is not None and order_report[1] is not None
         best_error, best_floor, best_drop, best_name = math.inf, 0.0, 0.0, None
-        for rank in order:
-            name, (spec, sc) = ranked[rank]
-            refit = None
-            error, method, decision = (
-                predicted[name],
-                "predicted from the score test's one-step estimate (no refit)",
-                "",
-            )
-            t_c = time.perf_counter()
-            smaller = SUBSUMES.get(name)
-            drop_pred = e0**2 - predicted[name] ** 2
-            if name in will_refit and order_first:
-                decision = (
-                    "not refitted: the model order comes first (the n_modes row: its refit "
-                    "is kept); the effects are tested again on the larger model in the "
-                    "next round"
+        # The refits that only the pass-over rule below can stop run ahead, in `order`,
+        # on `workers` threads (`fitting.loop._ahead`): the same decisions and results.
+        specs_of = {ranked[i][0]: ranked[i][1] for i in order}
+
+        def job(name, specs_of=specs_of, state=(comp, current, dict(selected_values))):
+            spec, sc = specs_of[name]
+            return _refit_candidate(*state[:2], spec, sc, state[2], refit_starts, **fit_kw)
+
+        ahead = RunAhead(
+            job,
+            [
+                ranked[i][0]
+                for i in order
+                if ranked[i][0] in will_refit
+                and not order_first
+                and SUBSUMES.get(ranked[i][0]) not in will_refit
+            ],
+            workers,
+            lambda name, index=index: say(f"round {index + 1}: refit {name}"),
+        )
+        try:
+            for rank in order:
+                name, (spec, sc) = ranked[rank]
+                refit = None
+                error, method, decision = (
+                    predicted[name],
+                    "predicted from the score test's one-step estimate (no refit)",
+                    "",
                 )
-            elif name in will_refit and smaller in will_refit:
-                decision = (
-                    f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
-                    f"refitted first, and {name}'s extra parameters are score-tested at "
-                    f"{smaller}'s estimate in the next round if it is kept"
-                )
-            elif (
-                name in will_refit
-                and best_error <= PASS_OVER * best_floor
-                and drop_pred < ALIAS_SHARE * best_drop
-            ):
-                decision = (
-                    f"not refitted: a kept refit ({best_name}) already reached error "
-                    f"{best_error:.4g}, within {PASS_OVER:g}x its residual's noise floor "
-                    f"{best_floor:.4g}, and the score predicts this candidate "
-                    f"{100 * drop_pred / best_drop:.0f} % of that refit's drop (an alias "
-                    f"would need {100 * ALIAS_SHARE:.0f} %, allowing for a one-step "
-                    "prediction's understatement)"
-                )
-            elif name in will_refit:
-                say(f"round {index + 1}: refit {name}")
-                refit, starts_note = _refit_candidate(
-                    comp, current, spec, sc, selected_values, refit_starts, **fit_kw
-                )
-                if refit.converged:
-                    error, method = refit.error, "refitted with its parameters free"
-                    if starts_note:
-                        method += f" ({starts_note})"
-                    n_eff = _n_eff(refit.n_obs, _lag1(refit))
-                    k_extra = len(refit.names) - len(current.names)
-                    dec = keep_effect(
-                        current.cost,
-                        refit.cost,
-                        n_eff,
-                        k_extra,
-                        len(current.names),
-                        n_candidates=n_cand,
-                        alpha=alpha,
-                        n_one_sided=_one_sided_count(spec, refit.names, current.names),
-                        name=name,
+                t_c = time.perf_counter()
+                smaller = SUBSUMES.get(name)
+                drop_pred = e0**2 - predicted[name] ** 2
+                if name in will_refit and order_first:
+                    decision = (
+                        "not refitted: the model order comes first (the n_modes row: its refit "
+                        "is kept); the effects are tested again on the larger model in the "
+                        "next round"
                     )
-                    decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
-                    if dec.keep:
-                        kept.append((name, refit, spec, n_eff, k_extra))
-                        if refit.error < best_error:
-                            best_error, best_floor = refit.error, noise_floor(refit)
-                            best_drop, best_name = current.cost - refit.cost, name
+                elif name in will_refit and smaller in will_refit:
+                    decision = (
+                        f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
+                        f"refitted first, and {name}'s extra parameters are score-tested at "
+                        f"{smaller}'s estimate in the next round if it is kept"
+                    )
+                elif (
+                    name in will_refit
+                    and best_error <= PASS_OVER * best_floor
+                    and drop_pred < ALIAS_SHARE * best_drop
+                ):
+                    decision = (
+                        f"not refitted: a kept refit ({best_name}) already reached error "
+                        f"{best_error:.4g}, within {PASS_OVER:g}x its residual's noise floor "
+                        f"{best_floor:.4g}, and the score predicts this candidate "
+                        f"{100 * drop_pred / best_drop:.0f} % of that refit's drop (an alias "
+                        f"would need {100 * ALIAS_SHARE:.0f} %, allowing for a one-step "
+                        "prediction's understatement)"
+                    )
+                    ahead.skip(name)
+                elif name in will_refit:
+                    (refit, starts_note), seconds = ahead.take(name)
+                    t_c = time.perf_counter() - seconds
+                    if refit.converged:
+                        error, method = refit.error, "refitted with its parameters free"
+                        if starts_note:
+                            method += f" ({starts_note})"
+                        n_eff = _n_eff(refit.n_obs, _lag1(refit))
+                        k_extra = len(refit.names) - len(current.names)
+                        dec = keep_effect(
+                            current.cost,
+                            refit.cost,
+                            n_eff,
+                            k_extra,
+                            len(current.names),
+                            n_candidates=n_cand,
+                            alpha=alpha,
+                            n_one_sided=_one_sided_count(spec, refit.names, current.names),
+                            name=name,
+                        )
+                        decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
+                        if dec.keep:
+                            kept.append((name, refit, spec, n_eff, k_extra))
+                            if refit.error < best_error:
+                                best_error, best_floor = refit.error, noise_floor(refit)
+                                best_drop, best_name = current.cost - refit.cost, name
+                    else:
+                        decision = f"refit did not converge ({refit.status}): not a result"
+                        error, method = None, "refit did not converge"
+                elif sc.p_value >= alpha_c:
+                    decision = f"not refitted: p = {sc.p_value:.2g} >= {alpha_c:.2g}"
+                elif not sc.identifiable:
+                    decision = "not refitted: not identifiable beside the baseline parameters"
                 else:
-                    decision = f"refit did not converge ({refit.status}): not a result"
-                    error, method = None, "refit did not converge"
-            elif sc.p_value >= alpha_c:
-                decision = f"not refitted: p = {sc.p_value:.2g} >= {alpha_c:.2g}"
-            elif not sc.identifiable:
-                decision = "not refitted: not identifiable beside the baseline parameters"
-            else:
-                decision = f"not refitted: ranked {rank + 1} (only the top {refit_top} are)"
-            reports.append(
-                CandidateReport(
-                    effect=name,
-                    score=float(sc.statistic),
-                    p_value=float(sc.p_value),
-                    dof=int(sc.dof),
-                    direction={
-                        n: float(d)
-                        for n, d in zip(spec.tested, np.asarray(sc.direction), strict=False)
-                    },
-                    identifiable=bool(sc.identifiable),
-                    error_if_added=error,
-                    error_if_added_method=method,
-                    refit=refit,
-                    decision=decision,
-                    seconds=time.perf_counter() - t_c,
+                    decision = f"not refitted: ranked {rank + 1} (only the top {refit_top} are)"
+                reports.append(
+                    CandidateReport(
+                        effect=name,
+                        score=float(sc.statistic),
+                        p_value=float(sc.p_value),
+                        dof=int(sc.dof),
+                        direction={
+                            n: float(d)
+                            for n, d in zip(spec.tested, np.asarray(sc.direction), strict=False)
+                        },
+                        identifiable=bool(sc.identifiable),
+                        error_if_added=error,
+                        error_if_added_method=method,
+                        refit=refit,
+                        decision=decision,
+                        seconds=time.perf_counter() - t_c,
+                    )
                 )
-            )
+        finally:
+            ahead.close()
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
         if not significant:  # the spectrum's sign only
             order_report = _model_order(
@@ -1227,7 +1261,7 @@ def close_loop(
                 if e.atmosphere == "vacuum"
             }
             free = [
-                dataclasses.replace(p, initial=float(result.values[p.name]))
+                p.restarted(result.values[p.name])
                 for p in prob.free
                 if (record_parameter(p.name) or ("", ""))[1] not in vacuum
             ]
@@ -1448,7 +1482,7 @@ def _without(
     nulls), every other parameter free from its current estimate."""
     drop = set(spec.refit)
     free = [
-        dataclasses.replace(p, initial=float(current.values[p.name]))
+        p.restarted(current.values[p.name])
         for p in current.context.problem.free
         if p.name not in drop
     ]
@@ -1474,7 +1508,7 @@ def _swap(
     stay = {q for v in effects.values() for q in v} | {q for into, _ in new for q in into.refit}
     drop = {q for out, _, _ in changes for q in out.refit} - stay
     free = [
-        dataclasses.replace(p, initial=float(current.values[p.name]))
+        p.restarted(current.values[p.name])
         for p in current.context.problem.free
         if p.name not in drop
     ]

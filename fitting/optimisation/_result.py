@@ -321,8 +321,16 @@ def analyse(names, transforms, u, jac, residuals, n_obs):
     cov_u[:, undetermined] = np.nan
     for j in np.flatnonzero(undetermined):
         cov_u[j, j] = math.inf
-    se_v = np.abs(slope) * se_u
-    cov_v = cov_u * np.outer(slope, slope)
+    # An undetermined parameter whose coordinate saturated (a bounded one at its bound:
+    # slope 0) is undetermined in value too, not 0 * inf.
+    with np.errstate(invalid="ignore"):
+        se_v = np.abs(slope) * se_u
+        cov_v = cov_u * np.outer(slope, slope)
+    se_v[undetermined] = math.inf
+    cov_v[undetermined, :] = np.nan
+    cov_v[:, undetermined] = np.nan
+    for j in np.flatnonzero(undetermined):
+        cov_v[j, j] = math.inf
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_u / np.outer(se_u, se_u)
     corr[undetermined, :] = np.nan

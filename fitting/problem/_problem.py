@@ -228,6 +228,11 @@ class FreeParameter:
         except ValueError as e:
             raise InvalidInput(f"free parameter {self.name!r}: {e}") from None
 
+    def restarted(self, value: float) -> FreeParameter:
+        """This parameter starting at `value`, an earlier fit's estimate, moved just
+        inside its bounds where it reached one (`Transform.inside`)."""
+        return dataclasses.replace(self, initial=self.resolved_transform().inside(value))
+
     def owner(self) -> str:
         owner = self.belongs_to
         if record_parameter(self.name) is not None:

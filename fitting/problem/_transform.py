@@ -76,6 +76,18 @@ class AbstractTransform(eqx.Module):
         lo, hi = self.interval()
         return bool(np.isfinite(v)) and lo < v < hi
 
+    def inside(self, v) -> float:
+        """`v`, or, where it is at or past a finite end of a finite range, the value
+        1e-6 of the range inside that end: an estimate whose coordinate ran off to
+        infinity (a saturated logistic returns its bound itself in floating point) as
+        a start. Unbounded ranges are left as they are (`admits` decides)."""
+        v = float(v)
+        lo, hi = self.interval()
+        if self.admits(v) or not (math.isfinite(lo) and math.isfinite(hi)) or np.isnan(v):
+            return v
+        margin = 1e-6 * (hi - lo)
+        return lo + margin if v <= lo else hi - margin
+
 
 #: The name fitting's modules annotate transforms with.
 Transform = AbstractTransform

@@ -40,6 +40,7 @@ import os
 import pickle
 import sys
 import tempfile
+import threading
 import types
 import zlib
 from pathlib import Path
@@ -69,6 +70,7 @@ _JAX_SETTINGS = (
 
 _folder: Path | None = None
 _memory: dict[str, tuple] = {}
+_finding = threading.Lock()
 
 
 class _Refused(Exception):
@@ -106,12 +108,18 @@ def cached_call(fun, jitted, args, kwargs):
     dynamic = eqx.filter((args, kwargs), eqx.is_array)
     entry = _memory.get(key)
     if entry is None:
-        entry = _load(key, dynamic)
-        if entry is not None:
-            jax.monitoring.record_event(LOADED)
-    if entry is None:
-        entry = _compile(fun, args, kwargs, key)
-        jax.monitoring.record_event(COMPILED)
+        # One thread at a time finds or makes a program (the loop's refits run on
+        # threads and share one): the others wait for it rather than compile it again,
+        # and `_without_jax_cache` switches a process-wide setting.
+        with _finding:
+            entry = _memory.get(key)
+            if entry is None:
+                entry = _load(key, dynamic)
+                if entry is not None:
+                    jax.monitoring.record_event(LOADED)
+            if entry is None:
+                entry = _compile(fun, args, kwargs, key)
+                jax.monitoring.record_event(COMPILED)
         if entry is None:
             return jitted(*args, **kwargs)
     compiled, out_static = entry

@@ -1,0 +1,101 @@
+"""The loop's refits run ahead on threads (`fitting.loop._ahead.RunAhead`): results in
+the caller's order whatever order the jobs finish in, at most `workers` at once, a
+skipped job never started (or its result dropped), and with one worker nothing runs
+before it is taken. The loop's own results with several workers are those with one:
+`tests/test_example.py` compares the bundled example's, run with the default workers,
+against its golden."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from fitting.loop._ahead import RunAhead, default_workers
+
+
+class Jobs:
+    """Jobs that sleep (later names shorter, so they finish out of order) and record
+    how many run at once."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.running = 0
+        self.most = 0
+        self.ran = []
+        self.started = []
+
+    def __call__(self, name):
+        with self.lock:
+            self.running += 1
+            self.most = max(self.most, self.running)
+            self.ran.append(name)
+        time.sleep(0.05 * (6 - int(name[1:])))
+        with self.lock:
+            self.running -= 1
+        return f"result of {name}"
+
+
+NAMES = [f"j{i}" for i in range(6)]
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_results_come_in_order_with_at_most_workers_at_once(workers):
+    jobs = Jobs()
+    ahead = RunAhead(jobs, NAMES, workers, jobs.started.append)
+    try:
+        for name in NAMES:
+            out, seconds = ahead.take(name)
+            assert out == f"result of {name}"
+            assert seconds > 0
+    finally:
+        ahead.close()
+    assert jobs.started == NAMES  # announced in order, each once
+    assert sorted(jobs.ran) == NAMES
+    assert jobs.most <= workers
+    if workers > 1:
+        assert jobs.most == workers  # they did run at once
+
+
+def test_skipped_jobs_are_not_started_or_their_results_are_dropped():
+    jobs = Jobs()
+    ahead = RunAhead(jobs, NAMES, 2, jobs.started.append)
+    try:
+        assert ahead.take("j0")[0] == "result of j0"  # j1 and j2 have started by now
+        ahead.skip("j1")  # started: dropped
+        ahead.skip("j4")  # not started: never is
+        for name in ("j2", "j3", "j5"):
+            assert ahead.take(name)[0] == f"result of {name}"
+    finally:
+        ahead.close()
+    assert "j4" not in jobs.ran and "j4" not in jobs.started
+
+
+def test_one_worker_runs_each_job_when_it_is_taken():
+    jobs = Jobs()
+    ahead = RunAhead(jobs, NAMES, 1, jobs.started.append)
+    assert jobs.started == []  # nothing ahead
+    ahead.take("j0")
+    ahead.skip("j1")
+    assert jobs.ran == ["j0"]
+    ahead.close()
+
+
+def test_an_exception_in_a_job_reaches_the_caller():
+    def job(name):
+        if name == "j1":
+            raise ValueError("j1 failed")
+        return name
+
+    ahead = RunAhead(job, NAMES[:3], 2, lambda name: None)
+    try:
+        assert ahead.take("j0")[0] == "j0"
+        with pytest.raises(ValueError, match="j1 failed"):
+            ahead.take("j1")
+    finally:
+        ahead.close()
+
+
+def test_default_workers_is_within_one_and_four():
+    assert 1 <= default_workers() <= 4
