@@ -24,7 +24,6 @@ class Jobs:
         self.running = 0
         self.most = 0
         self.ran = []
-        self.started = []
 
     def __call__(self, name):
         with self.lock:
@@ -43,7 +42,7 @@ NAMES = [f"j{i}" for i in range(6)]
 @pytest.mark.parametrize("workers", [1, 2, 3])
 def test_results_come_in_order_with_at_most_workers_at_once(workers):
     jobs = Jobs()
-    ahead = RunAhead(jobs, NAMES, workers, jobs.started.append)
+    ahead = RunAhead(jobs, NAMES, workers)
     try:
         for name in NAMES:
             out, seconds = ahead.take(name)
@@ -51,8 +50,7 @@ def test_results_come_in_order_with_at_most_workers_at_once(workers):
             assert seconds > 0
     finally:
         ahead.close()
-    assert jobs.started == NAMES  # announced in order, each once
-    assert sorted(jobs.ran) == NAMES
+    assert sorted(jobs.ran) == NAMES  # each once
     assert jobs.most <= workers
     if workers > 1:
         assert jobs.most == workers  # they did run at once
@@ -60,7 +58,7 @@ def test_results_come_in_order_with_at_most_workers_at_once(workers):
 
 def test_skipped_jobs_are_not_started_or_their_results_are_dropped():
     jobs = Jobs()
-    ahead = RunAhead(jobs, NAMES, 2, jobs.started.append)
+    ahead = RunAhead(jobs, NAMES, 2)
     try:
         assert ahead.take("j0")[0] == "result of j0"  # j1 and j2 have started by now
         ahead.skip("j1")  # started: dropped
@@ -69,13 +67,14 @@ def test_skipped_jobs_are_not_started_or_their_results_are_dropped():
             assert ahead.take(name)[0] == f"result of {name}"
     finally:
         ahead.close()
-    assert "j4" not in jobs.ran and "j4" not in jobs.started
+    assert "j4" not in jobs.ran
 
 
 def test_one_worker_runs_each_job_when_it_is_taken():
     jobs = Jobs()
-    ahead = RunAhead(jobs, NAMES, 1, jobs.started.append)
-    assert jobs.started == []  # nothing ahead
+    ahead = RunAhead(jobs, NAMES, 1)
+    time.sleep(0.05)
+    assert jobs.ran == []  # nothing ahead
     ahead.take("j0")
     ahead.skip("j1")
     assert jobs.ran == ["j0"]
@@ -88,7 +87,7 @@ def test_an_exception_in_a_job_reaches_the_caller():
             raise ValueError("j1 failed")
         return name
 
-    ahead = RunAhead(job, NAMES[:3], 2, lambda name: None)
+    ahead = RunAhead(job, NAMES[:3], 2)
     try:
         assert ahead.take("j0")[0] == "j0"
         with pytest.raises(ValueError, match="j1 failed"):

@@ -36,8 +36,6 @@ class RunAhead:
     - `skip(name)`: it will not be taken (not started: it never is; started: its result
       is dropped).
     - `close()`: waits for what is still running (started, then skipped).
-
-    `on_start(name)` is called, on the caller's thread, as each job starts.
     """
 
     def __init__(
@@ -45,12 +43,10 @@ class RunAhead:
         job: Callable[[str], object],
         names: Sequence[str],
         workers: int,
-        on_start: Callable[[str], None],
     ):
         self._job = job
         self._queue = list(names)
         self._workers = int(workers)
-        self._on_start = on_start
         self._started: dict[str, concurrent.futures.Future] = {}
         self._pool = (
             concurrent.futures.ThreadPoolExecutor(self._workers) if self._workers > 1 else None
@@ -67,7 +63,6 @@ class RunAhead:
             return
         while self._queue and len(self._started) < self._workers:
             name = self._queue.pop(0)
-            self._on_start(name)
             self._started[name] = self._pool.submit(self._timed, name)
 
     def take(self, name: str):
@@ -75,7 +70,6 @@ class RunAhead:
         if future is None:
             if name in self._queue:
                 self._queue.remove(name)
-            self._on_start(name)
             out = self._timed(name)
         else:
             self._fill()

@@ -822,9 +822,10 @@ def close_loop(
       (`fitting.loop._ahead`); default `fitting.loop._ahead.default_workers()`, the
       CPUs this process may use, at most 4. The result does not depend on it: the refits
       are decided in the same order and each is the same pure function of the round's
-      state; a refit started and then passed over costs its time and is dropped. With
-      several, the `"round k: refit <candidate>"` lines come as each refit starts,
-      ahead of the decisions.
+      state; a refit started and then passed over costs its time and is dropped. The
+      `"round k: refit <candidate>"` lines come as the loop takes each refit's result
+      (with several workers it may have started earlier), so they name exactly the
+      refits the rounds report.
     """
     say = progress if progress is not None else _silent
     workers = default_workers() if workers is None else int(workers)
@@ -980,7 +981,6 @@ def close_loop(
                 and SUBSUMES.get(ranked[i][0]) not in will_refit
             ],
             workers,
-            lambda name, index=index: say(f"round {index + 1}: refit {name}"),
         )
         try:
             for rank in order:
@@ -1021,6 +1021,7 @@ def close_loop(
                     )
                     ahead.skip(name)
                 elif name in will_refit:
+                    say(f"round {index + 1}: refit {name}")
                     (refit, starts_note), seconds = ahead.take(name)
                     t_c = time.perf_counter() - seconds
                     if refit.converged:
