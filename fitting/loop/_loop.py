@@ -722,19 +722,11 @@ def _refit(
     return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
 
 
-def _refit_candidate(
-    comp: Composite,
-    current: FitResult,
-    spec: CandidateSpec,
-    score: ScoreResult,
-    selected_values: dict[str, dict[str, float]],
-    starts: int,
-    **fit_options,
-) -> tuple[FitResult, str]:
-    """`_refit`, and for a nested candidate whose smaller law is selected a second
-    start (`NESTED_START`): the converged one of lower cost, with a note of the starts
-    for the report ("" where there was one)."""
-    args = (comp, current, spec, score, selected_values, starts)
+def _refit_candidate(*args, **fit_options) -> tuple[FitResult, str]:
+    """`_refit(*args, **fit_options)`, and for a nested candidate whose smaller law is
+    selected a second start (`NESTED_START`): the converged one of lower cost, with a
+    note of the starts for the report ("" where there was one)."""
+    _, current, spec, _, selected_values, _ = args
     refit = _refit(*args, **fit_options)
     if spec.name not in NESTED_START or SUBSUMES[spec.name] not in selected_values:
         return refit, ""
