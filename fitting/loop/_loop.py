@@ -466,6 +466,16 @@ TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 10.0}
 #: converged start of lower cost.
 NESTED_START = {"backlash": TRANSMISSION_PROBE}
 
+#: A second start for the refit of a law with a non-smooth null (friction, the dead
+#: zone): small, 0.1 N m (0.1 % of the motor's stall torque, see `SECANT`) and 0.1 V.
+#: The score's one-step estimate from the secant at the null can overshoot into
+#: another basin, where the baseline imitates the law with drag: on
+#: tests/test_loop.py's data under torque shaping (truth T_c 3 N m, e_0 0.4 V;
+#: baseline C1 200-280, C_v 35-54x the truth's), refits from T_c 10 or e_0 1.5 converge at 220-250x the noise floor with
+#: C_v negative, from T_c 0.1-3 or e_0 0.02-0.4 to the truth in 12-49 LM steps
+#: (0.1 V: 30).
+SMALL_START = {"T_c": 0.1, "e_0": 0.1}
+
 
 def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
     """The candidates the fitted experiments can show (air-only ones need an air trace)
@@ -686,10 +696,10 @@ def _refit(
     score: ScoreResult,
     selected_values: dict[str, dict[str, float]],
     starts: int,
-    shared_at: dict[str, float] | None = None,
+    start_at: dict[str, float] | None = None,
     **fit_options,
 ) -> FitResult:
-    """Refit `current`'s parameters (from its estimate; those in `shared_at` from
+    """Refit `current`'s parameters (from its estimate; those in `start_at` from
     there instead) plus `spec`'s (from the score's one-step estimate, else their
     defaults), inside the composite model."""
     free = [
@@ -714,35 +724,40 @@ def _refit(
     effects[spec.name] = {n: v for n, v in selected_values.get(SUBSUMES.get(spec.name), {}).items()}
     if spec.name not in jslew.EFFECTS:  # a departure: its values name its holder, if any
         effects[spec.name] = starts_at
-    if shared_at is not None:
+    if start_at is not None:
         free = [
-            dataclasses.replace(p, initial=shared_at[p.name]) if p.name in shared_at else p
+            dataclasses.replace(p, initial=start_at[p.name]) if p.name in start_at else p
             for p in free
         ]
     return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
 
 
 def _refit_candidate(*args, **fit_options) -> tuple[FitResult, str]:
-    """`_refit(*args, **fit_options)`, and for a nested candidate whose smaller law is
-    selected a second start (`NESTED_START`): the converged one of lower cost, with a
-    note of the starts for the report ("" where there was one)."""
+    """`_refit(*args, **fit_options)`, and a second start where the first may lie in
+    another basin: a nested candidate whose smaller law is selected (`NESTED_START`),
+    a law with a non-smooth null (`SMALL_START`). The converged one of lower cost, with
+    a note of the starts for the report ("" where there was one)."""
     _, current, spec, _, selected_values, _ = args
     refit = _refit(*args, **fit_options)
-    if spec.name not in NESTED_START or SUBSUMES[spec.name] not in selected_values:
+    if spec.name in NESTED_START and SUBSUMES[spec.name] in selected_values:
+        at = {n: v for n, v in NESTED_START[spec.name].items() if n in current.values}
+        first = f"{SUBSUMES[spec.name]}'s estimate"
+        second = "the score test's probe mesh"
+    elif any(n in SMALL_START for n in spec.refit) and spec.name not in SUBSUMES:
+        at = {n: SMALL_START[n] for n in spec.refit if n in SMALL_START}
+        first, second = "the score's one-step estimate", "a small law"
+    else:
         return refit, ""
-    shared = {n: v for n, v in NESTED_START[spec.name].items() if n in current.values}
-    other = _refit(*args, shared_at=shared, **fit_options)
-    where = ", ".join(f"{n} {v:g}" for n, v in shared.items())
+    other = _refit(*args, start_at=at, **fit_options)
+    where = ", ".join(f"{n} {v:g}" for n, v in at.items())
     if other.converged and (not refit.converged or other.cost < refit.cost):
         return other, (
-            f"from the score test's probe mesh ({where}); the start at "
-            f"{SUBSUMES[spec.name]}'s estimate "
+            f"from {second} ({where}); the start at {first} "
             + ("reached a higher cost" if refit.converged else "did not converge")
         )
     if refit.converged:
         return refit, (
-            f"from {SUBSUMES[spec.name]}'s estimate; the start at the score test's "
-            f"probe mesh ({where}) "
+            f"from {first}; the start at {second} ({where}) "
             + ("reached the same or a higher cost" if other.converged else "did not converge")
         )
     return refit, ""
