@@ -467,13 +467,16 @@ TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 10.0}
 NESTED_START = {"backlash": TRANSMISSION_PROBE}
 
 #: A second start for the refit of a law with a non-smooth null (friction, the dead
-#: zone): small, 0.1 N m (0.1 % of the motor's stall torque, see `SECANT`) and 0.1 V.
-#: The score's one-step estimate from the secant at the null can overshoot into
-#: another basin, where the baseline imitates the law with drag: on
-#: tests/test_loop.py's data under torque shaping (truth T_c 3 N m, e_0 0.4 V;
-#: baseline C1 200-280, C_v 35-54x the truth's), refits from T_c 10 or e_0 1.5 converge at 220-250x the noise floor with
-#: C_v negative, from T_c 0.1-3 or e_0 0.02-0.4 to the truth in 12-49 LM steps
-#: (0.1 V: 30).
+#: zone): small, 0.1 N m (0.1 % of the motor's stall torque, see `SECANT`) and 0.1 V,
+#: with the baseline's own parameters where the baseline fit started (`BASELINE`: the
+#: preset drag, C_v 1e-5) rather than at their estimate, which may be the imitation.
+#: The score's one-step estimate from the secant at the null can overshoot into a
+#: basin where the baseline imitates the law with drag: on tests/test_loop.py's data
+#: under torque shaping (truth T_c 3 N m, e_0 0.4 V; baseline C1 200-280, C_v 35-54x
+#: the truth's), refits from T_c 10 or e_0 1.5 converge at 220-250x the noise floor
+#: with C_v negative (the loop's one-step T_c was 4.6: 150x). From T_c 0.1 with the
+#: baseline's estimate the refit had not converged in 60 steps (C1 still 4.2, 1.04x
+#: the floor); with the preset it reaches the truth in 43.
 SMALL_START = {"T_c": 0.1, "e_0": 0.1}
 
 
@@ -744,8 +747,15 @@ def _refit_candidate(*args, **fit_options) -> tuple[FitResult, str]:
         first = f"{SUBSUMES[spec.name]}'s estimate"
         second = "the score test's probe mesh"
     elif any(n in SMALL_START for n in spec.refit) and spec.name not in SUBSUMES:
-        at = {n: SMALL_START[n] for n in spec.refit if n in SMALL_START}
-        first, second = "the score's one-step estimate", "a small law"
+        problem = current.context.problem
+        at = {
+            p.name: p.initial if p.initial is not None else problem.preset_value(p.name)
+            for p in BASELINE
+            if p.name in current.values
+        }
+        at.update({n: SMALL_START[n] for n in spec.refit if n in SMALL_START})
+        first = "the score's one-step estimate"
+        second = "a small law with the baseline's parameters where the baseline fit started"
     else:
         return refit, ""
     other = _refit(*args, start_at=at, **fit_options)
