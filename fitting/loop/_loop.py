@@ -468,16 +468,19 @@ NESTED_START = {"backlash": TRANSMISSION_PROBE}
 
 #: A second start for the refit of a law with a non-smooth null (friction, the dead
 #: zone): small, 0.1 N m (0.1 % of the motor's stall torque, see `SECANT`) and 0.1 V,
-#: with the baseline's own parameters where the baseline fit started (`BASELINE`: the
-#: preset drag, C_v 1e-5) rather than at their estimate, which may be the imitation.
-#: The score's one-step estimate from the secant at the null can overshoot into a
-#: basin where the baseline imitates the law with drag: on tests/test_loop.py's data
-#: under torque shaping (truth T_c 3 N m, e_0 0.4 V; baseline C1 200-280, C_v 35-54x
-#: the truth's), refits from T_c 10 or e_0 1.5 converge at 220-250x the noise floor
-#: with C_v negative (the loop's one-step T_c was 4.6: 150x). From T_c 0.1 with the
-#: baseline's estimate the refit had not converged in 60 steps (C1 still 4.2, 1.04x
-#: the floor); with the preset it reaches the truth in 43.
+#: given `SMALL_START_STEPS` times the loop's LM step limit (a refit not converged at
+#: the limit goes on from where it stopped). The score's one-step
+#: estimate from the secant at the null can overshoot into a basin where the baseline
+#: imitates the law with drag: on tests/test_loop.py's data under torque shaping
+#: (truth T_c 3 N m, e_0 0.4 V; baseline C1 200-280, C_v 35-54x the truth's), refits
+#: from T_c 10 or e_0 1.5 converge at 220-250x the noise floor with C_v negative (the
+#: loop's one-step T_c was 4.6: 150x; its e_0 0.51 had not converged in 60 steps, at
+#: 4.8x). From T_c 0.1 and e_0 0.1 the refits walk towards the truth as the baseline's
+#: imitation unwinds, slowly: at 60 steps they were at 1.04x and 1.007x the floor, not
+#: converged. (Starting the baseline's parameters at the preset instead converged
+#: friction in 43 steps but sent the dead zone to e_0 1.5 at 247x.)
 SMALL_START = {"T_c": 0.1, "e_0": 0.1}
+SMALL_START_STEPS = 2
 
 
 def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
@@ -747,18 +750,17 @@ def _refit_candidate(*args, **fit_options) -> tuple[FitResult, str]:
         first = f"{SUBSUMES[spec.name]}'s estimate"
         second = "the score test's probe mesh"
     elif any(n in SMALL_START for n in spec.refit) and spec.name not in SUBSUMES:
-        problem = current.context.problem
-        at = {
-            p.name: p.initial if p.initial is not None else problem.preset_value(p.name)
-            for p in BASELINE
-            if p.name in current.values
-        }
-        at.update({n: SMALL_START[n] for n in spec.refit if n in SMALL_START})
-        first = "the score's one-step estimate"
-        second = "a small law with the baseline's parameters where the baseline fit started"
+        at = {n: SMALL_START[n] for n in spec.refit if n in SMALL_START}
+        first, second = "the score's one-step estimate", "a small law"
     else:
         return refit, ""
     other = _refit(*args, start_at=at, **fit_options)
+    for _ in range(SMALL_START_STEPS - 1 if at.keys() & SMALL_START.keys() else 0):
+        # From a small law the walk is longer (the baseline's imitation unwinds): it
+        # goes on from where it stopped (the same compiled program).
+        if other.converged or not all(map(math.isfinite, other.values.values())):
+            break
+        other = _refit(*args, start_at=dict(other.values), **fit_options)
     where = ", ".join(f"{n} {v:g}" for n, v in at.items())
     if other.converged and (not refit.converged or other.cost < refit.cost):
         return other, (
