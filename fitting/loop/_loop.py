@@ -469,16 +469,16 @@ NESTED_START = {"backlash": TRANSMISSION_PROBE}
 #: A second start for the refit of a law with a non-smooth null (friction, the dead
 #: zone): small, 0.1 N m (0.1 % of the motor's stall torque, see `SECANT`) and 0.1 V,
 #: given `SMALL_START_STEPS` times the loop's LM step limit (a refit not converged at
-#: the limit goes on from where it stopped). The score's one-step
-#: estimate from the secant at the null can overshoot into a basin where the baseline
-#: imitates the law with drag: on tests/test_loop.py's data under torque shaping
-#: (truth T_c 3 N m, e_0 0.4 V; baseline C1 200-280, C_v 35-54x the truth's), refits
-#: from T_c 10 or e_0 1.5 converge at 220-250x the noise floor with C_v negative (the
-#: loop's one-step T_c was 4.6: 150x; its e_0 0.51 had not converged in 60 steps, at
-#: 4.8x). From T_c 0.1 and e_0 0.1 the refits walk towards the truth as the baseline's
-#: imitation unwinds, slowly: at 60 steps they were at 1.04x and 1.007x the floor, not
-#: converged. (Starting the baseline's parameters at the preset instead converged
-#: friction in 43 steps but sent the dead zone to e_0 1.5 at 247x.)
+#: the limit goes on from where it stopped). The score's one-step estimate from the
+#: secant at the null can overshoot into a basin where the baseline imitates the law
+#: with drag: on tests/test_loop.py's data under torque shaping (truth T_c 3 N m, e_0
+#: 0.4 V; baseline C1 200-280, C_v 35-54x the truth's), refits from T_c 10 or e_0 1.5
+#: converge at 220-250x the noise floor with C_v negative (the loop's one-step T_c was
+#: 4.6: 150x; its e_0 0.51 had not converged in 60 steps, at 4.8x). From T_c 0.1 and e_0
+#: 0.1 the refits walk towards the truth as the baseline's imitation unwinds, slowly: at
+#: 60 steps they were at 1.04x and 1.007x the floor, not converged. (Starting the
+#: baseline's parameters at the preset instead converged friction in 43 steps but sent
+#: the dead zone to e_0 1.5 at 247x.)
 SMALL_START = {"T_c": 0.1, "e_0": 0.1}
 SMALL_START_STEPS = 2
 
