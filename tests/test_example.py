@@ -11,8 +11,8 @@ the vacuum prediction (not a minimum) to 1e-6 relative. The selection and the or
 of the candidates must be the same.
 
 The same run holds the command's contract: progress on stderr, one line a stage (a
-line for each refit as it starts, exactly those the report's rounds say were
-refitted); the report's JSON keys and files; a missing input refused with exit
+line for each refit as the loop takes it, exactly those the report's rounds say
+were refitted); the report's JSON keys and files; a missing input refused with exit
 status 2.
 """
 
@@ -43,7 +43,7 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
     assert stages[1:3] == ["round 1: diagnostics", "round 1: score tests"], err
     assert stages[-2].startswith("vacuum from air"), err
     assert stages[-1] == f"writing the report into {out}", err
-    # A line for each refit as it starts, exactly the refits each round's report holds
+    # A line for each refit as the loop takes it, exactly the refits each round's report holds
     # (its candidates' rows say whether they were refitted; the model order's row is
     # "refit with n modes").
     for rd in rep["rounds"]:
