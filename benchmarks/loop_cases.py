@@ -37,12 +37,12 @@ CONTROLLERS = ("output_feedback", "torque_shaping")
 NAMES = (*test_loop.CASES, "control")
 
 
-def run_case(name: str, controller: str) -> dict:
+def run_case(name: str, controller: str, workers: int | None = None) -> dict:
     effect = None if name == "control" else name
     effects = [jslew.make_effect(effect, **test_loop.CASES[effect])] if effect else []
     traces, floor = test_loop.lab(effects, controller=controller, **test_loop.DATA.get(name, {}))
     t0 = time.perf_counter()
-    res = test_loop.loop(traces)
+    res = test_loop.loop(traces, workers=workers)
     wall = time.perf_counter() - t0
     want = (effect,) if effect else ()
     refits = [
@@ -64,6 +64,7 @@ def run_case(name: str, controller: str) -> dict:
         "verdict": res.verdict_label,
         "refits": refits,
         "wall_s": wall,
+        "workers": workers,
     }
 
 
@@ -86,6 +87,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", nargs="*", default=list(NAMES), help="default: all")
     ap.add_argument("--controllers", nargs="*", default=list(CONTROLLERS), help="default: both")
+    ap.add_argument("--workers", type=int, default=None, help="the loop's (default its own)")
     ap.add_argument("--json", default=None, help="append each case's row to this file")
     ap.add_argument("--table", default=None, help="only print the table of this --json file")
     args = ap.parse_args()
@@ -103,7 +105,7 @@ def main():
         rows = []
         for controller in args.controllers:
             for name in args.cases:
-                row = run_case(name, controller)
+                row = run_case(name, controller, args.workers)
                 rows.append(row)
                 print(
                     f"{name} ({controller}): selected {row['selected']}; error/floor "

@@ -86,9 +86,15 @@ def lab(
     return traces, floor
 
 
-def loop(traces, drag="full"):
+def loop(traces, drag="full", workers=None):
     return close_loop(
-        traces, n_modes=N_MODES, drag=drag, max_rounds=2, starts=1, vacuum_from_air=False
+        traces,
+        n_modes=N_MODES,
+        drag=drag,
+        max_rounds=2,
+        starts=1,
+        vacuum_from_air=False,
+        workers=workers,
     )
 
 
