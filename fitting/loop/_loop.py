@@ -19,8 +19,9 @@ One round:
 4. **Refit** every significant candidate (one-sided $p$ below $\alpha$ / candidates)
    with its parameters free, from the score's one-step estimate, most promising first
    (by the score's predicted error); once a kept refit is within 1.1x its residual's
-   noise floor, a candidate whose score predicts under a quarter of that refit's drop
-   is passed over (it could be no alias of it). Every fit runs inside one composite
+   noise floor, or has left at most 1 % of the sum of squares above it, a candidate
+   whose score predicts under a quarter of that refit's drop is passed over (it could
+   be no alias of it). Every fit runs inside one composite
    model (`fitting.optimisation._composite`: all candidates present, the others pinned at their
    nulls), so the refits share one compiled program. A nested candidate (backlash holds
    gear compliance) is refitted once the smaller one is selected, its extra parameter
@@ -302,6 +303,15 @@ PASS_OVER = 1.1
 #: of squares: then it may be an alias and is refitted (a dead zone's one-step
 #: prediction from its null understates its refit fourfold).
 ALIAS_SHARE = 0.25
+
+#: ... or, short of the floor, a kept refit that left at most this share of what the
+#: round's model did not explain above that refit's noise floor: a candidate the score
+#: predicts under `ALIAS_SHARE` of its drop could then be no alias of it, nor explain
+#: more, without the same fourfold understatement (it would need the refit's drop and
+#: a little more). So a round whose model lacks a second, small departure (the example's
+#: missing modes, ~1.3x the floor after gear compliance's refit) does not refit every
+#: other significant candidate of the library to learn that each explains less.
+EXPLAINED_SHARE = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1027,13 +1037,25 @@ def close_loop(
                     )
                 elif (
                     name in will_refit
-                    and best_error <= PASS_OVER * best_floor
+                    and (
+                        best_error <= PASS_OVER * best_floor
+                        or best_error**2 - best_floor**2
+                        <= EXPLAINED_SHARE * (e0**2 - best_floor**2)
+                    )
                     and drop_pred < ALIAS_SHARE * best_drop
                 ):
+                    reached = (
+                        f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}"
+                        if best_error <= PASS_OVER * best_floor
+                        else f"{best_error / best_floor:.2g}x its residual's noise floor "
+                        f"{best_floor:.4g}, leaving "
+                        f"{100 * (best_error**2 - best_floor**2) / (e0**2 - best_floor**2):.2g} % "
+                        f"of the sum of squares above that floor (at most "
+                        f"{100 * EXPLAINED_SHARE:g} %)"
+                    )
                     decision = (
                         f"not refitted: a kept refit ({best_name}) already reached error "
-                        f"{best_error:.4g}, within {PASS_OVER:g}x its residual's noise floor "
-                        f"{best_floor:.4g}, and the score predicts this candidate "
+                        f"{best_error:.4g}, {reached}, and the score predicts this candidate "
                         f"{100 * drop_pred / best_drop:.0f} % of that refit's drop (an alias "
                         f"would need {100 * ALIAS_SHARE:.0f} %, allowing for a one-step "
                         "prediction's understatement)"
