@@ -13,6 +13,15 @@ set_process_flags()
 # depend on what an earlier run left there. tests/test_compile_cache.py asks for its own.
 os.environ["JSLEW_NO_CACHE"] = "1"
 
+# A loop's refits run ahead on threads by default (`fitting.loop._ahead`), as many as
+# the process may use CPUs. The suite's two xdist workers already keep both cores busy:
+# there a refit run ahead only competes with the other worker, and one started and then
+# passed over is CPU lost. So the suite's loops (the CLI's too) default to one worker;
+# tests/test_run_ahead.py tests the threads, and asks for them by number.
+import fitting.loop._loop as _loop  # noqa: E402
+
+_loop.default_workers = lambda: 1
+
 # Let tests import the benchmarks' independent numpy model.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
