@@ -89,6 +89,16 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
         for name, value in effect["parameters"].items():
             if name in rep["params_after"]:
                 assert value == rep["params_after"][name], (effect["name"], name)
+    # Round 1's gear compliance refit leaves ~0.005 % of the sum of squares above its
+    # floor (the missing modes, 1.3x it): the candidates the score predicts under a
+    # quarter of its drop are passed over (`fitting.loop._loop.EXPLAINED_SHARE`), the
+    # others refitted.
+    first = rep["rounds"][0]["candidates"]
+    passed = [c for c in first if "of the sum of squares above that floor" in c["decision"]]
+    assert passed and len(passed) < len(first), [c["decision"] for c in first]
+    for c in passed:  # printed to 4 digits: one lies within 0.1 % of the rule's 25 %
+        share = float(c["decision"].split("predicts this candidate ")[1].split(" %")[0])
+        assert share <= 25, c["decision"]
     # The result is the reference's.
     assert rep["selected_effects"] == ref["selected_effects"]
     assert rep["explained"] == ref["explained"]

@@ -1056,7 +1056,7 @@ def close_loop(
                     decision = (
                         f"not refitted: a kept refit ({best_name}) already reached error "
                         f"{best_error:.4g}, {reached}, and the score predicts this candidate "
-                        f"{100 * drop_pred / best_drop:.3g} % of that refit's drop (an alias "
+                        f"{100 * drop_pred / best_drop:.4g} % of that refit's drop (an alias "
                         f"would need {100 * ALIAS_SHARE:.0f} %, allowing for a one-step "
                         "prediction's understatement)"
                     )
