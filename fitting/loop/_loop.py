@@ -1038,18 +1038,17 @@ def close_loop(
                 elif (
                     name in will_refit
                     and (
-                        best_error <= PASS_OVER * best_floor
-                        or best_error**2 - best_floor**2
+                        (at_floor := best_error <= PASS_OVER * best_floor)
+                        or (left := best_error**2 - best_floor**2)
                         <= EXPLAINED_SHARE * (e0**2 - best_floor**2)
                     )
                     and drop_pred < ALIAS_SHARE * best_drop
                 ):
                     reached = (
                         f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}"
-                        if best_error <= PASS_OVER * best_floor
+                        if at_floor
                         else f"{best_error / best_floor:.2g}x its residual's noise floor "
-                        f"{best_floor:.4g}, leaving "
-                        f"{100 * (best_error**2 - best_floor**2) / (e0**2 - best_floor**2):.2g} % "
+                        f"{best_floor:.4g}, leaving {100 * left / (e0**2 - best_floor**2):.2g} % "
                         f"of the sum of squares above that floor (at most "
                         f"{100 * EXPLAINED_SHARE:g} %)"
                     )
