@@ -313,6 +313,19 @@ ALIAS_SHARE = 0.25
 #: other significant candidate of the library to learn that each explains less.
 EXPLAINED_SHARE = 0.01
 
+#: ... or, at any error, a candidate whose law is smooth at its null (no secant: every
+#: effect and departure but friction, the dead zone and the gap) that the score
+#: predicts under this share of the best kept refit's drop: it could be neither the
+#: round's pick nor an alias of it (within ALIAS_BIC it would need nearly that refit's
+#: drop) unless its one-step prediction understated its refit tenfold; it is
+#: score-tested again next round, at the model the round keeps. A smooth law's
+#: prediction is a Gauss-Newton step: the largest understatement measured over the
+#: realistic family and the test family under both controllers was a structure scale's
+#: 3.6x (`EI`: a frequency shift is not linear in the residual; benchmarks/README.md,
+#: "Passing over smooth candidates"). The refits passed over this way are the costly
+#: ones (wrong candidates walking to a bound or into a stiff mesh).
+SMOOTH_SHARE = 0.1
+
 
 @dataclasses.dataclass(frozen=True)
 class CandidateReport:
@@ -1023,6 +1036,14 @@ def close_loop(
                 t_c = time.perf_counter()
                 smaller = SUBSUMES.get(name)
                 drop_pred = e0**2 - predicted[name] ** 2
+                # What the best kept refit so far left above its noise floor, of what the
+                # round's model left there (inf before one is kept).
+                at_floor = best_error <= PASS_OVER * best_floor
+                left, gap = best_error**2 - best_floor**2, e0**2 - best_floor**2
+                explained = at_floor or left <= EXPLAINED_SHARE * gap
+                share = (
+                    f"{100 * drop_pred / best_drop:.4g} % of that refit's drop" if best_drop else ""
+                )
                 if name in will_refit and order_first:
                     decision = (
                         "not refitted: the model order comes first (the n_modes row: its refit "
@@ -1035,29 +1056,32 @@ def close_loop(
                         f"refitted first, and {name}'s extra parameters are score-tested at "
                         f"{smaller}'s estimate in the next round if it is kept"
                     )
-                elif (
-                    name in will_refit
-                    and (
-                        (at_floor := best_error <= PASS_OVER * best_floor)
-                        or (left := best_error**2 - best_floor**2)
-                        <= EXPLAINED_SHARE * (e0**2 - best_floor**2)
-                    )
-                    and drop_pred < ALIAS_SHARE * best_drop
-                ):
+                elif name in will_refit and explained and drop_pred < ALIAS_SHARE * best_drop:
                     reached = (
                         f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}"
                         if at_floor
                         else f"{best_error / best_floor:.2g}x its residual's noise floor "
-                        f"{best_floor:.4g}, leaving {100 * left / (e0**2 - best_floor**2):.2g} % "
-                        f"of the sum of squares above that floor (at most "
-                        f"{100 * EXPLAINED_SHARE:g} %)"
+                        f"{best_floor:.4g}, leaving {100 * left / gap:.2g} % of the sum of "
+                        f"squares above that floor (at most {100 * EXPLAINED_SHARE:g} %)"
                     )
                     decision = (
                         f"not refitted: a kept refit ({best_name}) already reached error "
                         f"{best_error:.4g}, {reached}, and the score predicts this candidate "
-                        f"{100 * drop_pred / best_drop:.4g} % of that refit's drop (an alias "
-                        f"would need {100 * ALIAS_SHARE:.0f} %, allowing for a one-step "
-                        "prediction's understatement)"
+                        f"{share} (an alias would need {100 * ALIAS_SHARE:.0f} %, allowing "
+                        "for a one-step prediction's understatement)"
+                    )
+                    ahead.skip(name)
+                elif (
+                    name in will_refit and not spec.secant and drop_pred < SMOOTH_SHARE * best_drop
+                ):
+                    decision = (
+                        f"not refitted: a kept refit ({best_name}) already reached error "
+                        f"{best_error:.4g}, and the score predicts this candidate {share}; "
+                        "its law is smooth at its null, so its refit could be neither this "
+                        "round's pick nor an alias of it unless that one-step prediction "
+                        f"understated it {1 / SMOOTH_SHARE:.0f}-fold (smooth candidates are "
+                        f"passed over under {100 * SMOOTH_SHARE:.0f} %); it is score-tested "
+                        "again next round"
                     )
                     ahead.skip(name)
                 elif name in will_refit:
