@@ -320,10 +320,11 @@ EXPLAINED_SHARE = 0.01
 #: drop) unless its one-step prediction understated its refit tenfold; it is
 #: score-tested again next round, at the model the round keeps. A smooth law's
 #: prediction is a Gauss-Newton step: the largest understatement measured over the
-#: realistic family and the test family under both controllers was a structure scale's
-#: 3.6x (`EI`: a frequency shift is not linear in the residual; benchmarks/README.md,
-#: "Passing over smooth candidates"). The refits passed over this way are the costly
-#: ones (wrong candidates walking to a bound or into a stiff mesh).
+#: realistic family, the test family's backlash under both controllers and five of its
+#: other cases was a structure scale's 3.6x (`EI`: a frequency shift is not linear in
+#: the residual; benchmarks/README.md, "Passing over smooth candidates"). The refits
+#: passed over this way are the costly ones (wrong candidates walking to a bound or
+#: into a stiff mesh).
 SMOOTH_SHARE = 0.1
 
 
@@ -1040,7 +1041,7 @@ def close_loop(
                 # round's model left there (inf before one is kept).
                 at_floor = best_error <= PASS_OVER * best_floor
                 left, gap = best_error**2 - best_floor**2, e0**2 - best_floor**2
-                explained = at_floor or left <= EXPLAINED_SHARE * gap
+                near_floor = at_floor or left <= EXPLAINED_SHARE * gap
                 share = (
                     f"{100 * drop_pred / best_drop:.4g} % of that refit's drop" if best_drop else ""
                 )
@@ -1056,7 +1057,7 @@ def close_loop(
                         f"refitted first, and {name}'s extra parameters are score-tested at "
                         f"{smaller}'s estimate in the next round if it is kept"
                     )
-                elif name in will_refit and explained and drop_pred < ALIAS_SHARE * best_drop:
+                elif name in will_refit and near_floor and drop_pred < ALIAS_SHARE * best_drop:
                     reached = (
                         f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}"
                         if at_floor
