@@ -33,7 +33,11 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import fitting.loop._loop as loop_module  # noqa: E402
 import jslew  # noqa: E402
 
-SECANT_FREE = ("coulomb_friction", "motor_deadband", "backlash")  # the laws with a secant
+#: The candidates the rule never passes over: those with a secant (a non-smooth null),
+#: as the loop's own library defines them.
+SECANT = {s.name for s in loop_module.candidate_specs(("e_p",), "full") if s.secant} | {
+    loop_module.BACKLASH.name
+}
 
 
 def would_skip(res, share: float) -> list[dict]:
@@ -49,7 +53,7 @@ def would_skip(res, share: float) -> list[dict]:
         for c in sorted((c for c in cands if c.refit is not None), key=lambda c: pred[c.effect]):
             drop_pred = e0**2 - pred[c.effect] ** 2
             kept = c.decision.startswith("keep")
-            if c.effect not in SECANT_FREE and drop_pred < share * best_drop:
+            if c.effect not in SECANT and drop_pred < share * best_drop:
                 actual = (e0**2 - c.refit.cost) / best_drop if c.refit.converged else math.nan
                 out.append(
                     dict(
