@@ -815,6 +815,7 @@ def close_loop(
     atol: float | None = None,
     fit_rtol: float = 1e-6,
     fit_atol: float = 1e-8,
+    fit_lr_tol: float | None = 1e-3,
     max_steps: int = 60,
     vacuum_from_air: bool = True,
     progress: Callable[[str], None] | None = None,
@@ -849,6 +850,15 @@ def close_loop(
       to the last digit, so the loop stops at 1e-6 / 1e-8. A fit that needs more
       than `max_steps` (a parameter running off to its null, e.g. $L_a \to 0$) is not
       a result.
+    - `fit_lr_tol`: every fit of the loop also stops where its cost is within this of
+      its linearised minimum in likelihood-ratio units (the Gauss-Newton decrement,
+      `fitting.fit`'s `lr_tol`): 1e-3 puts each likelihood ratio and BIC difference
+      the loop decides on within 1e-3 of the minima's, and each estimate within about
+      0.03 of its standard error of the minimum. Most of a refit's steps were spent
+      past that point: a misfit's Levenberg-Marquardt converges slowly in the last
+      digits, and a poorly determined parameter (a mesh damping) creeps along a flat
+      valley until `max_steps` (`benchmarks/README.md`, closeloop). `None`: the step
+      tests only.
     - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
       before and after.
     - `progress`: called with one line of text as each stage starts, in this order:
@@ -888,7 +898,7 @@ def close_loop(
     )
     specs = candidate_specs(base.channels, drag, base)
     comp = _composite_model(base, specs, base.free)
-    fit_kw = dict(rtol=fit_rtol, atol=fit_atol, max_steps=max_steps)
+    fit_kw = dict(rtol=fit_rtol, atol=fit_atol, lr_tol=fit_lr_tol, max_steps=max_steps)
     t0 = time.perf_counter()
     say(f"baseline fit ({', '.join(base.names)} free; {starts} start(s))")
     current = comp.fit(base.free, starts=starts, throw=False, **fit_kw)

@@ -112,6 +112,7 @@ class Composite:
         max_steps: int = 100,
         rtol: float = 1e-8,
         atol: float = 1e-10,
+        lr_tol: float | None = None,
         throw: bool = True,
     ) -> FitResult:
         """Fit `free` with `effects` switched on at the given values (the rest of the
@@ -125,8 +126,8 @@ class Composite:
           (values of free parameters are only the view's defaults; the others are
           pinned there).
         - `hold_out`: an atmosphere whose experiments are simulated but not fitted.
-        - `starts`, `spread`, `solver`, `max_steps`, `rtol`, `atol`, `throw`: as
-          `fitting.fit`.
+        - `starts`, `spread`, `solver`, `max_steps`, `rtol`, `atol`, `lr_tol`,
+          `throw`: as `fitting.fit`.
         """
         effects = dict(effects or {})
         view = self.view(free, effects, hold_out)
@@ -169,7 +170,7 @@ class Composite:
                 pinned=jnp.asarray([pinned[n] for n in self.names], float),
             ),
         )
-        optimiser = make_solver(solver, rtol, atol)
+        optimiser = make_solver(solver, rtol, atol, lr_tol)
         u0s = starts_for(view, starts, spread)
         padded = np.zeros((u0s.shape[0], slots))
         padded[:, :k] = u0s

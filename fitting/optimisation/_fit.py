@@ -68,6 +68,7 @@ def fit(
     max_steps: int = 100,
     rtol: float = 1e-8,
     atol: float = 1e-10,
+    lr_tol: float | None = None,
     throw: bool = True,
 ) -> FitResult:
     """Fit `problem`'s free parameters to its (fitted) experiments.
@@ -83,6 +84,9 @@ def fit(
     - `max_steps`: optimistix's step limit per start.
     - `rtol`, `atol`: optimistix's convergence tolerances on the fit coordinates and
       the cost.
+    - `lr_tol`: also stop where the cost is within this of its linearised minimum in
+      likelihood-ratio units (the Gauss-Newton decrement:
+      `fitting.optimisation._optimise.StepStopped`); default `None`, off.
     - `throw`: raise `FitError` when no start converged; with `False` the result is
       returned with `converged = False` (and must not be used as an estimate).
 
@@ -91,7 +95,7 @@ def fit(
     if not isinstance(problem, Problem):
         raise InvalidInput(f"fit: problem must be a fitting.Problem, got {type(problem).__name__}")
     layout = problem.layout()
-    optimiser = make_solver(solver, rtol, atol)
+    optimiser = make_solver(solver, rtol, atol, lr_tol)
     u0s = starts_for(problem, starts, spread)
     solved = run_starts(score_residuals, layout_row_scale, optimiser, u0s, layout, max_steps)
     return build_result(problem, layout, optimiser, solved, max_steps, throw=throw)

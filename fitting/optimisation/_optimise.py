@@ -54,15 +54,32 @@ class StepStopped(optx.AbstractLeastSquaresSolver):
     trust region rejects step after step with the estimate unchanged
     (`benchmarks/README.md` has the Jacobians this saves).
 
+    With `lr_tol`, it also stops at an accepted point whose Gauss-Newton decrement is
+    below `lr_tol` in likelihood-ratio units: `m |P_J r|^2 / |r|^2 < lr_tol`, with `r`
+    the `m` residuals there, `J` their Jacobian and `P_J` the projection onto its
+    columns. `|P_J r|^2` is the decrease of `sum r^2` the linearised model still offers
+    (the Newton decrement of a least-squares problem), so the cost is within about that
+    of its minimum and, scaled by the residual variance `|r|^2 / m`, the likelihood-ratio
+    statistic of any comparison made with it is within `lr_tol` of the minimum's, the
+    estimate within about `sqrt(lr_tol)` standard errors of it. Unlike the tests on the
+    last step, it measures the distance to the minimum, not the last step's progress: a
+    fit creeping along a flat valley of a poorly determined parameter (a gear mesh's
+    damping, say) stops once the data cannot tell the points apart
+    (`benchmarks/README.md`, closeloop). Zero columns (unused slots) are left out of
+    the projection.
+
     It wraps the solver (as `optimistix.BestSoFarLeastSquares` does): `init`, `step`
-    and `postprocess` are the solver's, `terminate` is the solver's or the test above.
+    and `postprocess` are the solver's, `terminate` is the solver's or the tests above.
 
     **Fields:**
 
     - `solver`: the Gauss-Newton-type solver wrapped; its state is this one's.
+    - `lr_tol`: the decrement's tolerance, likelihood-ratio units (dimensionless);
+      `None`: no such test (static).
     """
 
     solver: optx.AbstractGaussNewton
+    lr_tol: float | None = eqx.field(default=None, static=True)
 
     @property
     def rtol(self):
@@ -86,6 +103,8 @@ class StepStopped(optx.AbstractLeastSquaresSolver):
         done, result = self.solver.terminate(fn, y, args, options, state, tags)
         scale = self.atol + self.rtol * jnp.abs(y)
         small = self.norm((state.y_eval - y) / scale) < 1
+        if self.lr_tol is not None:
+            small = small | (decrement(state.f_info) < self.lr_tol)
         return done | (small & ~state.first_step), result
 
     def postprocess(self, fn, y, aux, args, options, state, tags, result):
@@ -106,14 +125,31 @@ class FitError(jslew.JslewError, ValueError):
     """A fit that did not converge (raised by `fit(..., throw=True)`)."""
 
 
-def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10):
+def decrement(f_info) -> Float[Array, ""]:
+    """The Gauss-Newton decrement of optimistix's residual information `f_info` (its
+    `residual` r, its `jac` J) in likelihood-ratio units, `m |P_J r|^2 / |r|^2`
+    (`StepStopped`), from the thin SVD of J without its zero directions. NaN where
+    r = 0 (nothing to compare: the test fails)."""
+    r = f_info.residual
+    u, s, _ = jnp.linalg.svd(f_info.jac.as_matrix(), full_matrices=False)
+    kept = s > s[0] * jnp.finfo(s.dtype).eps * max(r.size, s.size)
+    proj = jnp.where(kept, u.T @ r, 0.0)
+    return r.size * jnp.sum(proj**2) / jnp.sum(r**2)
+
+
+def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10, lr_tol: float | None = None):
     """An optimistix solver from its name in `SOLVERS`, the Gauss-Newton-type ones
-    `StepStopped`; an optimistix instance is returned as it is."""
+    `StepStopped` (with `lr_tol`, its decrement test); an optimistix instance is
+    returned as it is."""
+    if lr_tol is not None and not (isinstance(lr_tol, (int, float)) and lr_tol > 0):
+        raise InvalidInput(f"lr_tol = {lr_tol!r}: must be a number > 0, or None")
     if isinstance(solver, str):
         if solver not in SOLVERS:
             raise InvalidInput(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
         made = SOLVERS[solver](rtol=rtol, atol=atol)
-        return StepStopped(made) if isinstance(made, optx.AbstractGaussNewton) else made
+        if isinstance(made, optx.AbstractGaussNewton):
+            return StepStopped(made, None if lr_tol is None else float(lr_tol))
+        return made
     if isinstance(solver, (optx.AbstractLeastSquaresSolver, optx.AbstractMinimiser)):
         return solver
     raise InvalidInput(f"solver {solver!r}: a name ({', '.join(SOLVERS)}) or an optimistix solver")
