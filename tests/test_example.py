@@ -3,12 +3,17 @@ rebuilt: `jslew closeloop --example` against the reference in
 tests/data/example_closeloop.json (made by tests/data/make_example_golden.py from the
 commit named in it).
 
-Tolerances say what "unchanged" means without sitting on rounding: the fitted error
-figures are minima, insensitive to first order to the last bits of the solver's
-arithmetic, so they must agree to 1e-9 relative; parameter estimates move with the
-optimiser's stopping point, so they must agree within 1e-3 of their standard error;
-the vacuum prediction (not a minimum) to 1e-6 relative. The selection and the order
-of the candidates must be the same.
+Tolerances say what "unchanged" means without sitting on rounding. The loop's fits
+stop where the cost is within `fit_lr_tol` = 1e-3 likelihood-ratio units of its
+linearised minimum (`fitting.close_loop`), so another machine's rounding may stop a
+fit a step earlier or later: each error figure (the root of a cost, over m >= 1000
+residuals) may move by lr_tol / (2 m) <= 5e-7 relative, so they must agree to 1e-6;
+each estimate by up to sqrt(lr_tol) = 0.03 of its standard error either way, so
+within 0.1 of it; the standard errors (from the Jacobian at the stop) to 1e-3
+relative and the vacuum prediction (not a minimum, first order in the estimate) to
+1e-4. (Against a fit run to the step tests' end, the reference of e780036, the stop
+moved them by 5e-9, 0.006 standard errors, 7e-5 and 1.1e-6.) The selection and the
+order of the candidates must be the same.
 
 The same run holds the command's contract: progress on stderr, one line a stage (a
 line for each refit as the loop takes it, exactly those the report's rounds say
@@ -104,14 +109,14 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
     assert rep["explained"] == ref["explained"]
     assert [c["effect"] for c in rep["candidates"]] == ref["candidates"]
     for key in ("error_before", "error_after", "noise_floor"):
-        assert rep[key] == pytest.approx(ref[key], rel=1e-9, abs=0), key
+        assert rep[key] == pytest.approx(ref[key], rel=1e-6, abs=0), key
     for when in ("before", "after"):
         params, stderr = rep[f"params_{when}"], ref[f"stderr_{when}"]
         assert set(params) == set(ref[f"params_{when}"])
         for name, value in ref[f"params_{when}"].items():
-            assert abs(params[name] - value) <= 1e-3 * stderr[name], (when, name)
-            assert rep[f"stderr_{when}"][name] == pytest.approx(stderr[name], rel=1e-6)
+            assert abs(params[name] - value) <= 0.1 * stderr[name], (when, name)
+            assert rep[f"stderr_{when}"][name] == pytest.approx(stderr[name], rel=1e-3)
     for key, value in ref["vacuum_from_air"].items():
-        assert rep["vacuum_from_air"][key] == pytest.approx(value, rel=1e-6, abs=0), key
+        assert rep["vacuum_from_air"][key] == pytest.approx(value, rel=1e-4, abs=0), key
     assert main(["closeloop", "--air", str(tmp_path / "missing.csv"), "--out", str(out)]) == 2
     assert "missing.csv" in capsys.readouterr().err
