@@ -7,31 +7,25 @@ white and with coloured noise (AR(1) 0.6 and 60 Hz hum). The loop
 (`benchmarks.realistic.loop`: its defaults but one start) must name every departure
 present (selected, or in an alias group with a selected one), name nothing absent
 outside such a group, end within 1.5x the true noise floor (the noise-free truth's
-error against the noisy data) and call the data explained. The whole family (twelve
-cases, up to ten minutes each) is the benchmark; the suite runs the ones that fit its
-budget, each on its own seed (the benchmark's table is seed 1).
+error against the noisy data) and call the data explained. Every case of the family
+runs, each on seed 2 (the benchmark's table is seed 1; seed 3 in
+`benchmarks/README.md`): the cases of one shape share their compiled programs within
+a worker, so after a worker's first case each costs its loop's solver steps.
 """
 
 import pytest
 
 from benchmarks.realistic import CASES, judge_case, loop
 
-#: Case -> noise seed: the family's cheapest case with two departures (a structure
-#: and an effect, 100 s), coloured noise with an effect, and the two no-effect
-#: controls (15-25 s each). Each is right on seeds 2 and 3 (benchmarks/README.md).
-TESTED = {
-    "structure+friction": 2,
-    "coloured+added mass": 2,
-    "control (white)": 2,
-    "control (coloured)": 2,
-}
+#: The noise seed of every case.
+SEED = 2
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(TESTED))
+@pytest.mark.parametrize("name", list(CASES))
 def test_loop_names_every_departure_and_nothing_else(name):
     case = CASES[name]
-    traces, floor = case.traces(seed=TESTED[name])
+    traces, floor = case.traces(seed=SEED)
     res = loop(case, traces)
     row = judge_case(case, res, floor)
     why = [r.reasons for r in res.rounds], res.aliases
