@@ -122,6 +122,25 @@ def test_recovery_with_noise(noisy_fit):
     json.dumps(d, allow_nan=False)
 
 
+def test_decrement_stop_ends_within_lr_tol_of_the_minimum(problem, noisy_fit):
+    """`lr_tol` also stops a fit where the Gauss-Newton decrement (the decrease of the
+    sum of squares the linearised model still offers) is below it in likelihood-ratio
+    units: the cost then lies within about `lr_tol` of the minimum in those units
+    (`n_obs` residuals, variance cost / n_obs), each estimate within about
+    sqrt(lr_tol) of its standard error. 1e-2, the loosest a fit would use, with room
+    for the model's curvature; a tolerance that is no positive number is refused."""
+    tol = 1e-2
+    r = fitting.fit(problem, lr_tol=tol)
+    assert r.converged, r.status
+    full = noisy_fit
+    assert r.n_obs * (r.cost - full.cost) / full.cost < 3 * tol, (r.cost, full.cost)
+    for name in full.values:
+        assert abs(r.values[name] - full.values[name]) < 3 * math.sqrt(tol) * full.stderr[name]
+    for bad in (0.0, -1e-3, "1e-3"):
+        with pytest.raises(jslew.InvalidInput, match="lr_tol"):
+            fitting.fit(problem, lr_tol=bad)
+
+
 def test_noise_free_recovery(clean):
     start = {"C1": 2.0, "C2": 0.2, "C_v": 1e-5}
     free = [fitting.FreeParameter(n, initial=v) for n, v in start.items()]

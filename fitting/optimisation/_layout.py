@@ -28,7 +28,7 @@ from jaxtyping import Array, Bool, Float, Int
 import jslew
 from jslew.internal import lockstep
 
-from ..problem._transform import Identity, Transform
+from ..problem._transform import Bounded, Identity, Transform
 
 #: nrmse given to every channel of an experiment whose simulation failed: large
 #: against any fit (E ~ 0.01-1), finite so that the trust region can reject the step.
@@ -179,6 +179,26 @@ def values(layout: Layout, u: Float[Array, " k"]) -> Float[Array, " p"]:
     uu = jnp.where(s.free, u[s.slot], 0.0)
     v = jnp.stack([t.value(uu[j]) for j, t in enumerate(layout.transforms)])
     return jnp.where(s.free, v, s.pinned)
+
+
+#: A bounded coordinate beyond this |u| holds its value within e^-9 = 1.2e-4 of its
+#: range from a bound (the logistic's tail): a fit there stands at that bound.
+BOUND_EDGE = 9.0
+
+
+def at_bound(layout: Layout, u, xp=jnp):
+    """Per coordinate of `u` (`(k,)`): whether it drives a bounded parameter of
+    `layout` (through its `selection`, if any) and lies beyond `BOUND_EDGE`. `xp`:
+    `jax.numpy` (traced, in the solver) or `numpy` (on the host, at the end)."""
+    bounded = np.array([isinstance(t, Bounded) for t in layout.transforms])
+    s = layout.selection
+    k = u.shape[0]
+    if s is None:
+        drives = np.eye(len(bounded), k, dtype=bool) & bounded[:, None]
+    else:
+        slot, free = xp.asarray(s.slot), xp.asarray(s.free)
+        drives = (slot[:, None] == xp.arange(k)[None, :]) & (free & bounded)[:, None]
+    return drives.any(axis=0) & (xp.abs(u) > BOUND_EDGE)
 
 
 def signed_names(layout) -> tuple[str, ...]:

@@ -39,6 +39,9 @@ import jslew
 from jslew import InvalidInput
 from jslew.internal import filter_jit
 
+from ..problem._transform import Bounded
+from ._layout import Layout, at_bound
+
 
 class StepStopped(optx.AbstractLeastSquaresSolver):
     """An optimistix Gauss-Newton-type solver (Levenberg-Marquardt, Gauss-Newton,
@@ -67,6 +70,16 @@ class StepStopped(optx.AbstractLeastSquaresSolver):
     damping, say) stops once the data cannot tell the points apart
     (`benchmarks/README.md`, closeloop). Zero columns (unused slots) are left out of
     the projection.
+
+    A fit running to a bound of a bounded parameter's range saturates that
+    parameter's logistic: the linearised model goes on promising a decrease the bound
+    withholds, and the decrement stays large while the fit creeps on to `max_steps`
+    (a mesh damping to 150, an inductance to 0.1 H). So with `lr_tol`, where the
+    residuals are a `Layout`'s, it also stops where some coordinates stand at a bound
+    (`fitting.optimisation._layout.at_bound`), the Gauss-Newton step would take each
+    of them further out, and the decrement of the others (those held where they are)
+    is below `lr_tol`: the minimum on the bound's face. `run_starts` reports such an
+    end as not converged, at the bound: it is no interior estimate.
 
     It wraps the solver (as `optimistix.BestSoFarLeastSquares` does): `init`, `step`
     and `postprocess` are the solver's, `terminate` is the solver's or the tests above.
@@ -104,7 +117,12 @@ class StepStopped(optx.AbstractLeastSquaresSolver):
         scale = self.atol + self.rtol * jnp.abs(y)
         small = self.norm((state.y_eval - y) / scale) < 1
         if self.lr_tol is not None:
-            small = small | (decrement(state.f_info) < self.lr_tol)
+            small = small | (decrement(state.f_info)[0] < self.lr_tol)
+            if isinstance(args, Layout):
+                sat = at_bound(args, y)
+                face, step = decrement(state.f_info, keep=~sat)
+                outward = jnp.all(~sat | (step * y >= 0))
+                small = small | (jnp.any(sat) & outward & (face < self.lr_tol))
         return done | (small & ~state.first_step), result
 
     def postprocess(self, fn, y, aux, args, options, state, tags, result):
@@ -125,16 +143,22 @@ class FitError(jslew.JslewError, ValueError):
     """A fit that did not converge (raised by `fit(..., throw=True)`)."""
 
 
-def decrement(f_info) -> Float[Array, ""]:
-    """The Gauss-Newton decrement of optimistix's residual information `f_info` (its
-    `residual` r, its `jac` J) in likelihood-ratio units, `m |P_J r|^2 / |r|^2`
-    (`StepStopped`), from the thin SVD of J without its zero directions. NaN where
-    r = 0 (nothing to compare: the test fails)."""
+def decrement(f_info, keep=None):
+    """`(decrement, step)` of optimistix's residual information `f_info` (its
+    `residual` r, its `jac` J): the Gauss-Newton decrement in likelihood-ratio units,
+    `m |P_J r|^2 / |r|^2` (`StepStopped`), and the Gauss-Newton step `-J^+ r`, from
+    the thin SVD of J without its zero directions; with `keep` (bool per coordinate),
+    of J's columns `keep` only (the fit with the others held where they are). The
+    decrement is NaN where r = 0 (nothing to compare: a test on it fails)."""
     r = f_info.residual
-    u, s, _ = jnp.linalg.svd(f_info.jac.as_matrix(), full_matrices=False)
+    jac = f_info.jac.as_matrix()
+    if keep is not None:
+        jac = jnp.where(keep[None, :], jac, 0.0)
+    u, s, vt = jnp.linalg.svd(jac, full_matrices=False)
     kept = s > s[0] * jnp.finfo(s.dtype).eps * max(r.size, s.size)
     proj = jnp.where(kept, u.T @ r, 0.0)
-    return r.size * jnp.sum(proj**2) / jnp.sum(r**2)
+    step = -vt.T @ (proj / jnp.where(kept, s, 1.0))
+    return r.size * jnp.sum(proj**2) / jnp.sum(r**2), step
 
 
 def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10, lr_tol: float | None = None):
@@ -359,6 +383,8 @@ class Solved:
       residuals) and `jac` (their Jacobian).
     - `converged`: per start; `best`: the index kept (the lowest converged cost, else
       the lowest cost); `ok`: whether `best` converged.
+    - `at_bound`: per start, the parameters that ended at a bound of their range (a
+      solver with `lr_tol` only: such an end is not converged).
     """
 
     u0s: np.ndarray
@@ -373,12 +399,15 @@ class Solved:
     converged: np.ndarray
     best: int
     ok: bool
+    at_bound: tuple[tuple[str, ...], ...] = ()
 
     def reason(self, i: int) -> str:
         """Why start `i` did (not) converge, in words."""
         if self.converged[i]:
             return "converged"
         parts = []
+        if self.at_bound and self.at_bound[i]:
+            parts.append("stopped at a bound: " + ", ".join(self.at_bound[i]))
         if self.result[i] != 0:
             parts.append(f"optimistix: {result_name(self.result[i])}")
         bad = np.flatnonzero(self.status[i] != 0)
@@ -408,6 +437,10 @@ def run_starts(fn, scale_fn, solver, u0s, args, max_steps, *, targets=None, pin=
     status = np.asarray(out["aux"]["status"]).reshape(S, -1)
     cost = np.asarray(out["cost"], float)
     converged = (result == 0) & np.all(status == 0, axis=1) & np.isfinite(cost)
+    bounds = [()] * S
+    if getattr(solver, "lr_tol", None) is not None and isinstance(args, Layout):
+        bounds = [_bound_names(args, np.asarray(out["u"])[i]) for i in range(S)]
+        converged &= np.array([not b for b in bounds])
     if converged.any():
         best = int(np.flatnonzero(converged)[np.argmin(cost[converged])])
     else:
@@ -426,7 +459,26 @@ def run_starts(fn, scale_fn, solver, u0s, args, max_steps, *, targets=None, pin=
         converged=converged,
         best=best,
         ok=bool(converged[best]),
+        at_bound=tuple(bounds),
     )
+
+
+def _bound_names(layout: Layout, u: np.ndarray) -> tuple[str, ...]:
+    """The parameters of `layout` whose coordinates in `u` stand at a bound
+    (`at_bound`), each as `name (at lower|upper bound value)`."""
+    sat = at_bound(layout, u, xp=np)
+    if not sat.any():
+        return ()
+    s = layout.selection
+    slot = np.arange(len(layout.names)) if s is None else np.asarray(s.slot)
+    free = np.ones(len(layout.names), bool) if s is None else np.asarray(s.free)
+    out = []
+    for j, (n, t) in enumerate(zip(layout.names, layout.transforms, strict=True)):
+        if free[j] and isinstance(t, Bounded) and sat[slot[j]]:
+            lo, hi = t.interval()
+            side, at = ("upper", hi) if u[slot[j]] > 0 else ("lower", lo)
+            out.append(f"{n} (at its {side} bound {at:g})")
+    return tuple(out)
 
 
 def _halton(n: int, dim: int) -> np.ndarray:
