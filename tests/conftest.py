@@ -28,16 +28,14 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 def pytest_collection_modifyitems(config, items):
     """The long close-the-loop cases first, the bundled example's (the longest) at their
-    head, then the realistic family's (the next longest), the rest in file order. The
-    two xdist workers (`pyproject.toml`) schedule by work stealing: each starts on half
-    the list, and a worker that runs out takes half of the other's queue, so the long
-    cases end up spread over both instead of one worker running them alone at the end
-    (as under `--dist load`, in a 40-minute run whose workers used 55 and 10 minutes of
-    CPU)."""
+    head, the rest in file order. The two xdist workers (`pyproject.toml`) schedule by
+    work stealing: each starts on half the list, and a worker that runs out takes half
+    of the other's queue, so the long cases end up spread over both instead of one
+    worker running them alone at the end (as under `--dist load`, in a 40-minute run
+    whose workers used 55 and 10 minutes of CPU)."""
     items.sort(
         key=lambda item: (
             item.get_closest_marker("slow") is None,
             "test_example.py" not in item.nodeid,
-            "test_loop_realistic.py" not in item.nodeid,
         )
     )

@@ -136,7 +136,7 @@ def test_decrement_stop_ends_within_lr_tol_of_the_minimum(problem, noisy_fit):
     assert r.n_obs * (r.cost - full.cost) / full.cost < 3 * tol, (r.cost, full.cost)
     for name in full.values:
         assert abs(r.values[name] - full.values[name]) < 3 * math.sqrt(tol) * full.stderr[name]
-    for bad in (0.0, -1e-3, "1e-3"):
+    for bad in (0.0, -1e-3, "1e-3", True):
         with pytest.raises(jslew.InvalidInput, match="lr_tol"):
             fitting.fit(problem, lr_tol=bad)
 

@@ -142,7 +142,7 @@ def test_loop_finds_the_undeclared_effect(effect):
             if c.effect == "gear_compliance" and c.refit is not None
         )
         assert not gc.refit.converged and gc.refit.iterations < 60, gc.decision
-        assert "stopped at a bound: c_g (at its upper bound 150)" in gc.decision, gc.decision
+        assert "ended at a bound: c_g (at its upper bound 150)" in gc.decision, gc.decision
     for name, value in CASES.get(effect, {}).items():
         if name.startswith("offset_") or name == "c_g":
             continue  # a fraction of the floor / weakly determined

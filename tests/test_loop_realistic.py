@@ -7,22 +7,34 @@ white and with coloured noise (AR(1) 0.6 and 60 Hz hum). The loop
 (`benchmarks.realistic.loop`: its defaults but one start) must name every departure
 present (selected, or in an alias group with a selected one), name nothing absent
 outside such a group, end within 1.5x the true noise floor (the noise-free truth's
-error against the noisy data) and call the data explained. Every case of the family
-runs, each on seed 2 (the benchmark's table is seed 1; seed 3 in
-`benchmarks/README.md`): the cases of one shape share their compiled programs within
-a worker, so after a worker's first case each costs its loop's solver steps.
+error against the noisy data) and call the data explained. The suite runs five of
+the twelve cases (`TESTED`), each on seed 2 (the benchmark's table is seed 1): the
+cases of one shape share their compiled programs within a worker, so after a worker's
+first case each costs its loop's solver steps.
 """
 
 import pytest
 
 from benchmarks.realistic import CASES, judge_case, loop
 
-#: The noise seed of every case.
+#: The cases the suite runs, each on seed 2: five of the twelve, those that fit the
+#: suite's budget (the cheapest with two departures, a structure and an effect, a
+#: trigger delay and an effect, coloured noise with an effect, the two no-effect
+#: controls). Every case of the family passed this test on seed 2 in two runs of the
+#: whole suite (1ee4c51, 63ea195), which took 1067 and 1185 s; with eight of them it
+#: took 1003 s (all on two workers, 2026-12-18): `benchmarks/realistic.py` runs them all.
+TESTED = (
+    "structure+friction",
+    "delay+deadband",
+    "coloured+added mass",
+    "control (white)",
+    "control (coloured)",
+)
 SEED = 2
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.parametrize("name", TESTED)
 def test_loop_names_every_departure_and_nothing_else(name):
     case = CASES[name]
     traces, floor = case.traces(seed=SEED)

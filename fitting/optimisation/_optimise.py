@@ -165,7 +165,9 @@ def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10, lr_tol: float |
     """An optimistix solver from its name in `SOLVERS`, the Gauss-Newton-type ones
     `StepStopped` (with `lr_tol`, its decrement test); an optimistix instance is
     returned as it is."""
-    if lr_tol is not None and not (isinstance(lr_tol, (int, float)) and lr_tol > 0):
+    if lr_tol is not None and (
+        isinstance(lr_tol, bool) or not (isinstance(lr_tol, (int, float)) and lr_tol > 0)
+    ):
         raise InvalidInput(f"lr_tol = {lr_tol!r}: must be a number > 0, or None")
     if isinstance(solver, str):
         if solver not in SOLVERS:
@@ -407,7 +409,7 @@ class Solved:
             return "converged"
         parts = []
         if self.at_bound and self.at_bound[i]:
-            parts.append("stopped at a bound: " + ", ".join(self.at_bound[i]))
+            parts.append("ended at a bound: " + ", ".join(self.at_bound[i]))
         if self.result[i] != 0:
             parts.append(f"optimistix: {result_name(self.result[i])}")
         bad = np.flatnonzero(self.status[i] != 0)
