@@ -117,10 +117,11 @@ class StepStopped(optx.AbstractLeastSquaresSolver):
         scale = self.atol + self.rtol * jnp.abs(y)
         small = self.norm((state.y_eval - y) / scale) < 1
         if self.lr_tol is not None:
-            small = small | (decrement(state.f_info)[0] < self.lr_tol)
+            r, jac = state.f_info.residual, state.f_info.jac.as_matrix()
+            small = small | (decrement(r, jac)[0] < self.lr_tol)
             if isinstance(args, Layout):
                 sat = at_bound(args, y)
-                face, step = decrement(state.f_info, keep=~sat)
+                face, step = decrement(r, jac, keep=~sat)
                 outward = jnp.all(~sat | (step * y >= 0))
                 small = small | (jnp.any(sat) & outward & (face < self.lr_tol))
         return done | (small & ~state.first_step), result
@@ -143,15 +144,13 @@ class FitError(jslew.JslewError, ValueError):
     """A fit that did not converge (raised by `fit(..., throw=True)`)."""
 
 
-def decrement(f_info, keep=None):
-    """`(decrement, step)` of optimistix's residual information `f_info` (its
-    `residual` r, its `jac` J): the Gauss-Newton decrement in likelihood-ratio units,
+def decrement(r, jac, keep=None):
+    """`(decrement, step)` of residuals `r` with Jacobian `jac` (J, materialised once
+    per step by `StepStopped`): the Gauss-Newton decrement in likelihood-ratio units,
     `m |P_J r|^2 / |r|^2` (`StepStopped`), and the Gauss-Newton step `-J^+ r`, from
     the thin SVD of J without its zero directions; with `keep` (bool per coordinate),
     of J's columns `keep` only (the fit with the others held where they are). The
     decrement is NaN where r = 0 (nothing to compare: a test on it fails)."""
-    r = f_info.residual
-    jac = f_info.jac.as_matrix()
     if keep is not None:
         jac = jnp.where(keep[None, :], jac, 0.0)
     u, s, vt = jnp.linalg.svd(jac, full_matrices=False)
