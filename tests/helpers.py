@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import inspect
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -11,6 +12,24 @@ import numpy as np
 import jslew
 
 TS_SHORT = np.linspace(0.0, 6.0, 61)  # 6 s at 10 Hz
+
+
+def _loop_fit_options() -> dict:
+    from fitting import close_loop
+
+    default = {k: p.default for k, p in inspect.signature(close_loop).parameters.items()}
+    return dict(
+        rtol=default["fit_rtol"],
+        atol=default["fit_atol"],
+        lr_tol=default["fit_lr_tol"],
+        max_steps=default["max_steps"],
+    )
+
+
+#: The options of every fit `fitting.close_loop` makes (its defaults `fit_rtol`,
+#: `fit_atol`, `fit_lr_tol`, `max_steps`), for tests of the loop's parts: their fits
+#: are the loop's, and share its compiled programs (the solver's options are static).
+LOOP_FIT_OPTIONS = _loop_fit_options()
 
 
 @functools.cache

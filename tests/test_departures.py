@@ -35,10 +35,10 @@ from fitting.loop._verdict import more_modes_blocks, residual_error
 from fitting.optimisation._layout import score_jacobian, score_residuals
 from fitting.problem._problem import FreeParameter, Problem
 from fitting.statistics._score import keep_effect
-from tests.helpers import TS_SHORT, sim
+from tests.helpers import LOOP_FIT_OPTIONS, TS_SHORT, sim
 
 TRUTH_C_V = 1e-5
-OPTIONS = dict(rtol=1e-6, atol=1e-8, max_steps=60)
+OPTIONS = LOOP_FIT_OPTIONS
 ALPHA = 0.01
 
 

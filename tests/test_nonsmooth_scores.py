@@ -31,6 +31,7 @@ import pytest
 import jslew
 from fitting.loop import _loop as L
 from fitting.problem._problem import Problem
+from tests.helpers import LOOP_FIT_OPTIONS
 from tests.test_loop import CASES, N_MODES, TRUTH_C_V, lab
 
 #: The ways the data move: the four combinations of small products and the lab's
@@ -42,7 +43,7 @@ VARIANTS = [
         itertools.product(("fused", "dot"), (1e-9, 1e-10)), range(1, 5), strict=True
     )
 ]
-OPTIONS = dict(rtol=1e-6, atol=1e-8, max_steps=60)
+OPTIONS = LOOP_FIT_OPTIONS
 ALPHA = 0.01
 
 
