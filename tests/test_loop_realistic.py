@@ -7,7 +7,7 @@ white and with coloured noise (AR(1) 0.6 and 60 Hz hum). The loop
 (`benchmarks.realistic.loop`: its defaults but one start) must name every departure
 present (selected, or in an alias group with a selected one), name nothing absent
 outside such a group, end within 1.5x the true noise floor (the noise-free truth's
-error against the noisy data) and call the data explained. The suite runs five of
+error against the noisy data) and call the data explained. The suite runs six of
 the twelve cases (`TESTED`), each on seed 2 (the benchmark's table is seed 1): the
 cases of one shape share their compiled programs within a worker, so after a worker's
 first case each costs its loop's solver steps.
@@ -17,16 +17,18 @@ import pytest
 
 from benchmarks.realistic import CASES, judge_case, loop
 
-#: The cases the suite runs, each on seed 2: five of the twelve, those that fit the
+#: The cases the suite runs, each on seed 2: six of the twelve, those that fit the
 #: suite's budget (the cheapest with two departures, a structure and an effect, a
-#: trigger delay and an effect, coloured noise with an effect, the two no-effect
-#: controls). Every case of the family passed this test on seed 2 in two runs of the
-#: whole suite (1ee4c51, 63ea195), which took 1067 and 1185 s; with eight of them it
-#: took 1003 s (all on two workers, 2026-12-18): `benchmarks/realistic.py` runs them all.
+#: trigger delay and an effect, coloured noise with an effect, a truth with more modes
+#: than the fit, the two no-effect controls). Every case of the family passed this
+#: test on seed 2 in three runs of the whole suite with all twelve in it (2026-12-18,
+#: two workers), which took 1067, 1185 and 1346 s: `benchmarks/realistic.py` runs
+#: them all.
 TESTED = (
     "structure+friction",
     "delay+deadband",
     "coloured+added mass",
+    "4-mode truth+offset",
     "control (white)",
     "control (coloured)",
 )
