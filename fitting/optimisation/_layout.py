@@ -186,19 +186,22 @@ def values(layout: Layout, u: Float[Array, " k"]) -> Float[Array, " p"]:
 BOUND_EDGE = 9.0
 
 
-def at_bound(layout: Layout, u, xp=jnp):
-    """Per coordinate of `u` (`(k,)`): whether it drives a bounded parameter of
-    `layout` (through its `selection`, if any) and lies beyond `BOUND_EDGE`. `xp`:
-    `jax.numpy` (traced, in the solver) or `numpy` (on the host, at the end)."""
+def bounded_drives(layout: Layout, k: int, xp=jnp):
+    """`(p, k)` bool: whether parameter `j` of `layout` is bounded, free, and driven by
+    coordinate `i` of a `(k,)` coordinate vector (through its `selection`, if any).
+    `xp`: `jax.numpy` (traced, in the solver) or `numpy` (on the host)."""
     bounded = np.array([isinstance(t, Bounded) for t in layout.transforms])
     s = layout.selection
-    k = u.shape[0]
     if s is None:
-        drives = np.eye(len(bounded), k, dtype=bool) & bounded[:, None]
-    else:
-        slot, free = xp.asarray(s.slot), xp.asarray(s.free)
-        drives = (slot[:, None] == xp.arange(k)[None, :]) & (free & bounded)[:, None]
-    return drives.any(axis=0) & (xp.abs(u) > BOUND_EDGE)
+        return np.eye(len(bounded), k, dtype=bool) & bounded[:, None]
+    slot, free = xp.asarray(s.slot), xp.asarray(s.free)
+    return (slot[:, None] == xp.arange(k)[None, :]) & (free & bounded)[:, None]
+
+
+def at_bound(layout: Layout, u, xp=jnp):
+    """Per coordinate of `u` (`(k,)`): whether it drives a bounded parameter of
+    `layout` (`bounded_drives`) and lies beyond `BOUND_EDGE`."""
+    return bounded_drives(layout, u.shape[0], xp).any(axis=0) & (xp.abs(u) > BOUND_EDGE)
 
 
 def signed_names(layout) -> tuple[str, ...]:

@@ -39,8 +39,7 @@ import jslew
 from jslew import InvalidInput
 from jslew.internal import filter_jit
 
-from ..problem._transform import Bounded
-from ._layout import Layout, at_bound
+from ._layout import Layout, at_bound, bounded_drives
 
 
 class StepStopped(optx.AbstractLeastSquaresSolver):
@@ -470,14 +469,13 @@ def _bound_names(layout: Layout, u: np.ndarray) -> tuple[str, ...]:
     sat = at_bound(layout, u, xp=np)
     if not sat.any():
         return ()
-    s = layout.selection
-    slot = np.arange(len(layout.names)) if s is None else np.asarray(s.slot)
-    free = np.ones(len(layout.names), bool) if s is None else np.asarray(s.free)
     out = []
-    for j, (n, t) in enumerate(zip(layout.names, layout.transforms, strict=True)):
-        if free[j] and isinstance(t, Bounded) and sat[slot[j]]:
+    for n, t, drives in zip(
+        layout.names, layout.transforms, bounded_drives(layout, u.size, np), strict=True
+    ):
+        if (drives & sat).any():
             lo, hi = t.interval()
-            side, at = ("upper", hi) if u[slot[j]] > 0 else ("lower", lo)
+            side, at = ("upper", hi) if u[np.argmax(drives)] > 0 else ("lower", lo)
             out.append(f"{n} (at its {side} bound {at:g})")
     return tuple(out)
 
