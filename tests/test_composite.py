@@ -47,6 +47,7 @@ def test_loop_baseline_stderr_is_the_plain_fits_in_any_coordinates():
     So does what `close_loop`'s report writes as `stderr_before`."""
     from fitting.loop._loop import (
         BASELINE,
+        SOLVE_OPTIONS,
         LoopResult,
         Round,
         _composite_model,
@@ -67,7 +68,7 @@ def test_loop_baseline_stderr_is_the_plain_fits_in_any_coordinates():
         for e, c2 in zip(EXPERIMENTS, ({"C2": 0.5}, {}), strict=True)
     ]
     logs = fit(Problem(traces, ["C1", "C2", "C_v"], n_modes=2), starts=1)
-    base = Problem(traces, BASELINE, n_modes=2)
+    base = Problem(traces, BASELINE, n_modes=2, options=SOLVE_OPTIONS)
     comp = _composite_model(base, candidate_specs(base.channels, "full"), base.free)
     loop = comp.fit(base.free, starts=1, rtol=1e-6, atol=1e-8, max_steps=60)
     assert logs.converged and loop.converged

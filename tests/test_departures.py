@@ -241,7 +241,7 @@ def _lab_case(air=None, vacuum=None, **truth):
 def _setting(data):
     """The loop's whole library (effects and departures) and its composite for `data`
     (every case has the same shape: the same compiled programs)."""
-    base = Problem(data, L.baseline_parameters("full"), n_modes=3)
+    base = Problem(data, L.baseline_parameters("full"), n_modes=3, options=L.SOLVE_OPTIONS)
     specs = L.candidate_specs(base.channels, "full", base)
     return base, specs, L._composite_model(base, specs, base.free)
 

@@ -53,7 +53,9 @@ def traces(effect, small_products, rtol, seed):
 
 
 def setting(data):
-    base = Problem(data, L.baseline_parameters("full"), n_modes=N_MODES, drag="full")
+    base = Problem(
+        data, L.baseline_parameters("full"), n_modes=N_MODES, drag="full", options=L.SOLVE_OPTIONS
+    )
     specs = L.candidate_specs(base.channels, "full")
     return base, specs, L._composite_model(base, specs, base.free)
 

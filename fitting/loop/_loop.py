@@ -78,6 +78,7 @@ import numpy as np
 
 import jslew
 from jslew import InvalidInput
+from jslew.internal import solve_options
 
 from ..optimisation._composite import Composite
 from ..optimisation._layout import rows, score_residuals
@@ -103,6 +104,21 @@ from ._selection import (
 from ._verdict import judge, more_modes_blocks, residual_error
 
 #: Baseline free parameters (signed coordinates for those whose truth may be 0).
+#: The loop's simulations' solver settings, where the caller gives none (`close_loop`'s
+#: `options`, `rtol`, `atol`): Dopri8 at rtol 1e-6 / atol 1e-8, not `fitting.Problem`'s
+#: 1e-8 / 1e-10. What the loop decides on are likelihood ratios and BIC differences
+#: of several units against noise at 0.5 %; what the solver's error adds to a fit's
+#: cost is about twice its norm in noise units, $D = (\sum_i (\Delta y_i / \sigma_i)^2)^{1/2}$
+#: ($\Delta y$ the solution's error against rtol 1e-12, at the truth of
+#: `benchmarks/realistic.py`'s cases, 3200 samples): $D^2$ 2.4e-5 under output feedback
+#: (three effects, friction, the dead zone) and 2.6e-3 under torque shaping (a tip
+#: mass) at 1e-6, against 6e-9 and 2.3e-7 at 1e-8 and 2.4e-3 and 0.18 at 1e-5; so at
+#: most 0.1 of a likelihood-ratio unit, under 0.01 under output feedback. An 8 s slew
+#: takes 226 accepted steps instead of 400 (the preset, output feedback), and a loop
+#: on `benchmarks/realistic.py`'s cases runs 1.2-1.4x faster (`benchmarks/README.md`,
+#: closeloop); 1e-5 would be 1.7x, at up to 0.9 of a unit.
+SOLVE_OPTIONS = jslew.SolveOptions(rtol=1e-6, atol=1e-8)
+
 BASELINE = (
     FreeParameter("C1"),
     FreeParameter("C2", transform="identity", initial=0.0),
@@ -831,7 +847,9 @@ def close_loop(
       MODEL-SPEC section 2 says fits must).
     - `options`, `rtol`, `atol`: the simulations' solver settings, as
       `fitting.Problem`'s (`rtol`, `atol` shortcuts for those fields of `options`;
-      `options.max_steps` is the ODE's step limit, not `max_steps` below).
+      `options.max_steps` is the ODE's step limit, not `max_steps` below); a field
+      given neither way is `SOLVE_OPTIONS`' (rtol 1e-6, atol 1e-8: the solver's error
+      under 0.1 of a likelihood-ratio unit), then `fitting.Problem`'s.
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
     - `max_rounds`: at most this many rounds that grow the selection (each adds at
       most one pick). A round whose re-tests remove an earlier pick (the new pick made
@@ -892,9 +910,7 @@ def close_loop(
         n_modes=n_modes,
         drag=drag,
         channels=channels,
-        options=options,
-        rtol=rtol,
-        atol=atol,
+        options=solve_options("close_loop", options, SOLVE_OPTIONS, rtol=rtol, atol=atol),
     )
     specs = candidate_specs(base.channels, drag, base)
     comp = _composite_model(base, specs, base.free)
