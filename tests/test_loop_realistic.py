@@ -1,37 +1,39 @@
 """Close the loop on realistic lab data (issue 14, "Tests"): several departures at once.
 
-Cases of `benchmarks/realistic.py`'s family (its `CASES`: the virtual lab, air and
+Every case of `benchmarks/realistic.py`'s family (its `CASES`: the virtual lab, air and
 vacuum, 8 s at 50 Hz, a 3-mode truth and fit, 0.5 % noise), each holding departures
 from the canonical model at magnitudes a lab meets, and the no-effect controls with
 white and with coloured noise (AR(1) 0.6 and 60 Hz hum). The loop
 (`benchmarks.realistic.loop`: its defaults but one start) must name every departure
 present (selected, or in an alias group with a selected one), name nothing absent
 outside such a group, end within 1.5x the true noise floor (the noise-free truth's
-error against the noisy data) and call the data explained. The suite runs six of
-the twelve cases (`TESTED`), each on seed 2 (the benchmark's table is seed 1): the
-cases of one shape share their compiled programs within a worker, so after a worker's
-first case each costs its loop's solver steps.
+error against the noisy data) and call the data explained. Each case runs on seed 2
+(the benchmark's table is seed 1): the cases of one shape share their compiled
+programs within a worker, so after a worker's first case each costs its loop's
+solver steps.
 """
 
 import pytest
 
 from benchmarks.realistic import CASES, judge_case, loop
 
-#: The cases the suite runs, each on seed 2: six of the twelve, those that fit the
-#: suite's budget (the cheapest with two departures, a structure and an effect, a
-#: trigger delay and an effect, coloured noise with an effect, a truth with more modes
-#: than the fit, the two no-effect controls). Every case of the family passed this
-#: test on seed 2 in three runs of the whole suite with all twelve in it (2026-12-18,
-#: two workers), which took 1067, 1185 and 1346 s: `benchmarks/realistic.py` runs
-#: them all.
+#: The family, the longest first (by their time in the suite, 2026-12-21), so that
+#: the two workers' work stealing (`conftest.py`) leaves no long case to the end.
 TESTED = (
+    "tip mass+k_p (torque shaping)",
+    "three effects",
+    "calibration+deadband",
+    "4-mode truth+offset",
+    "short slow (10 s at 50 Hz)",
+    "tip mass+k_1 (output feedback)",
+    "slew+compliance",
     "structure+friction",
     "delay+deadband",
     "coloured+added mass",
-    "4-mode truth+offset",
     "control (white)",
     "control (coloured)",
 )
+assert sorted(TESTED) == sorted(CASES)
 SEED = 2
 
 
