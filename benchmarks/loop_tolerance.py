@@ -34,29 +34,14 @@ import numpy as np  # noqa: E402
 jax.config.update("jax_enable_x64", True)
 
 import jslew  # noqa: E402
-from benchmarks.realistic import CASES, TRUTH_C_V, judge_case  # noqa: E402
-from fitting import close_loop  # noqa: E402
+from benchmarks.realistic import CASES, judge_case, loop  # noqa: E402
 
 CHANNELS = ("e_p", "e_o1", "e_o2", "e_a")
 
 
 def clean(case, rtol: float) -> list[dict[str, np.ndarray]]:
     """The case's noise-free records at `rtol` (atol = rtol / 100)."""
-    exps = [
-        jslew.LabExperiment(
-            atm,
-            controller=case.controller,
-            duration=case.duration,
-            rate=case.rate,
-            **(case.air if atm == "air" else case.vacuum),
-        )
-        for atm in ("air", "vacuum")
-    ]
-    truth = jslew.LabTruth(
-        parameters={"C_v": TRUTH_C_V, **case.parameters},
-        effects=tuple(jslew.make_effect(n, **kw) for n, kw in case.effects),
-        n_modes=case.truth_modes,
-    )
+    exps, truth = case.lab()
     run = jslew.lab_traces(
         exps, truth, noise=jslew.LabNoise(relative=0.005), seed=1, rtol=rtol, atol=rtol * 1e-2
     )
@@ -83,15 +68,7 @@ def steps(rtol: float) -> int:
 
 def timed_loop(case, traces, rtol: float):
     t0 = time.perf_counter()
-    res = close_loop(
-        traces,
-        n_modes=case.fit_modes,
-        max_rounds=len(case.present) + 1,
-        starts=1,
-        vacuum_from_air=False,
-        rtol=rtol,
-        atol=rtol * 1e-2,
-    )
+    res = loop(case, traces, rtol=rtol, atol=rtol * 1e-2)
     return res, time.perf_counter() - t0
 
 

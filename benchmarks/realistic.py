@@ -72,8 +72,9 @@ class Case:
     truth_modes: int = 3
     fit_modes: int = 3
 
-    def traces(self, seed: int):
-        """`(noisy traces, the true noise floor)`."""
+    def lab(self):
+        """`(experiments, truth)`: the case's two records and its truth for
+        `jslew.lab_traces`."""
         exps = [
             jslew.LabExperiment(
                 atm,
@@ -89,6 +90,11 @@ class Case:
             effects=tuple(jslew.make_effect(n, **kw) for n, kw in self.effects),
             n_modes=self.truth_modes,
         )
+        return exps, truth
+
+    def traces(self, seed: int):
+        """`(noisy traces, the true noise floor)`."""
+        exps, truth = self.lab()
         noise = jslew.LabNoise(relative=0.005, **self.noise)
         run = jslew.lab_traces(exps, truth, noise=noise, seed=seed)
         traces = [run.traces[e.name] for e in exps]
@@ -166,9 +172,10 @@ CASES = {
 }
 
 
-def loop(case: Case, traces, progress=None):
+def loop(case: Case, traces, progress=None, **options):
     """The loop as every case runs it: `close_loop`'s defaults but one start,
-    `max_rounds` one more than the departures present and no vacuum-from-air check."""
+    `max_rounds` one more than the departures present and no vacuum-from-air check
+    (`options`: other `close_loop` arguments, e.g. the solver's `rtol`, `atol`)."""
     return close_loop(
         traces,
         n_modes=case.fit_modes,
@@ -176,6 +183,7 @@ def loop(case: Case, traces, progress=None):
         starts=1,
         vacuum_from_air=False,
         progress=progress,
+        **options,
     )
 
 
