@@ -24,6 +24,7 @@ import pytest
 
 import jslew
 from fitting import close_loop
+from fitting.loop._loop import SOLVE_OPTIONS
 
 TRUTH_C_V = 2e-5
 
@@ -126,6 +127,9 @@ def test_loop_finds_the_undeclared_effect(effect):
     traces, floor = lab(effects, **DATA.get(effect, {}))
     res = loop(traces)
     check_recovered(res, floor, effect)
+    # The loop simulates at its own settings where the caller gives none.
+    cfg = res.problem_config
+    assert (cfg["rtol"], cfg["atol"]) == (SOLVE_OPTIONS.rtol, SOLVE_OPTIONS.atol), cfg
     if effect == "backlash":  # refitted from both starts, the report says which won
         method = next(
             c.error_if_added_method
@@ -237,3 +241,14 @@ def test_noise_floor_is_the_white_level_of_the_residual_despite_lines_and_drift(
         np.std(experiments[0].model.channels["e_o1"] - experiments[0].measured.channels["e_o1"])
         > 3 * 0.01
     )
+
+
+def test_solver_settings_given_twice_that_disagree_are_refused():
+    """`close_loop`'s `rtol` and `options.rtol` are one setting: two different values are
+    one clear refusal naming both, before anything is fitted."""
+    import os
+
+    examples = os.path.join(os.path.dirname(jslew.__file__), "examples")
+    traces = [jslew.read_trace(os.path.join(examples, f)) for f in ("air.csv", "vacuum.csv")]
+    with pytest.raises(jslew.InvalidInput, match="rtol = 1e-07 and options.rtol = 1e-06"):
+        close_loop(traces, options=jslew.SolveOptions(rtol=1e-6), rtol=1e-7)

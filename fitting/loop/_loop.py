@@ -103,22 +103,19 @@ from ._selection import (
 )
 from ._verdict import judge, more_modes_blocks, residual_error
 
-#: Baseline free parameters (signed coordinates for those whose truth may be 0).
 #: The loop's simulations' solver settings, where the caller gives none (`close_loop`'s
 #: `options`, `rtol`, `atol`): Dopri8 at rtol 1e-6 / atol 1e-8, not `fitting.Problem`'s
-#: 1e-8 / 1e-10. What the loop decides on are likelihood ratios and BIC differences
-#: of several units against noise at 0.5 %; what the solver's error adds to a fit's
-#: cost is about twice its norm in noise units, $D = (\sum_i (\Delta y_i / \sigma_i)^2)^{1/2}$
-#: ($\Delta y$ the solution's error against rtol 1e-12, at the truth of
-#: `benchmarks/realistic.py`'s cases, 3200 samples): $D^2$ 2.4e-5 under output feedback
-#: (three effects, friction, the dead zone) and 2.6e-3 under torque shaping (a tip
-#: mass) at 1e-6, against 6e-9 and 2.3e-7 at 1e-8 and 2.4e-3 and 0.18 at 1e-5; so at
-#: most 0.1 of a likelihood-ratio unit, under 0.01 under output feedback. An 8 s slew
-#: takes 226 accepted steps instead of 400 (the preset, output feedback), and a loop
-#: on `benchmarks/realistic.py`'s cases runs 1.2-1.4x faster (`benchmarks/README.md`,
-#: closeloop); 1e-5 would be 1.7x, at up to 0.9 of a unit.
+#: 1e-8 / 1e-10. The loop decides on likelihood ratios and BIC differences of several
+#: units; the solver's error moves a fit's cost by about $2D$ of them, $D^2 = \sum_i
+#: (\Delta y_i / \sigma_i)^2$ the solution's error in noise units. At the truths of
+#: `benchmarks/realistic.py` (3200 samples, 0.5 % noise; `benchmarks/loop_tolerance.py`)
+#: $D^2$ at 1e-6 is 7e-7 to 4e-5 under output feedback (1.6e-4 with a fourth mode in
+#: the truth) and 2.6e-3 under torque shaping: at most 0.1 of a unit. 1e-5 would move
+#: torque shaping's by up to 0.9. An 8 s slew takes 226 accepted steps at 1e-6 against
+#: 400 at 1e-8, and the loop runs 1.2-1.4x faster (`benchmarks/README.md`, closeloop).
 SOLVE_OPTIONS = jslew.SolveOptions(rtol=1e-6, atol=1e-8)
 
+#: Baseline free parameters (signed coordinates for those whose truth may be 0).
 BASELINE = (
     FreeParameter("C1"),
     FreeParameter("C2", transform="identity", initial=0.0),
