@@ -420,9 +420,19 @@ def test_report_states_aliases_intervals_signature_and_the_imitation():
         "stderr_before": {"C1": 0.1},
         "stderr_after": {"C1": 0.1, "T_c": 0.1},
         "rounds": [],
+        "model": {
+            "n_modes": 3,
+            "drag": "full",
+            "channels": ["e_p", "e_o1"],
+            "ode_solver": "Dopri8",
+            "rtol": 1e-6,
+            "atol": 1e-8,
+        },
     }
     md = report_markdown(rep)
     assert "coulomb_friction: T_c = 2.9 ± 0.1 N m (95 %: 2.7 .. 3.1)" in md
+    assert "model: 3 modes, full drag, channels e_p, e_o1; every simulation by Dopri8 at " in md
+    assert "rtol 1e-06, atol 1e-08" in md
     assert "best imitation (not a finding): coulomb_friction" in md
     assert "## Aliases" in md and "coulomb_friction or motor_deadband" in md
     assert "to separate them: the two fits differ most in air e_p after it" in md

@@ -182,6 +182,17 @@ def _candidate(c) -> dict:
     }
 
 
+def _model_line(model: dict | None) -> list[str]:
+    """The final model and the solver every simulation of the loop ran with."""
+    if not model:
+        return []
+    return [
+        f"- model: {model['n_modes']} modes, {model['drag']} drag, channels "
+        f"{', '.join(model['channels'])}; every simulation by {model['ode_solver']} at rtol "
+        f"{model['rtol']:g}, atol {model['atol']:g}"
+    ]
+
+
 def report_markdown(rep: dict) -> str:
     lines = [
         "# jslew closeloop report",
@@ -192,6 +203,7 @@ def report_markdown(rep: dict) -> str:
         f"- error before: {rep['error_before']:.4g} ({METHOD['error_before']})",
         f"- error after: {rep['error_after']:.4g} ({METHOD['error_after']})",
         f"- noise floor: {rep['noise_floor']:.4g} ({METHOD['noise_floor']})",
+        *_model_line(rep.get("model")),
         f"- selected effects: {', '.join(rep['selected_effects']) or 'none'}",
     ]
     for d in rep.get("selected_details") or []:
