@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+from pathlib import Path
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -12,6 +13,9 @@ import numpy as np
 import jslew
 
 TS_SHORT = np.linspace(0.0, 6.0, 61)  # 6 s at 10 Hz
+
+#: The bundled example's records and truth (`jslew/examples/`).
+EXAMPLES = Path(jslew.__file__).parent / "examples"
 
 
 def _loop_fit_options() -> dict:

@@ -28,7 +28,7 @@ import pathlib
 
 import pytest
 
-import jslew
+from tests.helpers import EXAMPLES
 
 GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "example_closeloop.json"
 
@@ -85,9 +85,7 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
     # What the loop names is the example's truth (jslew/examples/truth.json: gear
     # compliance, 5 modes against the fit's 3): each selected effect is in it, the model
     # order grew to its count, and the model's effects stand at the final estimates.
-    truth = json.loads(
-        (pathlib.Path(jslew.__file__).parent / "examples" / "truth.json").read_text()
-    )["truth"]
+    truth = json.loads((EXAMPLES / "truth.json").read_text())["truth"]
     assert set(rep["selected_effects"]) <= {e["name"] for e in truth["effects"]} | {"n_modes"}
     assert rep["model"]["n_modes"] == truth["n_modes"], rep["model"]["n_modes"]
     for effect in rep["model"]["effects"]:

@@ -19,6 +19,7 @@ import pytest
 import fitting
 import jslew
 from jslew.cli._main import main
+from tests.helpers import EXAMPLES
 
 TS = np.linspace(0.0, 8.0, 201)
 CHANNELS = ("e_p", "e_o1", "e_o2", "e_a")
@@ -379,9 +380,6 @@ def test_an_estimate_at_a_bound_restarts_just_inside_it():
         assert math.isfinite(bounded.coordinate(q.initial))
         assert (q.name, q.lower, q.upper) == (p.name, p.lower, p.upper)
     assert fitting.FreeParameter("C1").restarted(0.0).initial == 0.0  # log: admits decides
-
-
-EXAMPLES = os.path.join(os.path.dirname(jslew.__file__), "examples")
 
 
 @pytest.mark.slow

@@ -6,14 +6,13 @@ One truth model (4 modes, a compliant mesh, air, output feedback, 4 s) is simula
 """
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import jslew
+from tests.helpers import EXAMPLES
 
-EXAMPLES = Path(jslew.__file__).parent / "examples"
 TRUTH = jslew.LabTruth(
     effects=(jslew.make_effect("gear_compliance", **{"1/k_g": 5e-4, "c_g": 1.0}),),
     n_modes=4,

@@ -25,6 +25,7 @@ import pytest
 import jslew
 from fitting import close_loop
 from fitting.loop._loop import SOLVE_OPTIONS
+from tests.helpers import EXAMPLES
 
 TRUTH_C_V = 2e-5
 
@@ -246,9 +247,6 @@ def test_noise_floor_is_the_white_level_of_the_residual_despite_lines_and_drift(
 def test_solver_settings_given_twice_that_disagree_are_refused():
     """`close_loop`'s `rtol` and `options.rtol` are one setting: two different values are
     one clear refusal naming both, before anything is fitted."""
-    import os
-
-    examples = os.path.join(os.path.dirname(jslew.__file__), "examples")
-    traces = [jslew.read_trace(os.path.join(examples, f)) for f in ("air.csv", "vacuum.csv")]
+    traces = [jslew.read_trace(EXAMPLES / f) for f in ("air.csv", "vacuum.csv")]
     with pytest.raises(jslew.InvalidInput, match="rtol = 1e-07 and options.rtol = 1e-06"):
         close_loop(traces, options=jslew.SolveOptions(rtol=1e-6), rtol=1e-7)
