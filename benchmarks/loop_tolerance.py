@@ -13,10 +13,10 @@ cost (twice the negative log-likelihood) moves by $D^2 + 2 \\sum_i r_i \\Delta y
 standard deviation) for $D \\ll 1$, in likelihood-ratio units.
 
 Steps: the accepted steps of the preset's 8 s air slew under output feedback at each
-rtol. With `--loop`: the case's loop (`benchmarks.realistic.loop`) at each rtol in one
-process, after a first run at the first rtol that compiles its programs, each timed
-warm except its own tolerance's compile (the tolerances are static in the compiled
-programs: a second run of each is timed), with its selection and final error.
+rtol. With `--loop`: each case's loop (`benchmarks.realistic.loop`, seed `--seed`, one
+run-ahead worker) at each rtol, all in one process; the tolerances are static in the
+compiled programs, so each rtol's loop runs twice and the second run is timed (warm),
+with its selection, final error over the true floor and whether it is right.
 """
 
 from __future__ import annotations
