@@ -8,7 +8,9 @@ adding them; jslew never imports them by name. Errors that users can cause (bad
 files, bad options, failed solves: `jslew.JslewError`, the root of jslew's and
 fitting's refusals) and the operating system's refusals (`OSError`: a file that
 cannot be read or written) end the command with one clear line on stderr and exit
-code 2, as do malformed options (`OneLineParser`); anything else is a bug, and its
+code 2, as do malformed options (`OneLineParser`); Ctrl-C ends it with one line and
+exit code 130 (every file is written whole or not at all, `jslew.io._atomic`, so an
+interrupted write leaves the old file and no temporary); anything else is a bug, and its
 traceback is kept. Every command checks all its output paths (`check_outputs`)
 before it starts any work.
 
@@ -93,10 +95,17 @@ def build_parser() -> OneLineParser:
     return parser
 
 
+INTERRUPTED = 130  # the shell's code for a command ended by SIGINT (128 + 2)
+
+
 def main(argv: list[str] | None = None) -> int:
     set_process_flags()
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        print("jslew: interrupted (Ctrl-C) before any work; nothing written", file=sys.stderr)
+        return INTERRUPTED
     # The objects of the imports (JAX's, equinox's, ...) outlive the command: kept out of
     # the garbage collector's passes, which tracing a program's many objects triggers
     # (a fit's first call pays for them, compiled or loaded from the cache:
@@ -119,6 +128,13 @@ def _run(args) -> int:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         print(f"jslew {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(
+            f"jslew {args.command}: interrupted (Ctrl-C): every file is written whole or not "
+            "at all, so none is half-written; what was written before the interrupt is kept",
+            file=sys.stderr,
+        )
+        return INTERRUPTED
 
 
 def _start_cache() -> None:
