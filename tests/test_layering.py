@@ -25,8 +25,9 @@ def _modules(package: str) -> dict[str, pathlib.Path]:
 
 def _imports(name: str, path: pathlib.Path, *, module_level: bool):
     """The absolute module names `path` (module `name`) imports, each with `from`'s
-    imported names; `module_level`: only the statements run on import (not in a
-    function, not under `if TYPE_CHECKING`)."""
+    imported names (a package's `lazy_exports` table counts as its imports: they run
+    when a name is first read); `module_level`: only the statements run on import (not
+    in a function, not under `if TYPE_CHECKING`)."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     if module_level:
@@ -43,7 +44,21 @@ def _imports(name: str, path: pathlib.Path, *, module_level: bool):
     else:
         nodes = list(ast.walk(tree))
     for node in nodes:
-        if isinstance(node, ast.Import):
+        if (
+            isinstance(node, ast.Call)
+            and getattr(node.func, "id", "") == "lazy_exports"
+            and len(node.args) >= 2
+            and isinstance(node.args[1], ast.Dict)
+        ):  # a lazy re-export (jslew._lazy) imports its modules when a name is read
+            for key, value in zip(node.args[1].keys, node.args[1].values, strict=True):
+                relative = key.value
+                level = len(relative) - len(relative.lstrip("."))
+                base = relative.lstrip(".")
+                if level:
+                    parts = package.split(".")[: len(package.split(".")) - (level - 1)]
+                    base = ".".join(parts + ([base] if base else []))
+                yield base, tuple(e.value for e in getattr(value, "elts", ()))
+        elif isinstance(node, ast.Import):
             for alias in node.names:
                 yield alias.name, ()
         elif isinstance(node, ast.ImportFrom):

@@ -1,11 +1,18 @@
 """Close the loop: candidates, rounds, the verdict; air-to-vacuum extrapolation."""
 
-from ._extrapolate import (
-    Extrapolation as Extrapolation,
-    air_to_vacuum as air_to_vacuum,
-    extrapolation as extrapolation,
-)
-from ._loop import (
-    LoopResult as LoopResult,
-    close_loop as close_loop,
+from jslew.internal import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        "._extrapolate": (
+            "Extrapolation",
+            "air_to_vacuum",
+            "extrapolation",
+        ),
+        "._loop": (
+            "LoopResult",
+            "close_loop",
+        ),
+    },
 )

@@ -2,24 +2,23 @@
 sensitivities, the compiled least-squares solvers, what a fit found (estimates,
 covariance), trace fits, modal fits, fits inside a composite model."""
 
-from ._composite import (
-    Composite as Composite,
-)
-from ._fit import (
-    fit as fit,
-)
-from ._modal import (
-    TABLE3 as TABLE3,
-    ModalFit as ModalFit,
-    ModalProblem as ModalProblem,
-    ModalTarget as ModalTarget,
-    calibrate_table3 as calibrate_table3,
-    fit_modal as fit_modal,
-    table3_targets as table3_targets,
-)
-from ._optimise import (
-    FitError as FitError,
-)
-from ._result import (
-    FitResult as FitResult,
+from jslew.internal import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        "._composite": ("Composite",),
+        "._fit": ("fit",),
+        "._modal": (
+            "TABLE3",
+            "ModalFit",
+            "ModalProblem",
+            "ModalTarget",
+            "calibrate_table3",
+            "fit_modal",
+            "table3_targets",
+        ),
+        "._optimise": ("FitError",),
+        "._result": ("FitResult",),
+    },
 )

@@ -21,50 +21,45 @@ package imports from jslew only `jslew` (the public API) and `jslew.internal`
   and which depend on its input at all); `solve_options` (a function's
   `jslew.SolveOptions` from its `options=` and its keyword shortcuts, one refusal where
   they disagree).
-- The command line: `add_mapping_options`, `check_outputs`, `finite_float`,
-  `read_input` (the options and output checks shared by every `jslew` sub-command;
+- Packages: `lazy_exports` (a package's public names, imported on first use: its
+  `__getattr__`, `__dir__` and `__all__`).
+- The command line: `add_mapping_options`, `add_t_zero_option`, `check_outputs`,
+  `check_distinct_records`, `finite_float`, `read_input`, `read_record` (the options,
+  the output and input checks and the readers shared by every `jslew` sub-command;
   a sibling package adds its sub-commands through the entry-point group
   `jslew.commands`, each entry point a `register(subparsers)` function).
 """
 
-from ..cli._common import (
-    add_mapping_options as add_mapping_options,
-    check_outputs as check_outputs,
-    finite_float as finite_float,
-    read_input as read_input,
-)
-from ..io._atomic import (
-    atomic_path as atomic_path,
-    atomic_paths as atomic_paths,
-    check_folder_target as check_folder_target,
-    save_figure as save_figure,
-    write_text as write_text,
-)
-from ..model._parameters import parameter_checks as parameter_checks
-from ..model.effects._point_mass import PAST_TIP as PAST_TIP
-from ..solve._compile import filter_jit as filter_jit
-from ..solve._lockstep import (
-    Lockstep as Lockstep,
-    linearise_leaves as linearise_leaves,
-    lockstep as lockstep,
-)
-from ..solve._options import solve_options as solve_options
+from .._lazy import lazy_exports
 
-__all__ = [
-    "PAST_TIP",
-    "Lockstep",
-    "add_mapping_options",
-    "atomic_path",
-    "atomic_paths",
-    "check_folder_target",
-    "check_outputs",
-    "filter_jit",
-    "finite_float",
-    "linearise_leaves",
-    "lockstep",
-    "parameter_checks",
-    "read_input",
-    "save_figure",
-    "solve_options",
-    "write_text",
-]
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        ".._lazy": ("lazy_exports",),
+        "..cli._common": (
+            "add_mapping_options",
+            "add_t_zero_option",
+            "check_distinct_records",
+            "check_outputs",
+            "finite_float",
+            "read_input",
+            "read_record",
+        ),
+        "..io._atomic": (
+            "atomic_path",
+            "atomic_paths",
+            "check_folder_target",
+            "save_figure",
+            "write_text",
+        ),
+        "..model._parameters": ("parameter_checks",),
+        "..model.effects._point_mass": ("PAST_TIP",),
+        "..solve._compile": ("filter_jit",),
+        "..solve._lockstep": (
+            "Lockstep",
+            "linearise_leaves",
+            "lockstep",
+        ),
+        "..solve._options": ("solve_options",),
+    },
+)

@@ -1,18 +1,15 @@
 """Monte Carlo sweeps: sampling, the per-sample summaries, chunked and sharded
 execution, persistence and the Dask path (one concept per module)."""
 
-from ._config import (
-    SweepConfig as SweepConfig,
-)
-from ._distributions import (
-    draw_samples as draw_samples,
-)
-from ._run import (
-    run_sweep as run_sweep,
-)
-from ._store import (
-    read_sweep as read_sweep,
-)
-from ._summaries import (
-    sweep_function as sweep_function,
+from .._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(
+    __name__,
+    {
+        "._config": ("SweepConfig",),
+        "._distributions": ("draw_samples",),
+        "._run": ("run_sweep",),
+        "._store": ("read_sweep",),
+        "._summaries": ("sweep_function",),
+    },
 )
