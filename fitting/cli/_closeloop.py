@@ -12,7 +12,14 @@ import time
 from collections.abc import Callable
 
 from jslew import InvalidInput
-from jslew.internal import add_mapping_options, check_outputs, finite_float, read_input
+from jslew.internal import (
+    add_mapping_options,
+    add_t_zero_option,
+    check_distinct_records,
+    check_outputs,
+    finite_float,
+    read_record,
+)
 
 
 def register(sub) -> None:
@@ -65,6 +72,7 @@ def register(sub) -> None:
         action="store_true",
         help="no progress lines on stderr (one a stage of the loop, with the elapsed time)",
     )
+    add_t_zero_option(p)
     add_mapping_options(p)
     p.set_defaults(func=run)
 
@@ -90,12 +98,13 @@ def run(args: argparse.Namespace) -> int:
     from ..reports._loop_report import LOOP_FILES, write_loop_report
 
     out = args.out or "closeloop-report"
-    check_outputs(folders={"--out": (out, LOOP_FILES)})
-
+    inputs = {"--air": args.air, "--vacuum": args.vacuum}
     if args.example:
         if args.air or args.vacuum:
             raise InvalidInput("--example uses the bundled traces: give no --air/--vacuum")
         args.air, args.vacuum = example_paths()
+        inputs = {"--example's air": args.air, "--example's vacuum": args.vacuum}
+    check_outputs(folders={"--out": (out, LOOP_FILES)}, inputs=inputs)
     if not (args.air or args.vacuum):
         raise InvalidInput("give --air and/or --vacuum trace files, or --example")
     if args.modes < 1:
@@ -104,14 +113,18 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidInput(f"--alpha = {args.alpha}: must be in (0, 1)")
     if args.workers is not None and args.workers < 1:
         raise InvalidInput(f"--workers = {args.workers}: must be >= 1")
-    traces = []
+    traces, records, clock = [], {}, {}
     for atm, path in (("air", args.air), ("vacuum", args.vacuum)):
         if path:
-            traces.append(
-                read_input(
-                    path, args, atmosphere=atm, controller=args.controller, slew_deg=args.slew_deg
-                )
+            trace, shift = read_record(
+                path, args, atmosphere=atm, controller=args.controller, slew_deg=args.slew_deg
             )
+            traces.append(trace)
+            records[f"--{atm}"] = (path, trace)
+            clock[atm] = {"file": path, **shift.to_dict()}
+            if shift.shifted:
+                print(f"clock: {path}: {shift.rule}")
+    check_distinct_records(records)
     print(
         f"jslew closeloop: {len(traces)} trace(s); fitting C1, C2, C_v, then scoring "
         "every section 7 effect ...",
@@ -130,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     )
     if say is not None:
         say(f"writing the report into {out}")
-    rep = write_loop_report(res, out)
+    rep = write_loop_report(res, out, clock=clock)
     print(f"error before: {rep['error_before']:.4g}  (baseline fit, MODEL-SPEC section 9)")
     for w in res.warnings:  # the loop's own (a baseline refitted signed)
         print(f"warning: {w}")

@@ -16,10 +16,12 @@ import sys
 from jslew import InvalidInput
 from jslew.internal import (
     add_mapping_options,
+    add_t_zero_option,
     atomic_paths,
+    check_distinct_records,
     check_outputs,
     finite_float,
-    read_input,
+    read_record,
 )
 
 DEFAULT_FREE = ("C1", "C2", "C_v")
@@ -54,7 +56,9 @@ def register(sub) -> None:
                    help="add a section 7 effect (repeatable), e.g. gear_compliance")  # fmt: skip
     p.add_argument("--channels", help="comma-separated channels to fit (default: the first "
                    "trace's; every trace must have them)")  # fmt: skip
-    p.add_argument("--t-max", type=finite_float, help="fit samples with t <= T only, s")
+    p.add_argument("--t-max", type=finite_float, help="fit samples with t <= T only, s "
+                   "(on the model's clock: after --t-zero's shift)")  # fmt: skip
+    add_t_zero_option(p)
     p.add_argument("--initial", help="starting values, NAME=VALUE,...")
     p.add_argument("--fix", help="fixed parameter values, NAME=VALUE,...")
     p.add_argument("--starts", type=int, default=4, help="multi-start count (default 4)")
@@ -110,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     outputs = {"--json": args.json, "--plot": args.plot}
     for name in args.profile:
         outputs[f"--plot (profile of {name})"] = _profile_plot(args.plot, name)
-    check_outputs(outputs)
+    check_outputs(outputs, inputs={"--air": args.air, "--vacuum": args.vacuum})
     if args.modes < 1:
         raise InvalidInput(f"--modes = {args.modes}: must be >= 1")
     if args.starts < 1:
@@ -118,17 +122,23 @@ def run(args: argparse.Namespace) -> int:
     notes: list[str] = []
     experiments = []
     controllers = {}
+    records, clock = {}, {}
     for atm, path in (("air", args.air), ("vacuum", args.vacuum)):
         if not path:
             continue
-        trace = read_input(path, args, controller=args.controller, slew_deg=args.slew_deg)
+        trace, shift = read_record(path, args, controller=args.controller, slew_deg=args.slew_deg)
         if trace.atmosphere not in (None, atm):
             raise InvalidInput(
                 f"{path}: its header says atmosphere: {trace.atmosphere}, but it is given as "
                 f"--{atm}; pass it as --{trace.atmosphere} (or correct its header)"
             )
+        records[f"--{atm}"] = (path, trace)
+        clock[atm] = {"file": path, **shift.to_dict()}
+        if shift.shifted:
+            notes.append(f"{path}: {shift.rule}")
         controllers[path] = trace.controller
         experiments.append(fitting.Experiment(trace, atmosphere=atm, t_max=args.t_max))
+    check_distinct_records(records)
     if len(set(controllers.values())) > 1:
         (a, ca), (v, cv) = controllers.items()
         warning = (
@@ -169,6 +179,7 @@ def run(args: argparse.Namespace) -> int:
 
     result = fitting.fit(problem, **kwargs)
     report = {"jslew_fit": 1, "inputs": {"air": args.air, "vacuum": args.vacuum}}
+    report["clock"] = clock  # each record's clock against the model's (--t-zero)
     report["problem"] = problem.describe()
     report.update(_fit_section(result))
     failures = [] if result.converged else [f"the fit did not converge ({result.status})"]

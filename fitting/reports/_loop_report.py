@@ -11,7 +11,7 @@ from jslew.internal import atomic_paths, check_folder_target, save_figure, write
 
 from ..loop._loop import LoopResult
 from ..optimisation._result import _clean
-from ._report import plot_fit, write_report
+from ._report import clock_lines, plot_fit, write_report
 
 LOOP_FILES = ("report.json", "report.md", "fit_before.png", "fit_after.png", "candidates.png")
 """The files `write_loop_report` writes into its folder, and nothing else."""
@@ -204,6 +204,7 @@ def report_markdown(rep: dict) -> str:
         f"- error after: {rep['error_after']:.4g} ({METHOD['error_after']})",
         f"- noise floor: {rep['noise_floor']:.4g} ({METHOD['noise_floor']})",
         *_model_line(rep.get("model")),
+        *clock_lines(rep.get("clock")),
         f"- selected effects: {', '.join(rep['selected_effects']) or 'none'}",
     ]
     for d in rep.get("selected_details") or []:
@@ -317,9 +318,14 @@ def plot_candidates(rep: dict, path: str) -> None:
     save_figure(fig, path, dpi=110, bbox_inches=None)
 
 
-def write_loop_report(res: LoopResult, out_dir: str | os.PathLike) -> dict:
+def write_loop_report(
+    res: LoopResult, out_dir: str | os.PathLike, *, clock: dict | None = None
+) -> dict:
     """Write [`LOOP_FILES`][] (`report.json`, `report.md`, `fit_before.png`,
     `fit_after.png`, `candidates.png`) into `out_dir`, whole or not at all.
+
+    `clock`: each record's clock against the model's (`jslew closeloop --t-zero`),
+    kept as the report's `clock` section.
 
     `out_dir` is made if missing (with its parents); in an existing folder only
     these five files are replaced, everything else is left as it was.
@@ -333,6 +339,8 @@ def write_loop_report(res: LoopResult, out_dir: str | os.PathLike) -> dict:
     out_dir = os.fspath(out_dir)
     check_folder_target(out_dir, LOOP_FILES)
     rep = loop_report(res)
+    if clock is not None:
+        rep["clock"] = clock
     with atomic_paths([os.path.join(out_dir, n) for n in LOOP_FILES]) as tmp:
         out = dict(zip(LOOP_FILES, tmp, strict=True))
         write_report(out["report.json"], rep)

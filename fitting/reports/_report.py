@@ -23,6 +23,16 @@ def write_report(path: str | os.PathLike, report: dict) -> None:
         f.write(text)
 
 
+def clock_lines(clock: dict | None) -> list[str]:
+    """The report's sentence on each record's clock (the `clock` section: per
+    atmosphere, the record's file and `jslew.internal.read_record`'s `ClockShift`):
+    which shift put it on the model's, and how it was obtained (`--t-zero`)."""
+    return [
+        f"- clock of the {atm} record ({c['file']}): {c['rule']}"
+        for atm, c in (clock or {}).items()
+    ]
+
+
 def save_figure(fig, path: str | os.PathLike) -> None:
     """Save a matplotlib figure atomically (format from the suffix, PNG by default)."""
     _save_figure(fig, path, dpi=110, bbox_inches=None)

@@ -1,15 +1,20 @@
 """Options shared by the sub-commands: which model, which slew; numbers that must be
-finite; and the check of every output path before any work starts."""
+finite; the check of every output path (against the others and the command's inputs)
+before any work starts; a record read for comparison with the model, on its clock."""
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
 import os
 from collections.abc import Iterable, Mapping
 
+import numpy as np
+
 from .._exceptions import InvalidInput
 from ..io._atomic import check_file_target, check_folder_target
+from ..io._record_clock import START_TOLERANCE_STEPS, align_start
 from ..model._model import SlewModel
 from ..model._presets import CONTROLLER_NAMES, paper
 from ..solve._memory import DEFAULT_MAX_MEMORY, format_size, parse_size
@@ -62,6 +67,7 @@ IMAGE_OPTIONS = ("--plot",)
 def check_outputs(
     files: Mapping[str, str | None] | None = None,
     folders: Mapping[str, tuple[str | None, Iterable[str]]] | None = None,
+    inputs: Mapping[str, str | None] | None = None,
 ) -> None:
     """Check every output path of a command before it starts any work.
 
@@ -74,21 +80,36 @@ def check_outputs(
     - `folders`: option to `(folder, owned)`: the folder and the names of the
       files (and `sub/` folders) the command writes into it; everything else in
       the folder is left as it was.
+    - `inputs`: the files the command reads, each under the name the user knows
+      it by (its option, `"--air"`, or what a positional argument is, `"the
+      trace"`), `None` where not given. No output may be one of them.
+
+    Two paths are one file when they resolve to the same path (through symbolic
+    links: `os.path.realpath`) or, existing, are the same file (`os.path.samefile`:
+    a hard link, the same device and inode).
 
     **Raises:**
 
     `ValueError`, one line naming the option and the path: a file target that is
     a folder or not a regular file, a folder target that is a file, a folder that
-    is not writable or cannot be made, an unknown image format, or two options
-    naming the same file.
+    is not writable or cannot be made, an unknown image format, two options
+    naming the same file, or an output that is an input (a folder's owned file
+    that is one, or an owned sub-folder that holds one), naming that input.
     """
-    seen: dict[str, str] = {}
+    given = {label: path for label, path in (inputs or {}).items() if path}
+    seen: list[tuple[str, str]] = []
 
-    def claim(option: str, path: str) -> None:
-        key = os.path.realpath(path)
-        if key in seen:
-            raise InvalidInput(f"{option} {path}: the same file as {seen[key]}")
-        seen[key] = option
+    def claim(option: str, shown: str, path: str) -> None:
+        for label, source in given.items():
+            if _same_file(path, source):
+                raise InvalidInput(
+                    f"{option} {shown}: is the input file {source} ({label}), which it "
+                    "would replace; write the output elsewhere"
+                )
+        for other, before in seen:
+            if _same_file(path, before):
+                raise InvalidInput(f"{option} {shown}: the same file as {other}")
+        seen.append((option, path))
 
     for option, path in (files or {}).items():
         if path is None:
@@ -97,9 +118,9 @@ def check_outputs(
             check_file_target(path)
         except ValueError as e:
             raise InvalidInput(f"{option} {path}: {_tail(e, path)}") from None
+        claim(option, path, path)  # first: an input's name fails the image rule too
         if option.split(" ")[0] in IMAGE_OPTIONS:
             _check_image_format(option, path)
-        claim(option, path)
     for option, (path, owned) in (folders or {}).items():
         if path is None:
             continue
@@ -109,8 +130,75 @@ def check_outputs(
         except ValueError as e:
             raise InvalidInput(f"{option} {path}: {_tail(e, path)}") from None
         for name in owned:
+            target = os.path.join(path, name)
             if not name.endswith("/"):
-                claim(option, os.path.join(path, name))
+                claim(option, f"{path} (its {name})", target)
+                continue
+            for label, source in given.items():
+                if _inside(source, target):
+                    raise InvalidInput(
+                        f"{option} {path}: the input file {source} ({label}) lies in its "
+                        f"{name}, which this command writes; move the input or write the "
+                        "output elsewhere"
+                    )
+
+
+def _same_file(a: str, b: str) -> bool:
+    """`a` and `b` are one file: the same path through links, or the same inode."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # either missing: a new output is no existing file
+        return False
+
+
+def _inside(path: str, folder: str) -> bool:
+    """`path` (through links) lies in `folder` (through links), at any depth."""
+    inner, outer = os.path.realpath(path), os.path.realpath(folder)
+    return os.path.commonpath([inner, outer]) == outer and inner != outer
+
+
+def check_distinct_records(records: Mapping[str, tuple[str | None, object]]) -> None:
+    """Refuse one record given under two options (`--air` and `--vacuum`), before any
+    fit: the same file (the same inode or identical bytes) or the same samples (a
+    copy whose header was edited).
+
+    **Arguments:**
+
+    - `records`: option to `(path, trace)`, `path` `None` where not given.
+
+    **Raises:** `InvalidInput`, one line naming both options and both paths.
+    """
+    given = [(opt, path, tr) for opt, (path, tr) in records.items() if path]
+    for i, (opt_a, a, tr_a) in enumerate(given):
+        for opt_b, b, tr_b in given[i + 1 :]:
+            how = _same_record(a, b, tr_a, tr_b)
+            if how:
+                raise InvalidInput(
+                    f"{opt_a} {a} and {opt_b} {b}: one record given twice ({how}); give a "
+                    f"record measured for each"
+                )
+
+
+def _same_record(a: str, b: str, tr_a, tr_b) -> str | None:
+    if _same_file(a, b):
+        return "the same file"
+    if os.path.getsize(a) == os.path.getsize(b) and _sha256(a) == _sha256(b):
+        return "identical bytes"
+    if tr_a.t.shape == tr_b.t.shape and np.array_equal(tr_a.t, tr_b.t):
+        common = set(tr_a.channels) & set(tr_b.channels)
+        if common and all(np.array_equal(tr_a.channels[c], tr_b.channels[c]) for c in common):
+            return f"identical samples of {', '.join(sorted(common))}"
+    return None
+
+
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _tail(e: ValueError, path: str) -> str:
@@ -183,6 +271,10 @@ def add_mapping_options(p: argparse.ArgumentParser, *, required: bool = False) -
                    help="the files' format (default from the suffix)")  # fmt: skip
     g.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE",
                    help="an extra metadata line for the trace (repeatable)")  # fmt: skip
+    g.add_argument("--cut-to-shortest", action="store_true", default=None,
+                   help="where a channel is shorter than the time axis or the others, cut "
+                   "every channel to the shortest (the record says so) instead of "
+                   "refusing the file")  # fmt: skip
 
 
 _MAPPING_DESTS = (
@@ -199,6 +291,7 @@ _MAPPING_DESTS = (
     "trigger_channel",
     "format",
     "meta",
+    "cut_to_shortest",
 )
 
 
@@ -237,6 +330,8 @@ def mapping_from_args(args, *, always: bool = False):
         kwargs["trigger"] = args.trigger
     if args.trigger_channel is not None:
         kwargs["trigger_channel"] = args.trigger_channel
+    if getattr(args, "cut_to_shortest", None):
+        kwargs["cut_to_shortest"] = True
     meta = {}
     for item in args.meta:
         key, eq, value = item.partition("=")
@@ -259,6 +354,29 @@ def read_input(path: str, args, **metadata):
     from ..io._traces import read_trace
 
     return read_trace(path, mapping=mapping_from_args(args), **metadata)
+
+
+def add_t_zero_option(p: argparse.ArgumentParser) -> None:
+    """`--t-zero auto|first|SECONDS`: put a record on the model's clock
+    (`read_record`)."""
+    p.add_argument(
+        "--t-zero",
+        metavar="auto|first|SECONDS",
+        help="shift each record's clock so that the slew starts at t = 0, as the model's: "
+        "auto (found from the command e_a, else the pot e_p, as import --trigger auto), "
+        "first (its first sample), or SECONDS on the record's clock; samples before the "
+        f"start are left out. Without it a record must start within "
+        f"{START_TOLERANCE_STEPS} sample intervals of t = 0 (or before it)",
+    )
+
+
+def read_record(path: str, args, **metadata):
+    """A record to compare with the model: `read_input`, then its clock checked
+    against the model's, or shifted onto it by `--t-zero` (`align_start`).
+
+    **Returns:** `(trace, ClockShift)`.
+    """
+    return align_start(read_input(path, args, **metadata), getattr(args, "t_zero", None))
 
 
 def add_memory_option(p: argparse.ArgumentParser) -> None:

@@ -211,7 +211,7 @@ def _model_modes(args, tr, chans):
 
 
 def run_era(args: argparse.Namespace) -> int:
-    check_outputs({"--json": args.json, "--plot": args.plot})
+    check_outputs({"--json": args.json, "--plot": args.plot}, inputs={"the trace": args.trace})
     path = args.trace
     tr = read_input(path, args)
     chans = _channels(args.channels, tr.channel_names)

@@ -41,14 +41,11 @@ def run(args: argparse.Namespace) -> int:
     out, side = args.out, sidecar_path(args.out)
     if not os.path.exists(args.source):
         raise InvalidInput(f"{args.source}: cannot read: no such file")
-    for target in (out, side):
-        if os.path.exists(target) and os.path.samefile(target, args.source):
-            raise InvalidInput(f"{target}: is the input file; write the trace elsewhere")
+    check_outputs({"--out": out, "--out (its record)": side}, inputs={"the lab file": args.source})
     if not args.force:
         for target in (out, side):
             if os.path.exists(target):
                 raise InvalidInput(f"{target}: exists; give --force to replace it")
-    check_outputs({"--out": out, "--out (its record)": side})
     mapping = mapping_from_args(args, always=True)
     imported = import_trace(
         args.source,

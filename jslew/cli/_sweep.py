@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from ..sweeps._store import SWEEP_FILES
     from ._common import check_outputs
 
-    check_outputs(folders={"--out": (args.out, SWEEP_FILES)})
+    inputs = {"the config": args.config, "--scheduler": args.scheduler}  # may be a .json file
+    check_outputs(folders={"--out": (args.out, SWEEP_FILES)}, inputs=inputs)
     if args.max_chunks is not None and args.max_chunks < 1:
         raise InvalidInput(f"--max-chunks = {args.max_chunks}: must be >= 1")
     config = SweepConfig.from_toml(args.config)
