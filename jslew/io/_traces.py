@@ -158,12 +158,14 @@ def _as_vector(value: Any, name: str, where: str) -> np.ndarray:
         raise TraceError(f"{where}{name} must be one-dimensional, got shape {out.shape}")
     bad = np.flatnonzero(~np.isfinite(out))
     if bad.size:
-        raise TraceError(f"{where}{name} must be finite, got {out[bad[0]]} at sample {bad[0]}")
+        raise TraceError(
+            f"{where}{name} must be finite, got {float(out[bad[0]])!r} at sample {bad[0]}"
+        )
     big = np.flatnonzero(np.abs(out) >= MAX_ABS_VALUE)
     if big.size:
         raise TraceError(
             f"{where}{name} must be finite and below {MAX_ABS_VALUE:g} in magnitude, got "
-            f"{out[big[0]]!r} at sample {big[0]}"
+            f"{float(out[big[0]])!r} at sample {big[0]}"
         )
     out.flags.writeable = False
     return out
@@ -216,7 +218,7 @@ class Trace:
             i = int(np.flatnonzero(steps <= 0)[0])
             raise TraceError(
                 f"{where}t must be strictly increasing, got t[{i + 1}] = "
-                f"{t[i + 1]!r} after t[{i}] = {t[i]!r}"
+                f"{float(t[i + 1])!r} after t[{i}] = {float(t[i])!r}"
             )
         if not isinstance(self.channels, Mapping):
             raise TraceError(f"{where}channels must be a mapping name -> array")
@@ -384,6 +386,24 @@ def read_text(name: str, error: type[Exception], what: str) -> str:
         raise error(f"{name}: {what}: {e.strerror or e}") from None
 
 
+def _refuse_lab_file(name: str) -> None:
+    """A `.mat`, TDMS or HDF5 file given as a trace file: refused with one line that
+    says what is wrong with the file itself where its reader finds something (empty,
+    cut short), else how to read it (the mapping, or `jslew import`)."""
+    from .importers._formats import _SUFFIXES, read_columns
+
+    fmt = _SUFFIXES.get(os.path.splitext(name)[1].lower())
+    if fmt in (None, "csv") or not os.path.isfile(name):
+        return
+    read_columns(name, fmt)
+    label = {"mat": "a MATLAB", "tdms": "a TDMS", "hdf5": "an HDF5"}[fmt]
+    raise TraceError(
+        f"{name}: {label} lab file, not a trace file (MODEL-SPEC section 8): map its "
+        "columns (the options --map CH=COLUMN,... of jslew import, or "
+        "mapping=jslew.TraceMapping(...)), or convert it with jslew import"
+    )
+
+
 def read_trace(
     path: str | os.PathLike[str],
     *,
@@ -423,15 +443,16 @@ def read_trace(
 
     **Raises:**
 
-    [`TraceError`][] with a message `"<file>, line <n>: <rule>"` for:
-    a missing, unreadable or empty file; a malformed metadata line, a repeated
-    metadata key, an unknown format version, an unknown atmosphere or
-    controller, a non-numeric or non-finite `slew_deg`; no header row, a header
-    whose first column is not `t`, an empty, unknown or repeated column name,
-    no channels; a `#` line after the header, a row with the wrong number of
-    fields, a non-numeric field, NaN or inf, a number of magnitude
-    [`MAX_ABS_VALUE`][] (1e100) or more (the message names the field: its
-    column number and name), `t` not strictly increasing; fewer than 2 samples.
+    [`TraceError`][] with a message `"<file>, line <n>: <rule>"` for: a `.mat`, TDMS or
+    HDF5 file without a `mapping` (`"<file>: ..."`, what its reader finds wrong with it,
+    else that it needs one); a missing, unreadable or empty file; a malformed metadata
+    line, a repeated metadata key, an unknown format version, an unknown atmosphere or
+    controller, a non-numeric or non-finite `slew_deg`; no header row, a header whose
+    first column is not `t`, an empty, unknown or repeated column name, no channels; a
+    `#` line after the header, a row with the wrong number of fields, a non-numeric
+    field, NaN or inf, a number of magnitude [`MAX_ABS_VALUE`][] (1e100) or more (the
+    message names the field: its column number and name), `t` not strictly increasing;
+    fewer than 2 samples.
     """
     if mapping is not None:
         from .importers import import_trace
@@ -440,6 +461,7 @@ def read_trace(
             path, mapping, atmosphere=atmosphere, controller=controller, slew_deg=slew_deg
         ).trace
     name = os.fspath(path)
+    _refuse_lab_file(name)
     text = read_text(name, TraceError, "cannot read trace file")
 
     lines = text.split("\n")
@@ -632,7 +654,7 @@ def write_trace(
         i = int(np.flatnonzero(np.diff(t_back) <= 0)[0])
         raise TraceError(
             f"t rounded to precision={precision} is not strictly increasing "
-            f"(t[{i}] = {trace.t[i]!r} and t[{i + 1}] = {trace.t[i + 1]!r} "
+            f"(t[{i}] = {float(trace.t[i])!r} and t[{i + 1}] = {float(trace.t[i + 1])!r} "
             f"both write as {t_text[i]!r} / {t_text[i + 1]!r}); write with a "
             "higher precision"
         )

@@ -12,7 +12,7 @@ import re
 import numpy as np
 
 from .._atomic import atomic_path
-from .._traces import CHANNELS, Trace, TraceError, write_trace
+from .._traces import CHANNELS, MAX_ABS_VALUE, Trace, TraceError, write_trace
 from ._formats import format_of, read_columns
 from ._mapping import TraceMapping
 from ._raw import RawColumn, RawRecord
@@ -37,8 +37,11 @@ class ImportedTrace:
     - `trace`: the [`Trace`][] (V, s from the slew's start), its `meta` holding
       `import_*` lines that say where each channel came from.
     - `record`: what was done, JSON-ready (`"jslew-import": 1`): the source file and
-      its SHA-256, the clock, per channel the column, unit, factor and sign, the
-      slew's start and the rule that found it, the rate change and its filter.
+      its SHA-256, the clock, per channel the column, unit, factor and sign, the cut
+      (`"cut"`: `null`, or with `TraceMapping.cut_to_shortest` the channels cut, each
+      `{"column", "from", "to"}` in samples, `"t"` for the clock column, and the span
+      kept on the file's clock), the slew's start and the rule that found it, the
+      rate change and its filter.
     """
 
     trace: Trace
@@ -51,18 +54,24 @@ def _looks_like_time(col: RawColumn) -> bool:
     return bool(_TIME_NAMES.match(short)) or (unit is not None and unit.kind == "time")
 
 
-def _check_clock(raw: RawRecord, t: np.ndarray, column: str) -> None:
-    bad = np.flatnonzero(~np.isfinite(t))
+def _check_clock(raw: RawRecord, t: np.ndarray, col: RawColumn) -> None:
+    bad = np.flatnonzero(~np.isfinite(t) | (np.abs(t) >= MAX_ABS_VALUE))
     if bad.size:
-        raise raw.refuse(f"the clock is not finite at sample {bad[0]} ({t[bad[0]]!r})", column)
+        i = int(bad[0])
+        raise raw.refuse(
+            f"the clock at {col.where(i)} is {float(t[i])!r} s; it must be finite and "
+            f"below {MAX_ABS_VALUE:g} in magnitude",
+            col.name,
+        )
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
     if bad.size:
         i = int(bad[0])
+        line = f" ({col.where(i + 1)})" if col.lines is not None else ""
         raise raw.refuse(
             f"the clock is not strictly increasing: sample {i + 1} is at {float(t[i + 1])!r} s, "
-            f"sample {i} at {float(t[i])!r} s",
-            column,
+            f"sample {i} at {float(t[i])!r} s{line}",
+            col.name,
         )
 
 
@@ -74,49 +83,155 @@ def _clock_column(raw: RawRecord, mapping: TraceMapping, col: RawColumn) -> tupl
     if unit.kind != "time":
         raise raw.refuse(f"unit {text!r} of the clock is not a unit of time (s, ms, us)", col.name)
     t = col.values * unit.factor
-    _check_clock(raw, t, col.name)
+    _check_clock(raw, t, col)
     return t, {"column": col.name, "unit": unit.text}
 
 
-def _clocks(raw, mapping, chosen: dict[str, RawColumn]) -> tuple[dict[str, np.ndarray], dict]:
-    """Per channel, its sample times on the file's clock, s."""
+def _clocks(
+    raw, mapping, chosen: dict[str, RawColumn]
+) -> tuple[dict[str, np.ndarray], dict, RawColumn | None]:
+    """Per channel, its sample times on the file's clock, s; the clock's record; the
+    clock's column where one is (its length is not yet checked against the
+    channels': [`_whole`][] does that)."""
     taken = {c.name for c in chosen.values()}
     if mapping.sample_rate is not None:
         rule = f"sample k at k / {mapping.sample_rate:g} Hz (given sample rate)"
         return (
             {ch: np.arange(c.values.size) / mapping.sample_rate for ch, c in chosen.items()},
             {"column": None, "rule": rule},
+            None,
         )
     if "t" in mapping.channels:
         col = raw.find(mapping.channels["t"])
         t, info = _clock_column(raw, mapping, col)
         info["rule"] = "the mapped clock column"
-    else:
-        candidates = [c for c in raw.columns if c.name not in taken and _looks_like_time(c)]
-        if len(candidates) > 1:
-            names = " and ".join(repr(c.name) for c in candidates[:3])
+        return {ch: t for ch in chosen}, info, col
+    candidates = [c for c in raw.columns if c.name not in taken and _looks_like_time(c)]
+    if len(candidates) > 1:
+        names = " and ".join(repr(c.name) for c in candidates[:3])
+        raise raw.refuse(
+            f"{len(candidates)} columns could be the time ({names}): name the clock "
+            "with --map t=COLUMN (mapping channels['t'])"
+        )
+    if not candidates:
+        if all(c.dt is not None for c in chosen.values()):
+            times = {ch: c.t0 + np.arange(c.values.size) * c.dt for ch, c in chosen.items()}
+            return times, {"column": None, "rule": "each channel's own clock in the file "
+                           "(start offset + k x increment)"}, None  # fmt: skip
+        for c in raw.unread:
+            if _TIME_NAMES.match(split_header_unit(c.name)[0].rsplit("/", 1)[-1]):
+                raise raw.refuse(
+                    f"{c.why}, and it looks like the clock: store it as numbers, or name "
+                    "the clock with --map t=COLUMN or give --sample-rate HZ",
+                    c.name,
+                )
+        raise raw.refuse(
+            "no clock: no column looks like the time (t, time, a unit of s or ms) and "
+            "the file gives no sample interval; name it with --map t=COLUMN or give "
+            "--sample-rate HZ"
+        )
+    t, info = _clock_column(raw, mapping, candidates[0])
+    info["rule"] = "the one column that looks like the time"
+    return {ch: t for ch in chosen}, info, candidates[0]
+
+
+_CUT_HINT = (
+    "the file is not whole, or give --cut-to-shortest (mapping cut_to_shortest) to cut "
+    "every channel to the shortest"
+)
+
+
+def _whole(raw, mapping, chosen, times, clock_col):
+    """Check that every channel spans the time axis, else cut them all to the
+    shortest where `mapping.cut_to_shortest` asks; returns `(chosen, times, cut)`,
+    `cut` the record of what was cut (`None` where nothing was).
+
+    On a clock column every channel has its length, exactly. On the channels' own
+    clocks (or a given sample rate) every channel starts and ends within one sample
+    of the others (of the slower of two channels: a channel at half the rate ends up
+    to one of its samples from the others).
+
+    **Raises:** [`TraceImportError`][] naming the file, the channel's column and both
+    lengths (or spans), unless the cut is asked for.
+    """
+    keep: dict[str, slice] = {}
+    if clock_col is not None:
+        size = clock_col.values.size
+        sizes = {ch: c.values.size for ch, c in chosen.items()}
+        if all(n == size for n in sizes.values()):
+            return chosen, times, None
+        if not mapping.cut_to_shortest:
+            ch = min(sizes, key=sizes.get)
+            if sizes[ch] > size:
+                ch = max(sizes, key=sizes.get)
+            n, c = sizes[ch], chosen[ch]
+            what = "a channel shorter than the time axis" if n < size else "the clock is shorter"
             raise raw.refuse(
-                f"{len(candidates)} columns could be the time ({names}): name the clock "
-                "with --map t=COLUMN (mapping channels['t'])"
+                f"{n} samples, the clock {clock_col.name!r} has {size} ({what}): {_CUT_HINT}",
+                c.name,
             )
-        if not candidates:
-            if all(c.dt is not None for c in chosen.values()):
-                times = {ch: c.t0 + np.arange(c.values.size) * c.dt for ch, c in chosen.items()}
-                return times, {"column": None, "rule": "each channel's own clock in the file "
-                               "(start offset + k x increment)"}  # fmt: skip
+        n = min(size, *sizes.values())
+        keep = dict.fromkeys(chosen, slice(0, n))
+        t = times[next(iter(chosen))][:n]
+        cut = {ch: {"column": c.name, "from": c.values.size, "to": n}
+               for ch, c in chosen.items() if c.values.size != n}  # fmt: skip
+        if size != n:
+            cut["t"] = {"column": clock_col.name, "from": size, "to": n}
+        span = [float(t[0]), float(t[-1])]
+        chosen = {ch: c.sliced(keep[ch]) for ch, c in chosen.items()}
+        return chosen, dict.fromkeys(chosen, t), _cut_record(cut, span)
+    step = {ch: float(t[1] - t[0]) for ch, t in times.items()}
+    start = {ch: float(t[0]) for ch, t in times.items()}
+    end = {ch: float(t[-1]) + step[ch] for ch, t in times.items()}
+
+    def apart(a: str, b: str, of: dict) -> bool:  # b past a by one sample or more
+        return of[b] - of[a] >= max(step[a], step[b]) * (1 - 1e-6)
+
+    first, last = min(end, key=end.get), max(end, key=end.get)
+    early, late = min(start, key=start.get), max(start, key=start.get)
+    short = apart(first, last, end)
+    delayed = apart(early, late, start)
+    if not (short or delayed):
+        return chosen, times, None
+    if not mapping.cut_to_shortest:
+        a, b = (first, last) if short else (late, early)
+        ca, cb = chosen[a], chosen[b]
+        raise raw.refuse(
+            f"{ca.values.size} samples at {1 / step[a]:g} Hz, t = {start[a]:g} .. "
+            f"{end[a] - step[a]:g} s; column {cb.name!r} has {cb.values.size} at "
+            f"{1 / step[b]:g} Hz, t = {start[b]:g} .. {end[b] - step[b]:g} s "
+            f"(a channel {'shorter than' if short else 'starting after'} the others): "
+            f"{_CUT_HINT}",
+            ca.name,
+        )
+    lo = max(start.values())
+    hi = min(t[-1] for t in times.values())
+    if not hi > lo:
+        raise raw.refuse("the channels' clocks do not overlap: there is nothing to cut to")
+    cut = {}
+    for ch, t in times.items():
+        eps = 1e-9 * max(1.0, abs(hi))
+        idx = np.flatnonzero((t >= lo - eps) & (t <= hi + eps))
+        keep[ch] = slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
+        if idx.size < 2:
             raise raw.refuse(
-                "no clock: no column looks like the time (t, time, a unit of s or ms) and "
-                "the file gives no sample interval; name it with --map t=COLUMN or give "
-                "--sample-rate HZ"
+                f"cut to t = {lo:g} .. {hi:g} s, the channel keeps {idx.size} sample(s); a "
+                "trace needs at least 2",
+                chosen[ch].name,
             )
-        t, info = _clock_column(raw, mapping, candidates[0])
-        info["rule"] = "the one column that looks like the time"
-    for c in chosen.values():
-        if c.values.size != t.size:
-            raise raw.refuse(
-                f"{c.values.size} samples, the clock {info['column']!r} has {t.size}", c.name
-            )
-    return {ch: t for ch in chosen}, info
+        if idx.size != t.size:
+            cut[ch] = {"column": chosen[ch].name, "from": t.size, "to": int(idx.size)}
+    chosen = {ch: c.sliced(keep[ch]) for ch, c in chosen.items()}
+    times = {ch: t[keep[ch]] for ch, t in times.items()}
+    return chosen, times, _cut_record(cut, [float(lo), float(hi)])
+
+
+def _cut_record(cut: dict, span: list[float]) -> dict:
+    return {
+        "rule": "cut to the shortest channel (--cut-to-shortest)",
+        "t_file_s": span,
+        "channels": cut,
+    }
 
 
 def _volts(raw, mapping, ch: str, col: RawColumn) -> tuple[np.ndarray, dict]:
@@ -135,10 +250,21 @@ def _volts(raw, mapping, ch: str, col: RawColumn) -> tuple[np.ndarray, dict]:
     to_volts = unit.factor * per_unit[unit.kind]
     scale, sign = mapping.scales.get(ch, 1.0), mapping.signs.get(ch, 1)
     factor = to_volts * scale * sign
-    y = col.values * factor
     bad = np.flatnonzero(~np.isfinite(col.values))
     if bad.size:
-        raise raw.refuse(f"NaN or inf at sample {bad[0]}; cut or fill the gap", col.name)
+        raise raw.refuse(f"NaN or inf at {col.where(bad[0])}; cut or fill the gap", col.name)
+    with np.errstate(over="ignore"):
+        y = col.values * factor
+    bad = np.flatnonzero(~(np.abs(y) < MAX_ABS_VALUE))
+    if bad.size:
+        i = int(bad[0])
+        volts = f" ({float(y[i]):g} V after the factor {factor:g})" if factor != 1.0 else ""
+        raise raw.refuse(
+            f"{col.where(i)} is {float(col.values[i]):g} {unit.text}{volts}: not below "
+            f"{MAX_ABS_VALUE:g} V in magnitude (no measurement: a corrupted sample or a "
+            "wrong unit?)",
+            col.name,
+        )
     info = {
         "column": col.name,
         "unit": unit.text,
@@ -208,7 +334,9 @@ def import_trace(
 
     In order: the columns (`mapping.channels`, else those named as trace channels),
     the clock (module `_mapping`: the mapped or the one time-like column, the
-    channels' own clocks, or a sample rate), each channel to volts (unit, then
+    channels' own clocks, or a sample rate), the lengths (every channel spans the
+    time axis, else all are cut to the shortest where `mapping.cut_to_shortest`
+    asks, and the record says so), each channel to volts (unit, then
     `scales`, then `signs`), the slew's start (`_trigger`: from the command or the
     pot; the samples before it are dropped and the clock starts there), then the rate
     (`_resample`: to `mapping.rate`, or the lowest channel's where they differ;
@@ -226,9 +354,13 @@ def import_trace(
     **Returns:** an [`ImportedTrace`][].
 
     **Raises:** [`TraceImportError`][] (a [`TraceError`][]) naming the file, the field
-    and the rule: an unreadable file, an unknown column, no channel, no clock or two
-    columns that could be it, a clock that is not strictly increasing, a unit not
-    understood or of the wrong kind, NaN or inf, a start that cannot be found or is
+    and the rule: an unreadable file or one cut short (the format's reader), an
+    unknown column or one holding no numbers, no channel, no clock or two columns
+    that could be it, a clock that is not strictly increasing, a channel shorter than
+    the time axis or starting after the others (both lengths named; unless
+    `mapping.cut_to_shortest`), a unit not understood or of the wrong kind, NaN, inf
+    or a value of 1e100 V or more (at the file's line, or sample index from 0), a
+    start that cannot be found or is
     outside the record, a rate that is no ratio of small integers or a clock too
     irregular to filter. Nothing half-made is returned.
     """
@@ -248,13 +380,16 @@ def import_trace(
         hit = [c for c in raw.columns if ch in (c.name, *c.aliases) and c.name not in mapped]
         if len(hit) == 1 and all(hit[0] is not c for c in chosen.values()):
             chosen[ch] = hit[0]
+        elif not hit:
+            raw.check_read(ch)  # a column called so that holds no numbers: said, not skipped
     if not chosen:
         listing = ", ".join(repr(c.name) for c in raw.columns[:12])
         raise raw.refuse(
             f"no trace channel: name the columns with --map e_p=COLUMN,e_o1=COLUMN,... "
             f"(the file has {listing})"
         )
-    times, clock = _clocks(raw, mapping, chosen)
+    times, clock, clock_col = _clocks(raw, mapping, chosen)
+    chosen, times, cut = _whole(raw, mapping, chosen, times, clock_col)
     volts, channel_info = {}, {}
     for ch, col in chosen.items():
         volts[ch], channel_info[ch] = _volts(raw, mapping, ch, col)
@@ -348,6 +483,7 @@ def import_trace(
         "clock": clock,
         "channels": channel_info,
         "trigger": trigger,
+        "cut": cut,
         "resample": None if change is None else change.to_dict(),
         "rate_hz": rate_out,
         "samples": int(n),
@@ -364,6 +500,15 @@ def import_trace(
         meta[f"import_{ch}"] = (
             f"column {info['column']!r}, unit {info['unit']} ({info['unit_from']}), "
             f"x {info['factor']:.6g} to V"
+        )
+    if cut is not None:
+        lo, hi = cut["t_file_s"]
+        meta["import_cut"] = (
+            "; ".join(
+                f"{ch} ({info['column']!r}) {info['from']} -> {info['to']} samples"
+                for ch, info in cut["channels"].items()
+            )
+            + f" ({cut['rule']}; t = {lo:g} .. {hi:g} s on the file's clock)"
         )
     meta["import_trigger"] = trigger["rule"]
     meta["import_rate"] = (

@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 
-from .._traces import read_text
+from .._traces import MAX_ABS_VALUE, read_text
 from ._raw import RawColumn, RawRecord, TraceImportError, unique_aliases
 from ._units import split_header_unit
 
@@ -29,7 +29,9 @@ def read_csv_columns(path: str | os.PathLike[str]) -> RawRecord:
 
     **Raises:** [`TraceImportError`][] `"<file>, line <n>: column '<name>': <rule>"`
     for an unreadable or empty file, an empty or repeated header cell, a row with the
-    wrong number of fields, a field that is not a number, NaN or inf.
+    wrong number of fields (a last line with fewer is said to look cut short), a field
+    that is not a number, NaN, inf, or of magnitude 1e100 or more (as
+    `jslew.read_trace` refuses).
     """
     name = os.fspath(path)
     text = read_text(name, TraceImportError, "cannot read")
@@ -51,7 +53,9 @@ def read_csv_columns(path: str | os.PathLike[str]) -> RawRecord:
         if c in seen:
             raise TraceImportError(f"{where}column {c!r} appears twice in the header")
         seen.add(c)
+    last = max((i for i, line in enumerate(lines) if line.strip()), default=header_at)
     rows: list[list[float]] = []
+    at: list[int] = []
     for index in range(header_at + 1, len(lines)):
         line = lines[index]
         if not line.strip():
@@ -59,8 +63,13 @@ def read_csv_columns(path: str | os.PathLike[str]) -> RawRecord:
         where = f"{name}, line {index + 1}: "
         fields = next(csv.reader([line], delimiter=delimiter))
         if len(fields) != len(cells):
+            cut = (
+                " (the last line: the file looks cut short; an export that was interrupted?)"
+                if index == last and len(fields) < len(cells)
+                else ""
+            )
             raise TraceImportError(
-                f"{where}row has {len(fields)} fields, the header has {len(cells)}"
+                f"{where}row has {len(fields)} fields, the header has {len(cells)}{cut}"
             )
         row = []
         for cell, field in zip(cells, fields, strict=True):
@@ -73,15 +82,23 @@ def read_csv_columns(path: str | os.PathLike[str]) -> RawRecord:
             value = float(field)
             if not math.isfinite(value):
                 raise TraceImportError(f"{where}column {cell!r}: {field!r} overflows a float64")
+            if abs(value) >= MAX_ABS_VALUE:
+                raise TraceImportError(
+                    f"{where}column {cell!r}: {field} is not below {MAX_ABS_VALUE:g} in "
+                    "magnitude (no measurement: a corrupted cell or a wrong unit?)"
+                )
             row.append(value)
         rows.append(row)
+        at.append(index + 1)
     if len(rows) < 2:
         raise TraceImportError(f"{name}: {len(rows)} data row(s); a trace needs at least 2")
     data = np.array(rows, dtype=np.float64)
+    lines_at = np.array(at, dtype=np.int64)
+    lines_at.flags.writeable = False
     short, units = zip(*(split_header_unit(c) for c in cells), strict=True)
     aliases = unique_aliases(cells, list(short))
     columns = tuple(
-        RawColumn(name=c, values=data[:, j], unit=units[j], aliases=aliases[j])
+        RawColumn(name=c, values=data[:, j], unit=units[j], aliases=aliases[j], lines=lines_at)
         for j, c in enumerate(cells)
     )
     return RawRecord(path=name, format="csv", columns=columns)

@@ -7,6 +7,8 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from .._traces import CHANNELS
 from ._raw import TraceImportError
 from ._units import (
@@ -67,6 +69,11 @@ class TraceMapping:
     - `trigger_channel`: `"e_a"` or `"e_p"`; default `e_a` where mapped, else `e_p`.
     - `format`: `"csv"`, `"mat"`, `"tdms"` or `"hdf5"`; default from the suffix.
     - `meta`: extra `# key: value` lines for the trace.
+    - `cut_to_shortest`: where a channel is shorter than the time axis or the other
+      channels (a recording stopped early on one channel), cut every channel and the
+      clock to the shortest, and say so in the record (`"cut"`) and the trace's
+      `import_cut` line; default `False`: such a file is refused, naming the channel
+      and both lengths.
 
     **Raises:** [`TraceImportError`][] naming the field, its value and the rule.
     """
@@ -84,6 +91,7 @@ class TraceMapping:
     trigger_channel: str | None = None
     format: str | None = None
     meta: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    cut_to_shortest: bool = False
 
     def __post_init__(self):
         def check_keys(field: str, keys, allowed=_TARGETS) -> None:
@@ -175,6 +183,11 @@ class TraceMapping:
                 f"{', '.join(TRIGGER_CHANNELS)}"
             )
         object.__setattr__(self, "meta", {str(k): str(v) for k, v in dict(self.meta).items()})
+        if not isinstance(self.cut_to_shortest, (bool, np.bool_)):
+            raise TraceImportError(
+                f"mapping cut_to_shortest = {self.cut_to_shortest!r}: must be True or False"
+            )
+        object.__setattr__(self, "cut_to_shortest", bool(self.cut_to_shortest))
 
     def volts_per_strain(self) -> float:
         """$G V_x / 4$: the volts of one unit of strain (quarter bridge)."""
