@@ -106,6 +106,10 @@ def test_clock_column_longer_than_a_channel(tmp_path):
         "e_p": {"column": "pot", "from": 2000, "to": 1999},
         "t": {"column": "time", "from": 2000, "to": 1999},
     }
+    # Without a clock, on a given sample rate: the same rule.
+    scipy.io.savemat(path, {"pot": _signal(2000), "sg1": _signal(1999)})
+    with pytest.raises(TraceImportError, match=r"column 'sg1': 1999 samples at 100 Hz"):
+        import_trace(path, TraceMapping(channels=MAP, trigger="none", sample_rate=RATE))
 
 
 def test_tdms_channel_in_fewer_segments_and_half_rate_channel(tmp_path):

@@ -27,6 +27,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "RawColumn",
             "RawRecord",
             "TraceImportError",
+            "UnreadColumn",
         ),
         "._resample": (
             "RateChange",
