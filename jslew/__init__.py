@@ -146,5 +146,4 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "sweep_function",
         ),
     },
-    ("analysis", "cli", "internal", "io", "model", "solve", "sweeps"),
 )

@@ -12,14 +12,13 @@ command line's `--help` rests on it.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 from collections.abc import Callable, Iterable, Mapping
 
 
 def lazy_exports(
-    package: str,
-    exports: Mapping[str, Iterable[str]],
-    submodules: Iterable[str] = (),
+    package: str, exports: Mapping[str, Iterable[str]]
 ) -> tuple[Callable[[str], object], Callable[[], list[str]], list[str]]:
     """`(__getattr__, __dir__, __all__)` for the package named `package`.
 
@@ -28,8 +27,10 @@ def lazy_exports(
     - `package`: the package's `__name__`.
     - `exports`: a module (relative to the package, `"._era"`, or absolute) to the
       names the package re-exports from it. A name listed twice is refused.
-    - `submodules`: subpackages or modules read as attributes (`jslew.io`), imported
-      on first read when no `import` has loaded them yet.
+
+    A package's own modules and subpackages are attributes too (`jslew.io`,
+    `fitting.reports._report`), imported on first read as an eager `__init__` would
+    have imported them.
     """
     origin: dict[str, str] = {}
     for module, names in exports.items():
@@ -37,13 +38,12 @@ def lazy_exports(
             if name in origin:
                 raise ValueError(f"{package}: {name!r} is exported by {origin[name]} and {module}")
             origin[name] = module
-    subs = frozenset(submodules)
     public = sorted(origin)
 
     def __getattr__(name: str) -> object:
         if name in origin:
             value = getattr(importlib.import_module(origin[name], package), name)
-        elif name in subs:
+        elif not name.startswith("__") and importlib.util.find_spec(f"{package}.{name}"):
             value = importlib.import_module(f"{package}.{name}")
         else:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
@@ -51,6 +51,6 @@ def lazy_exports(
         return value
 
     def __dir__() -> list[str]:
-        return sorted(set(public) | subs | set(vars(sys.modules[package])))
+        return sorted(set(public) | set(vars(sys.modules[package])))
 
     return __getattr__, __dir__, public
