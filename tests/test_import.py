@@ -304,7 +304,11 @@ def test_fit_and_era_take_the_mapping_options(lab, tmp_path, capsys):
     res = json.loads(out.read_text())
     assert res["channels"] == ["e_o1", "e_o2"]
     f1 = min(res["modes"], key=lambda r: abs(r["frequency_hz"] - 0.378))
-    assert f1["frequency_hz"] == pytest.approx(0.378, rel=0.01) and f1["model_mode"] == 1
+    assert f1["frequency_hz"] == pytest.approx(0.378, rel=0.01)
+    # The 4.5 s window holds 1.7 periods of mode 1: found, but not structural nor
+    # matched (issue 33: two periods); modes 2 and 3 are matched.
+    assert f1["model_mode"] is None and "of the 2 periods" in f1["noise_reasons"][0]
+    assert [r["model_mode"] for r in res["modes"] if r["is_structural"]] == [2, 3]
     capsys.readouterr()
     assert main(["fit", "--vacuum", str(raw), "--map", "e_p=Pot,e_o1=SG1", "--unit",
                  "e_o1=furlong"]) == 2  # fmt: skip

@@ -7,13 +7,18 @@ from __future__ import annotations
 from ._realisation import (
     DEFAULT_CMI_THRESHOLD,
     EraResult,
-    _check_dt,
     _check_int,
-    _check_outputs,
     _hankel_sizes,
     _Realiser,
 )
-from ._stabilisation import DEFAULT_NOISE_FACTOR, _check_tols, _prepare_and_choose
+from ._stabilisation import (
+    DEFAULT_NOISE_FACTOR,
+    _check_data,
+    _check_hankel_span,
+    _check_tols,
+    _prepare_and_choose,
+    _realise,
+)
 
 
 def era(
@@ -59,8 +64,14 @@ def era(
     - **MAC** (modal amplitude coherence, Juang & Pappa 1985):
       $|\bar q^H \hat q| / (\|\bar q\|\,\|\hat q\|)$, $\bar q_k = b z^k$,
       reported alongside (not part of the CMI).
-    - **CMI** $= 100\cdot\mathrm{EMAC}\cdot\mathrm{MPC}$ in %; `is_structural`
-      is $\mathrm{CMI} \ge$ `cmi_threshold`.
+    - **CMI** $= 100\cdot\mathrm{EMAC}\cdot\mathrm{MPC}$ in %.
+
+    A mode is `is_structural` when $\mathrm{CMI} \ge$ `cmi_threshold`, its damping
+    is not negative (a free decay has no growing mode) and, for a pair, the samples
+    the Hankel matrices use ($r + c$, spanning $D = (r + c - 1)\Delta t$) hold at
+    least two of its damped periods, $\operatorname{Im}\lambda\, D \ge 4\pi$; a
+    mode failing any is noise (`jslew.analysis._stabilisation.noise_reasons` says
+    which rule).
 
     **Arguments:**
 
@@ -84,8 +95,8 @@ def era(
     - `cols`: columns $c$. Default `T - rows` (all samples used).
     - `max_order`: the largest order [`choose_order`][] considers (reduced to
       $\min(\text{max\_order}, rm, c)$ when the window is short).
-    - `cmi_threshold`: CMI in % at or above which a mode is flagged
-      `is_structural` (default 50).
+    - `cmi_threshold`: the CMI in % a mode needs to be `is_structural` (default
+      50), beside the damping and period rules below.
     - `freq_tol`, `damp_tol`, `noise_factor`: passed to [`choose_order`][] when
       `order=None`.
 
@@ -95,12 +106,17 @@ def era(
 
     **Raises:**
 
-    `ValueError` for NaN/inf or a constant `y`, `dt <= 0`, `order < 2`, a window
-    too short for the order ($r + c \le T$, $rm \ge n$ and $c \ge n$ are needed),
-    or an order beyond the numerical rank of $H_0$.
+    `ValueError` (`jslew.InvalidInput`) for NaN/inf or a constant `y`, a dead
+    output (constant or all zeros, varying by less than one step of its own
+    quantisation, or with a standard deviation below 1e-6 of the largest output's:
+    `jslew.analysis._windows.dead_channels`), `dt <= 0`, `order < 2`, a window from
+    which no mode can be reported (5 samples or fewer: two periods of the lowest
+    reportable frequency, $2/D$, must fit below the Nyquist frequency; the same for
+    the $r + c$ samples given `rows` and `cols` use), a window too short for the
+    order ($r + c \le T$, $rm \ge n$ and $c \ge n$ are needed), or an order beyond
+    the numerical rank of $H_0$.
     """
-    arr = _check_outputs(y)
-    dt = _check_dt(dt)
+    arr, dt = _check_data(y, dt)
     _check_tols(freq_tol, damp_tol, cmi_threshold, noise_factor)
     T, m = arr.shape
     if order is None:
@@ -120,9 +136,10 @@ def era(
             "order", order, 2, "the model order; an oscillatory mode needs two states"
         )
         rows, cols, n_max = _hankel_sizes(T, m, order, rows, cols, clip=False)
+        _check_hankel_span(rows, cols, dt)
         real = _Realiser(arr, dt, rows, cols, n_max)
         reason = "given"
-    modes, reals, a, c, x0 = real.realise(order, cmi_threshold)
+    modes, reals, a, c, x0 = _realise(real, order, cmi_threshold)
     return EraResult(
         modes=modes,
         real_poles=reals,

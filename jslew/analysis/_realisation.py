@@ -102,7 +102,9 @@ class EraMode:
     - `cmi`: consistent-mode indicator $100 \cdot \mathrm{EMAC} \cdot
       \mathrm{MPC}$ in %.
     - `is_structural`: `cmi >= cmi_threshold` (default
-      [`DEFAULT_CMI_THRESHOLD`][] = 50 %).
+      [`DEFAULT_CMI_THRESHOLD`][] = 50 %), the mode not growing, and for a pair
+      at least two periods in the window ([`era`][]'s rule; `_Realiser.realise`
+      sets the CMI part alone).
     - `msv`: modal singular value (Juang 1994, *Applied System Identification*, eq.
       5.50) $\sqrt{\|\phi\|\,|b|\,\sum_{k=0}^{T-2}|z|^k}$, $b$ the modal initial
       state, divided by the largest over the modes and real poles of the

@@ -3,7 +3,8 @@ picks the order (`choose_order`, what `era` uses when no order is given).
 
 Every order is realised from one SVD of $H_0$ (`jslew.analysis._realisation._Realiser`); a
 mode is stable at an order when the previous order in the sequence has one of like
-frequency and damping.
+frequency and damping. Here too: what ERA refuses before any work (`_check_data`: a
+window too short, a dead channel) and what makes a mode noise (`noise_reasons`).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from ._realisation import (
     _hankel_sizes,
     _Realiser,
 )
+from ._windows import MIN_PERIODS, check_span, dead_channels
 
 #: A singular value of $H_0$ counts as signal when it exceeds this multiple of
 #: the noise floor (the median of the singular values beyond `max_order`). For a
@@ -37,6 +39,73 @@ DEFAULT_NOISE_FACTOR = 3.0
 # Damping-ratio floor (as a fraction) in the relative damping-stability test, so
 # that a mode with (near) zero damping can still be called stable.
 _DAMP_FLOOR = 1e-3
+
+#: A mode grows when its damping ratio is below this, in %: beyond the round-off of
+#: an undamped mode (about 1e-12 % for a pure sinusoid).
+GROWTH_DAMPING_PCT = -1e-6
+
+
+def noise_reasons(md: EraMode, span_s: float, cmi_threshold: float, *, pair: bool) -> list[str]:
+    """Why the ERA mode `md` is noise, not a structural mode; empty when it is structural.
+
+    The rule: a mode is structural when its CMI is at least `cmi_threshold` (its
+    EMAC and MPC say it is consistent), it does not grow (damping at least 0, within
+    [`GROWTH_DAMPING_PCT`][]) and, for a pair (`pair`), the `span_s` seconds the
+    realisation used hold at least two of its damped periods
+    (`jslew.analysis._windows.MIN_PERIODS`): a free decay of a passive structure has
+    no growing mode, and a shorter stretch does not tell a frequency from a decay.
+    """
+    out: list[str] = []
+    if not md.cmi >= cmi_threshold:
+        out.append(f"CMI {md.cmi:.1f} % < {cmi_threshold:g} %")
+    if md.damping_pct < GROWTH_DAMPING_PCT:
+        out.append(f"growing: damping {md.damping_pct:.3g} % < 0")
+    periods = abs(md.eigenvalue.imag) * span_s / (2 * math.pi)
+    if pair and periods < MIN_PERIODS:
+        out.append(f"{periods:.2g} of the {MIN_PERIODS:g} periods needed in the window")
+    return out
+
+
+def _span(real: _Realiser) -> float:
+    """Seconds of samples the realisation uses: H1 reaches sample rows + cols - 1."""
+    return (real.rows + real.cols - 1) * real.dt
+
+
+def _realise(real: _Realiser, n: int, cmi_threshold: float):
+    """`real.realise`, with `is_structural` by [`noise_reasons`][] (the CMI alone
+    there)."""
+    modes, reals, a, c, x0 = real.realise(n, cmi_threshold)
+    span = _span(real)
+    modes = [
+        replace(md, is_structural=not noise_reasons(md, span, cmi_threshold, pair=True))
+        for md in modes
+    ]
+    reals = [
+        replace(md, is_structural=not noise_reasons(md, span, cmi_threshold, pair=False))
+        for md in reals
+    ]
+    return modes, reals, a, c, x0
+
+
+def _check_data(y, dt):
+    """The outputs and the interval, checked; refuses (`InvalidInput`) a window of 5
+    samples or fewer (`check_span`) and a dead output (`dead_channels`)."""
+    arr = _check_outputs(y)
+    dt = _check_dt(dt)
+    check_span(arr.shape[0], dt, "y")
+    dead = dead_channels(arr, [f"y[:, {j}]" for j in range(arr.shape[1])])
+    if dead:
+        raise InvalidInput(
+            "ERA cannot identify from a dead output: "
+            + "; ".join(f"{name} {why}" for name, why in dead)
+            + "; leave it out"
+        )
+    return arr, dt
+
+
+def _check_hankel_span(rows: int, cols: int, dt: float) -> None:
+    """`check_span` of the samples given `rows` and `cols` use (before the SVD)."""
+    check_span(rows + cols, dt, f"the Hankel matrices' rows + cols ({rows} + {cols})")
 
 
 @dataclass(frozen=True)
@@ -96,7 +165,7 @@ def _run_orders(
     out: list[StabilisationOrder] = []
     prev: list[EraMode] | None = None
     for n in orders:
-        modes, reals, *_ = real.realise(n, cmi_threshold)
+        modes, reals, *_ = _realise(real, n, cmi_threshold)
         fs, ds = _stability_flags(prev, modes, freq_tol, damp_tol)
         out.append(StabilisationOrder(n, modes, reals, fs, ds))
         prev = modes
@@ -137,7 +206,8 @@ def _choose(
         if idx and all(entry.stable[i] for i in idx):
             return entry.order, (
                 f"{sv_reason}; lowest order n >= n_sv (step 2) whose {len(idx)} "
-                f"structural mode(s) (CMI >= {cmi_threshold:g} %) all match order "
+                f"structural mode(s) (CMI >= {cmi_threshold:g} %, not growing, two "
+                f"periods in the window) all match order "
                 f"{prev_entry.order} within freq_tol={freq_tol:g} and "
                 f"damp_tol={damp_tol:g}: order = {entry.order}"
             )
@@ -174,8 +244,9 @@ def choose_order(
     2. **Stability.** Orders $n_\text{sv} - 2, n_\text{sv}, n_\text{sv} + 2,
        \dots \le N$ are realised from the same SVD (the first is left out when
        it is below 2). The chosen order is the lowest $n \ge n_\text{sv}$ in this
-       list at which there is at least one structural mode (CMI at least
-       `cmi_threshold`) and every structural mode is stable in both frequency and
+       list at which there is at least one structural mode (as in [`era`][]: CMI
+       at least `cmi_threshold`, not growing, two periods in the window) and every
+       structural mode is stable in both frequency and
        damping against the previous order in the list, as in [`stabilisation`][].
        When no order qualifies, $n_\text{sv}$ is returned.
 
@@ -204,12 +275,12 @@ def choose_order(
 def _prepare_and_choose(
     y, dt, rows, cols, max_order, freq_tol, damp_tol, cmi_threshold, noise_factor
 ):
-    arr = _check_outputs(y)
-    dt = _check_dt(dt)
+    arr, dt = _check_data(y, dt)
     max_order = _check_int("max_order", max_order, 2, "the largest order tried")
     _check_tols(freq_tol, damp_tol, cmi_threshold, noise_factor)
     T, m = arr.shape
     rows, cols, n_max = _hankel_sizes(T, m, max_order, rows, cols, clip=True)
+    _check_hankel_span(rows, cols, dt)
     real = _Realiser(arr, dt, rows, cols, n_max)
     order, reason = _choose(real, freq_tol, damp_tol, cmi_threshold, noise_factor)
     return order, reason, real
@@ -248,8 +319,7 @@ def stabilisation(
 
     A list of [`StabilisationOrder`][], one per entry of `orders`.
     """
-    arr = _check_outputs(y)
-    dt = _check_dt(dt)
+    arr, dt = _check_data(y, dt)
     _check_tols(freq_tol, damp_tol, cmi_threshold)
     orders = [
         _check_int("orders", n, 2, "each order; an oscillatory mode needs two states")
@@ -259,5 +329,6 @@ def stabilisation(
         raise InvalidInput("orders must contain at least one order")
     T, m = arr.shape
     rows, cols, n_max = _hankel_sizes(T, m, max(orders), rows, cols, clip=False)
+    _check_hankel_span(rows, cols, dt)
     real = _Realiser(arr, dt, rows, cols, n_max)
     return _run_orders(real, orders, freq_tol, damp_tol, cmi_threshold)

@@ -188,3 +188,107 @@ def slew_window(
         except ValueError:
             reason += " (the command rule, e_a below 2 % of its peak, never holds in this record)"
     return t0, t1, reason
+
+
+# --------------------------------------------------------------------------- #
+# What a window can identify: its length and its channels
+# --------------------------------------------------------------------------- #
+
+#: A mode ERA reports as structural has at least this many (damped) periods in the
+#: samples the realisation uses: fewer cannot tell its frequency from its decay.
+MIN_PERIODS = 2.0
+
+#: A channel whose standard deviation is below this fraction of the largest one
+#: among the channels identified from is dead to ERA: its share of the Hankel
+#: matrix's energy is below 1e-12, and its samples sit beneath the resolution a
+#: recorder (a 24-bit converter spans 1.7e7 steps) gives the channel beside it.
+DEAD_RELATIVE_STD = 1e-6
+
+
+def structural_band(n_samples: int, dt: float) -> tuple[float, float]:
+    r"""The frequencies a mode may have for ERA to report it as structural from
+    `n_samples` samples at `dt`: from $f_\text{lo} = 2/D$ (two periods in the
+    span $D = (n - 1)\Delta t$, [`MIN_PERIODS`][]) to the Nyquist frequency
+    $f_\text{N} = 1/(2\Delta t)$, in Hz."""
+    span = (n_samples - 1) * dt
+    return (MIN_PERIODS / span if span > 0 else math.inf), 0.5 / dt
+
+
+def check_span(n_samples: int, dt: float, what: str = "the window") -> None:
+    r"""Refuse `n_samples` samples at `dt` from which ERA can report no mode.
+
+    The rule: the lowest frequency a mode ERA reports can have is the one with
+    two periods in the samples' span, $f_\text{lo} = 2/D$, $D = (n - 1)\Delta t$
+    (a shorter mode's frequency and decay are not told apart), and the highest is
+    the Nyquist frequency $1/(2\Delta t)$; a span of $D \le 4\Delta t$ (5 samples
+    or fewer) leaves $f_\text{lo} \ge f_\text{N}$, no frequency at all, and is
+    refused (`InvalidInput`, naming `what`). Longer spans: modes below
+    $f_\text{lo}$ are never structural (`jslew.era`).
+    """
+    if not n_samples - 1 > 2 * MIN_PERIODS:  # f_lo < f_N, in whole intervals
+        span = (n_samples - 1) * dt
+        held = (
+            f"{n_samples} samples ({span:.6g} s at dt = {dt:.6g} s)"
+            if n_samples > 1
+            else f"{n_samples} sample(s)"
+        )
+        raise InvalidInput(
+            f"window too short: {what}: {held}; a mode ERA reports needs "
+            f"{MIN_PERIODS:g} periods in the window (f >= {MIN_PERIODS:g}/span) and a "
+            "frequency below the Nyquist frequency 1/(2 dt), so no mode fits: at least "
+            "6 samples are needed"
+        )
+
+
+def dead_channels(y, names) -> list[tuple[str, str]]:
+    """The channels of `y` (shape `(T, m)`, named by `names`) that carry nothing ERA
+    can identify from, each with the rule it breaks; empty when every channel varies.
+
+    A channel is dead when it is
+
+    - constant (all zeros included): no variation at all;
+    - within its own quantisation: it takes three or more distinct values (two
+      values alone do not tell a resolution from an amplitude, an impulse) and its
+      standard deviation is below one step of its resolution, the smallest
+      difference between two of them (a dead gauge flickering between a few
+      converter levels);
+    - negligible against the others: its standard deviation is below
+      [`DEAD_RELATIVE_STD`][] times the largest among the channels.
+
+    ERA given such a channel does not fail: it fits the others and reports a mode
+    shape with a spurious node there, and the modes' damping and MAC move (an
+    all-zero gauge took mode 1's damping from 5.67 % to 9.2 %); hence a refusal.
+    """
+    arr = np.asarray(y, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    std = arr.std(axis=0)
+    top = int(np.argmax(std))
+    out: list[tuple[str, str]] = []
+    for j, name in enumerate(names):
+        col = arr[:, j]
+        levels = np.unique(col)
+        if levels.size == 1:
+            value = float(levels[0])
+            what = "all zeros" if value == 0 else f"constant ({value:.6g})"
+            out.append((name, f"is {what}: no variation to identify from"))
+            continue
+        step = float(np.min(np.diff(levels)))
+        if levels.size >= 3 and std[j] < step:
+            out.append(
+                (
+                    name,
+                    f"varies within its own quantisation: standard deviation "
+                    f"{std[j]:.3g} below one step ({step:.3g}) between its "
+                    f"{levels.size} levels",
+                )
+            )
+        elif arr.shape[1] > 1 and std[j] < DEAD_RELATIVE_STD * std[top]:
+            out.append(
+                (
+                    name,
+                    f"is negligible against {names[top]}: standard deviation "
+                    f"{std[j]:.3g} below {DEAD_RELATIVE_STD:g} x {std[top]:.3g}",
+                )
+            )
+    return out

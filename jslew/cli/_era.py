@@ -11,12 +11,23 @@ from .._exceptions import InvalidInput
 from ..analysis._era import era
 from ..analysis._mac import mac_matrix
 from ..analysis._parameter_readings import parameter_readings
-from ..analysis._realisation import HANKEL_MAX_BYTES, largest_hankel, uniform_dt
+from ..analysis._realisation import (
+    DEFAULT_CMI_THRESHOLD,
+    HANKEL_MAX_BYTES,
+    largest_hankel,
+    uniform_dt,
+)
 from ..analysis._slew_identification import DEFAULT_CHANNELS
-from ..analysis._stabilisation import stabilisation
+from ..analysis._stabilisation import GROWTH_DAMPING_PCT, noise_reasons, stabilisation
 from ..analysis._stabilisation_plot import plot_stabilisation
 from ..analysis._table3 import table3
-from ..analysis._windows import slew_window
+from ..analysis._windows import (
+    MIN_PERIODS,
+    check_span,
+    dead_channels,
+    slew_window,
+    structural_band,
+)
 from ..io._atomic import write_json, write_text
 from ..io._traces import CHANNELS
 from ..solve._memory import check_memory
@@ -45,7 +56,11 @@ def register(sub) -> None:
         "cube of the samples, so resample a heavily oversampled record first (--rate). "
         "With the trace's "
         "atmosphere and controller known, the modes are compared with the model's linear "
-        "modes (frequency, damping, MAC of the shapes at the gauges).",
+        "modes (frequency, damping, MAC of the shapes at the gauges). A mode is structural "
+        "when its CMI is at least 50 %, it does not grow and the window holds two of its "
+        "periods; only structural modes are matched to the model's. Refused: a dead "
+        "channel (constant, within its own quantisation, or negligible against the "
+        "others) and a window of 5 samples or fewer.",
     )
     p.add_argument("trace", metavar="TRACE.csv", help="the trace to identify from")
     p.add_argument("--t-start", type=finite_float, help="window start, s (default: detected)")
@@ -210,11 +225,44 @@ def _model_modes(args, tr, chans):
     return (atm, ctrl, tab), ""
 
 
+def _refuse_dead(path, where: str, y, chans: list[str], picked: bool) -> None:
+    """One line naming the file, where, each dead channel and its rule
+    (`dead_channels`), and how to leave them out: ERA does not fail on a dead
+    channel, it reports modes bent by it."""
+    dead = dead_channels(y, chans)
+    if not dead:
+        return
+    names = {name for name, _ in dead}
+    alive = [c for c in chans if c not in names]
+    why = "; ".join(f"{name} {rule}" for name, rule in dead)
+    if not alive:
+        fix = "no channel is left to identify from"
+    elif picked:
+        fix = f"leave it out of --channels (--channels {','.join(alive)})"
+    else:
+        fix = (
+            "it is one of the default channels (the strain channels present): leave it "
+            f"out with --channels {','.join(alive)}"
+        )
+    raise InvalidInput(f"{path}: {where}: ERA cannot identify from a dead channel ({why}); {fix}")
+
+
+def _check_span(path, n: int, dt: float, where: str) -> None:
+    try:
+        check_span(n, dt, where)
+    except ValueError as e:
+        raise InvalidInput(f"{path}: {e}") from None
+
+
 def run_era(args: argparse.Namespace) -> int:
     check_outputs({"--json": args.json, "--plot": args.plot}, inputs={"the trace": args.trace})
     path = args.trace
     tr = read_input(path, args)
     chans = _channels(args.channels, tr.channel_names)
+    n_rec = tr.t.size
+    rec_dt = float(tr.t[-1] - tr.t[0]) / (n_rec - 1) if n_rec > 1 else 1.0
+    _check_span(path, n_rec, rec_dt, f"the record (t = {tr.t[0]:g} .. {tr.t[-1]:g} s)")
+    _refuse_dead(path, "the record", tr.as_array(chans), chans, args.channels is not None)
     if args.order is not None and args.order < 2:
         raise InvalidInput(f"--order = {args.order}: must be >= 2 (a mode needs two states)")
     if args.max_order < 2:
@@ -222,18 +270,25 @@ def run_era(args: argparse.Namespace) -> int:
     if not (np.isfinite(args.max_hankel) and args.max_hankel >= 0):
         raise InvalidInput(f"--max-hankel = {args.max_hankel}: must be >= 0 (0: no cap)")
     strain = [c for c in chans if c.startswith("e_o")] or chans
-    t0, t1, reason = slew_window(
-        tr.t,
-        tr.as_array(strain),
-        tr.channels.get("e_a"),
-        t_start=args.t_start,
-        t_end=args.t_end,
-    )
-    win = tr.window(t0, t1)
-    if win.t.size < 4:
-        raise InvalidInput(f"{path}: window [{t0:g}, {t1:g}] s holds {win.t.size} samples")
+    try:
+        t0, t1, reason = slew_window(
+            tr.t,
+            tr.as_array(strain),
+            tr.channels.get("e_a"),
+            t_start=args.t_start,
+            t_end=args.t_end,
+        )
+    except ValueError as e:
+        raise InvalidInput(f"{path}: {e}") from None
+    where = f"the window [{t0:g}, {t1:g}] s"
+    try:
+        win = tr.window(t0, t1)
+    except ValueError as e:
+        raise InvalidInput(f"{path}: {e}") from None
     dt = uniform_dt(win.t, path, steps="the time steps in the window")
+    _check_span(path, win.t.size, dt, where)
     y = win.as_array(chans)
+    _refuse_dead(path, where, y, chans, args.channels is not None)
     rows, cols, hankel_rule = _hankel(args, *y.shape)
     available, used = win.t.size, min(win.t.size, rows + cols)
     capped = used < available and args.rows is None and args.cols is None
@@ -264,15 +319,20 @@ def run_era(args: argparse.Namespace) -> int:
     rows_out = res.table()
     model, model_note = _model_modes(args, tr, chans)
     shapes = [md.shape for md in res.modes]
+    # era's rule for `is_structural`; each row says which parts a noise mode fails.
+    span_s = (res.rows + res.cols - 1) * dt
+    f_lo, _ = structural_band(res.rows + res.cols, dt)
     for row, md in zip(rows_out, res.modes, strict=True):
         row["shape"], row["shape_phase_deg"] = _shape(md.shape, chans)
+        row["noise_reasons"] = noise_reasons(md, span_s, DEFAULT_CMI_THRESHOLD, pair=True)
     model_json = None
     if model is not None:
         atm, ctrl, tab = model
         model_shapes = [[m.shape[c] for c in chans] for m in tab.modes]
         cross = mac_matrix(shapes, model_shapes) if shapes else np.zeros((0, len(tab.modes)))
         for i, row in enumerate(rows_out):
-            j = int(np.argmax(cross[i])) if cross.shape[1] else None
+            # A noise mode is never matched to a model mode (its MAC stays in "mac").
+            j = int(np.argmax(cross[i])) if cross.shape[1] and row["is_structural"] else None
             row["model_mode"] = None if j is None else j + 1
             row["model_mac"] = None if j is None else float(cross[i, j])
         model_json = {
@@ -280,7 +340,8 @@ def run_era(args: argparse.Namespace) -> int:
             "controller": ctrl,
             "n_modes": args.modes,
             "rule": "jslew.modal_table of the preset paper, linearised at rest; shapes at "
-            "the channels, C psi, divided by the largest element",
+            "the channels, C psi, divided by the largest element; a structural ERA mode "
+            "is matched to the model mode of largest MAC, a noise mode to none",
             "modes": [
                 {
                     "mode": m.mode,
@@ -294,10 +355,12 @@ def run_era(args: argparse.Namespace) -> int:
             "mac": cross.tolist(),
         }  # fmt: skip
     for row in rows_out:
+        other = [r for r in row["noise_reasons"] if not r.startswith("CMI")]  # CMI: a column
         lines.append(
             f" {row['mode']:4d}  {row['frequency_hz']:12.4f}  {row['damping_pct']:11.3f}"
             f"  {row['cmi']:5.1f}  {row['emac']:5.3f}  {row['mpc']:5.3f}  {row['msv']:5.3f}  "
             f"{'yes' if row['is_structural'] else 'no'}"
+            + (f" ({'; '.join(other)})" if other else "")
             + (
                 f"   model mode {row['model_mode']} (MAC {row['model_mac']:.3f})"
                 if row.get("model_mode")
@@ -308,7 +371,11 @@ def run_era(args: argparse.Namespace) -> int:
     lines.append(
         " real poles (1/s): " + (", ".join(f"{r:.4g}" for r in reals) if reals else "none")
     )
-    lines.append(f" structural: CMI >= 50 %; {len(res.structural_modes)} of {len(res.modes)} modes")
+    lines.append(
+        f" structural: CMI >= {DEFAULT_CMI_THRESHOLD:g} %, damping >= 0 and at least "
+        f"{MIN_PERIODS:g} periods in the {span_s:g} s used (f >= {f_lo:.3g} Hz); "
+        f"{len(res.structural_modes)} of {len(res.modes)} modes"
+    )
     if capped:
         lines.append(
             f"note: the Hankel matrix uses the first {used} of the window's {available} "
@@ -316,6 +383,15 @@ def run_era(args: argparse.Namespace) -> int:
             f"{args.max_hankel:.3g} entries (--max-hankel; 0 for the {HANKEL_MAX_BYTES / 2**20:g} "
             "MiB cap); resample the record to span more of it"
         )
+    if model is not None:
+        slow = [m for m in model[2].modes if m.frequency_hz < f_lo]
+        if slow:
+            lines.append(
+                f"note: the {span_s:g} s used hold fewer than {MIN_PERIODS:g} periods of "
+                + ", ".join(f"model mode {m.mode} ({m.frequency_hz:.4g} Hz)" for m in slow)
+                + f": ERA cannot report {'them' if len(slow) > 1 else 'it'} as structural; "
+                "lengthen the window"
+            )
     if model is None:
         lines.append(f" model: no comparison ({model_note})")
     else:
@@ -351,11 +427,26 @@ def run_era(args: argparse.Namespace) -> int:
                     "samples_used": int(used),
                 },
                 "modes": rows_out,
+                "structural_rule": {
+                    "cmi_min_pct": DEFAULT_CMI_THRESHOLD,
+                    "damping_min_pct": GROWTH_DAMPING_PCT,
+                    "min_periods": MIN_PERIODS,
+                    "span_s": span_s,
+                    "min_frequency_hz": f_lo,
+                    "rule": f"CMI >= {DEFAULT_CMI_THRESHOLD:g} %, not growing (damping >= "
+                    f"{GROWTH_DAMPING_PCT:g} %, round-off), and for a pair at least "
+                    f"{MIN_PERIODS:g} damped periods in the span_s seconds of samples the "
+                    "Hankel matrices use; a real pole: the first two",
+                },
                 "real_poles": [
                     {
                         "rate_per_s": float(p.eigenvalue.real),
                         "cmi": float(p.cmi),
                         "msv": float(p.msv),
+                        "is_structural": bool(p.is_structural),
+                        "noise_reasons": noise_reasons(
+                            p, span_s, DEFAULT_CMI_THRESHOLD, pair=False
+                        ),
                     }
                     for p in res.real_poles
                 ],
