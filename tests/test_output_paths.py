@@ -138,40 +138,40 @@ def _inputs(root: Path) -> None:
     (root / "sweep.toml").write_text("[parameters]\n")
 
 
-def _file_case(root: Path, command: str, variant: str) -> tuple[list[str], str]:
-    """The tree and the argv of `variant`; the option and path the refusal names."""
+def _file_case(root: Path, command: str, variant: str) -> tuple[list[str], tuple[str, ...]]:
+    """The tree and the argv of `variant`; what the refusal names."""
     argv, source, other = FILE_COMMANDS[command]
     option = command.split(" ")[1]
     x = "x.png" if option == "--plot" else "x.csv"
     if variant == "the input":
-        return argv(source), f"{option} {source}"
+        return argv(source), (f"{option} {source}",)
     if variant == "a sibling":
         (root / other).write_text("an earlier output\n")
         os.symlink(other, root / x)
-        return argv(x), "the same file as --"
+        return argv(x), ("the same file as --",)
     if variant == "a symlink to the input":
         os.symlink(source, root / x)
     else:
         os.link(root / source, root / x)
-    return argv(x), f"{option} {x}"
+    return argv(x), (f"{option} {x}",)
 
 
-def _folder_case(root: Path, command: str, variant: str) -> tuple[list[str], str]:
+def _folder_case(root: Path, command: str, variant: str) -> tuple[list[str], tuple[str, ...]]:
     argv, source, (mine, other) = FOLDER_COMMANDS[command]
     out = root / "out"
     out.mkdir()
     if variant == "the input":
         os.replace(root / source, out / mine)  # the input lies where the command writes
-        return argv(f"out/{mine}"), f"--out out (its {mine})"
+        return argv(f"out/{mine}"), (f"--out out (its {mine})",)
     if variant == "a sibling":
         (out / other).write_text("an earlier output\n")
         os.link(out / other, out / mine)
-        return argv(source), "the same file as --out"
+        return argv(source), ("the same file as --out (its ", f"its {mine})", f"its {other})")
     if variant == "a symlink to the input":
         os.symlink(os.path.join("..", source), out / mine)
     else:
         os.link(root / source, out / mine)
-    return argv(source), f"--out out (its {mine})"
+    return argv(source), (f"--out out (its {mine})",)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -193,7 +193,7 @@ def test_an_output_never_replaces_an_input_or_another_output(
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2, err
     assert len(err) == 1 and err[0].startswith(f"jslew {argv[0]}: error: "), err
-    assert named in err[0], err
+    assert all(part in err[0] for part in named), err
     if variant != "a sibling":
         assert "is the input file" in err[0] and "which it would replace" in err[0], err
     assert _snapshot(root) == before, "nothing written, nothing replaced"

@@ -99,7 +99,9 @@ def check_outputs(
     given = {label: path for label, path in (inputs or {}).items() if path}
     seen: list[tuple[str, str]] = []
 
-    def claim(option: str, shown: str, path: str) -> None:
+    def claim(option: str, shown: str, path: str, name: str = "") -> None:
+        """`path` (`shown` as the user gave it; `name`: its name in a folder option's
+        folder) is no input and no output claimed before."""
         for label, source in given.items():
             if _same_file(path, source):
                 raise InvalidInput(
@@ -109,7 +111,7 @@ def check_outputs(
         for other, before in seen:
             if _same_file(path, before):
                 raise InvalidInput(f"{option} {shown}: the same file as {other}")
-        seen.append((option, path))
+        seen.append((option + (f" (its {name})" if name else ""), path))
 
     for option, path in (files or {}).items():
         if path is None:
@@ -132,7 +134,7 @@ def check_outputs(
         for name in owned:
             target = os.path.join(path, name)
             if not name.endswith("/"):
-                claim(option, f"{path} (its {name})", target)
+                claim(option, f"{path} (its {name})", target, name)
                 continue
             for label, source in given.items():
                 if _inside(source, target):
