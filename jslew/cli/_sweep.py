@@ -7,7 +7,8 @@ import argparse
 import sys
 
 from .._exceptions import InvalidInput
-from ._common import add_memory_option, max_memory
+from ..sweeps._scheduler import DEFAULT_SCHEDULER_TIMEOUT
+from ._common import add_memory_option, finite_float, max_memory
 
 
 def register(subparsers) -> None:
@@ -28,13 +29,22 @@ def register(subparsers) -> None:
         "--resume",
         action="store_true",
         help="continue the sweep in DIR, skipping finished chunks (a chunk whose file "
-        "is damaged or fails its checksum is named and recomputed)",
+        "is damaged or fails its checksum is named and recomputed; a samples.npy or a "
+        "config that differs from the one the sweep was started with is refused)",
     )
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
         help="run the chunks on a running Dask cluster (tcp://host:port or a "
         "scheduler .json file); DIR must be shared with its workers",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=finite_float,
+        default=DEFAULT_SCHEDULER_TIMEOUT,
+        metavar="SECONDS",
+        help="give up on a --scheduler that does not answer as a Dask scheduler "
+        f"within SECONDS (default {DEFAULT_SCHEDULER_TIMEOUT:g})",
     )
     p.add_argument(
         "--max-chunks",
@@ -50,6 +60,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..sweeps._config import SweepConfig
     from ..sweeps._run import failures, run_sweep
+    from ..sweeps._scheduler import check_address, check_timeout
     from ..sweeps._store import SWEEP_FILES
     from ._common import check_outputs
 
@@ -57,6 +68,9 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(folders={"--out": (args.out, SWEEP_FILES)}, inputs=inputs)
     if args.max_chunks is not None and args.max_chunks < 1:
         raise InvalidInput(f"--max-chunks = {args.max_chunks}: must be >= 1")
+    check_timeout(args.scheduler_timeout, "--scheduler-timeout")
+    if args.scheduler is not None and not args.scheduler.strip().endswith(".json"):
+        check_address(args.scheduler, "--scheduler")  # the file's is checked when read
     config = SweepConfig.from_toml(args.config)
 
     def log(msg: str) -> None:
@@ -71,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
         max_chunks=args.max_chunks,
         log=log,
         max_memory=max_memory(args),
+        scheduler_timeout=args.scheduler_timeout,
     )
     if df is None:
         print(f"stopped after {args.max_chunks} chunk(s); continue with --resume")

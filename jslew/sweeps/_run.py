@@ -23,9 +23,15 @@ program, locally or as Dask tasks, each chunk persisted as it finishes.
   returns a few numbers with the file's sha256, which the client records in the
   manifest. A task whose chunk file already exists and passes the store's check
   returns at once, so a re-run task (lost worker, retry) is free and harmless.
-- **Resume.** Only chunks whose files pass the store's check (readable, of this
-  sweep, matching the checksum recorded in the manifest) count as done; every
-  other is reported by name and recomputed.
+- **Resume.** The sample table and the config must be those the sweep was started
+  with (their sha256 in the manifest, `jslew.sweeps._store`), else the resume is
+  refused naming the file that changed. Only chunks whose files pass the store's
+  check (readable, of this sweep, matching the checksum recorded in the manifest)
+  count as done; every other is reported by name and recomputed.
+- **Refused before any work** (one line each): a config whose swept parameters
+  cannot act (`check_parameters_act`), a memory estimate over the limit (made
+  from counts, never by allocating), a scheduler that is not a Dask address or
+  does not answer as one within its timeout (`jslew.sweeps._scheduler`).
 """
 
 from __future__ import annotations
@@ -50,8 +56,16 @@ from ..solve._memory import DEFAULT_MAX_MEMORY, check_memory
 from ..solve._status import MAX_STEPS_REACHED
 from ._config import _RESULT_SECTIONS, SweepConfig
 from ._distributions import draw_samples
+from ._scheduler import DEFAULT_SCHEDULER_TIMEOUT, open_client
 from ._store import SWEEP_FILES, SweepStore
-from ._summaries import SUMMARIES, resolve_eig, summary_grid, sweep_function, trace_times
+from ._summaries import (
+    SUMMARIES,
+    check_parameters_act,
+    grid_size,
+    resolve_eig,
+    sweep_function,
+    trace_size,
+)
 
 #: The sharding `auto` takes on several devices: the faster in median and the
 #: steadier on a busy host in 4 runs on a 2-core VM (benchmarks/README.md, "sweep").
@@ -79,7 +93,7 @@ def bytes_per_sample(config: SweepConfig) -> int:
     states (three copies: solver buffer, masked, outputs), the channels and the
     drag power on the summary grid, times $1 + P$ with sensitivities (one tangent
     per swept parameter), times 2 for XLA's temporaries."""
-    t = summary_grid(config).size
+    t = grid_size(config)
     s = _state_size(config)
     per = 8 * t * (3 * s + 2 * (config.n_modes + 5) + 4)
     if config.sensitivities:
@@ -97,7 +111,7 @@ def sweep_bytes(config: SweepConfig, chunk_size: int) -> int:
     n, p = config.n_samples, len(config.parameters)
     columns = 11 + p + (len(SUMMARIES) * p if config.sensitivities else 0)
     if config.trace_channels:
-        columns += (2 + len(config.trace_channels)) * trace_times(config).size
+        columns += (2 + len(config.trace_channels)) * trace_size(config)
     return 8 * n * (4 * p + 5 * columns) + chunk_size * bytes_per_sample(config)
 
 
@@ -107,7 +121,8 @@ def check_sweep_memory(config: SweepConfig, chunk_size: int, limit: int | None) 
         f"{config.source}: the sweep of {config.n_samples} samples",
         sweep_bytes(config, chunk_size),
         limit,
-        "lower [sampling] n_samples, keep fewer [output] trace_channels or a larger trace_every",
+        f"lower [sampling] n_samples or [simulation] rate x t_end ({grid_size(config):.3g} "
+        "grid points a sample), keep fewer [output] trace_channels or a larger trace_every",
     )
 
 
@@ -299,6 +314,34 @@ def _first_difference(a, b, prefix=""):
     return None if a == b else prefix.rstrip(".")
 
 
+def _result_view(config: SweepConfig) -> dict:
+    """The sections that make a sweep's results, as the fingerprint sees them
+    (`batching` resolved)."""
+    d = config.to_dict()
+    d["simulation"]["batching"] = config.resolved_batching
+    return {k: d[k] for k in _RESULT_SECTIONS}
+
+
+def _lookup(d, key: str):
+    for part in key.split("."):
+        if not isinstance(d, dict) or part not in d:
+            return "(absent)"
+        d = d[part]
+    return repr(d)
+
+
+def _config_change(config: SweepConfig, stored: SweepConfig, store: SweepStore) -> str:
+    """One line: which key of `config` differs from the config `store` was started
+    with, and how."""
+    old, new = _result_view(stored), _result_view(config)
+    key = _first_difference(old, new) or "?"
+    return (
+        f"{config.source}: differs from the config {store.root} was started with (key "
+        f"'{key}' differs: {_lookup(old, key)} there, {_lookup(new, key)} here); a resumed "
+        "sweep must keep every section but [run]"
+    )
+
+
 def _chunk_indices(chunk: int, chunk_size: int, n: int) -> np.ndarray:
     return np.arange(chunk * chunk_size, min((chunk + 1) * chunk_size, n))
 
@@ -324,23 +367,32 @@ def _open(config, store, resume, samples, devices, log, max_memory):
                 f"{store.root}: holds a sweep already; resume it (--resume) or "
                 "choose another output folder"
             )
-        manifest = store.manifest()
+        # A resume trusts nothing altered (`jslew.sweeps._store`): the manifest's own
+        # config, the config given, then the sample table.
+        store.check_config()
+        stored = store.config()
         if config is None:
-            config = store.config()
-        elif config.fingerprint() != manifest["fingerprint"]:
-            old = {k: manifest["config"].get(k) for k in _RESULT_SECTIONS}
-            new = {k: config.to_dict()[k] for k in _RESULT_SECTIONS}
-            key = _first_difference(old, new) or "?"
+            config = stored
+        elif config.fingerprint() != store.manifest()["fingerprint"]:
+            raise InvalidInput(_config_change(config, stored, store))
+        check_sweep_memory(config, store.manifest()["chunk_size"], max_memory)
+        check_parameters_act(config)
+        if store.legacy:
+            store.upgrade_legacy(config, log)
+        stored_samples = store.samples()
+        if samples is not None and not np.array_equal(
+            np.asarray(samples, dtype=np.float64), stored_samples
+        ):
             raise InvalidInput(
-                f"{store.root}: was started with another configuration (key "
-                f"'{key}' differs); a resumed sweep must keep every section but [run]"
+                f"samples: differ from {store.samples_path}, the table the sweep was "
+                "started with; resume without samples=, or start again in another folder"
             )
-        check_sweep_memory(config, manifest["chunk_size"], max_memory)
-        return config, manifest, store.samples()
+        return config, store.manifest(), stored_samples
     if config is None:
         raise InvalidInput(f"{store.root}: holds no sweep to resume; give a config")
     chunk_size = choose_chunk_size(config, len(devices), devices[0].platform)
     check_sweep_memory(config, chunk_size, max_memory)
+    check_parameters_act(config)
     if samples is None:
         samples = draw_samples(
             config.parameters, config.n_samples, method=config.method, seed=config.seed
@@ -369,6 +421,7 @@ def run_sweep(
     max_chunks: int | None = None,
     log: Callable[[str], None] | None = None,
     max_memory: int | None = DEFAULT_MAX_MEMORY,
+    scheduler_timeout: float = DEFAULT_SCHEDULER_TIMEOUT,
 ):
     """Run (or resume) a Monte Carlo sweep and write its results to `out_dir`.
 
@@ -382,7 +435,10 @@ def run_sweep(
       folder simply starts). Without it an existing sweep is an error.
     - `scheduler`: `None` runs here, on every local device; a Dask scheduler address
       (`"tcp://host:8786"`), a scheduler file (`*.json`) or a
-      `distributed.Client` runs each chunk as a task on that cluster.
+      `distributed.Client` runs each chunk as a task on that cluster. An address
+      (or a file's) that is not a Dask address, or whose service does not answer as
+      a scheduler within `scheduler_timeout`, is refused in one line before any file
+      is written (`jslew.sweeps._scheduler`).
     - `progress`: show a progress bar (samples/s, ETA); `None`: when stderr is a
       terminal.
     - `samples`: your own design, `(n_samples, P)` in the order of
@@ -393,6 +449,8 @@ def run_sweep(
     - `max_memory`: bytes; a sweep whose memory estimate (`sweep_bytes`: samples,
       result table, one chunk) exceeds it is refused before anything is drawn or
       written (`None`: no limit).
+    - `scheduler_timeout`: seconds to reach the scheduler and hear it answer
+      (default `DEFAULT_SCHEDULER_TIMEOUT`, 30 s).
 
     **Returns:** the result table as a `pandas.DataFrame` (also in
     `out_dir/sweep.parquet`), or `None` when `max_chunks` stopped it early.
@@ -402,7 +460,9 @@ def run_sweep(
         config = SweepConfig.from_toml(config)
     check_folder_target(out_dir, SWEEP_FILES)
     # The cluster first: a sweep that cannot start leaves no folder behind.
-    client, own = _client(scheduler) if scheduler is not None else (None, False)
+    client, own = (None, False)
+    if scheduler is not None:
+        client, own = open_client(scheduler, scheduler_timeout)
     try:
         return _sweep(
             config, out_dir, resume, client, progress, samples, max_chunks, log, max_memory
@@ -533,23 +593,6 @@ def dask_chunk_task(
         "compile_s": runner.compile_s,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
     }
-
-
-def _client(scheduler):
-    """`(client, own)`: a `distributed.Client` for `scheduler`, and whether it was
-    opened here (and is to be closed here)."""
-    from distributed import Client
-
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    if isinstance(scheduler, (str, Path)) and str(scheduler).endswith(".json"):
-        if not Path(scheduler).is_file():
-            raise OSError(f"{scheduler}: no such Dask scheduler file")
-        return Client(scheduler_file=str(scheduler)), True
-    try:
-        return Client(scheduler, timeout="30s"), True
-    except (OSError, TimeoutError) as e:
-        raise OSError(f"cannot reach the Dask scheduler at {scheduler!r}: {e}") from e
 
 
 def _run_dask(config, store, samples, todo, cs, fp, bar, client, log) -> set[int]:

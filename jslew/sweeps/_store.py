@@ -3,8 +3,9 @@ ever read.
 
 ```
 OUT/
-  manifest.json          the config, its fingerprint, the chunking (written first),
-                         each finished chunk's sha256 (added as chunks come in)
+  manifest.json          the config, its fingerprint, the chunking, the sha256 of
+                         samples.npy (written after it), each finished chunk's sha256
+                         (added as chunks come in)
   samples.npy            every sample, (n_samples, P), drawn once
   chunks/chunk-000012.npz  one per finished chunk
   sweep.parquet          the result table, written when every chunk is in
@@ -23,6 +24,28 @@ chunk file that fails it (damaged, truncated, altered) is reported by name and
 recomputed; one with no checksum yet (the run stopped between the chunk and the
 manifest) is kept if it reads back whole as a chunk of this sweep. The folder
 may hold other files: a sweep writes only `SWEEP_FILES` there.
+
+**What a resume trusts.** Nothing it can check: the chunks computed so far were
+computed from one sample table and one config, so a resume whose `samples.npy` or
+config differs from the manifest's is refused, naming the file (and, for a config,
+the first key that differs), rather than finish a table whose rows mix two sweeps.
+
+- The sample table: `samples_sha256`, the sha256 of `samples.npy`'s bytes (the
+  file as written: any edit, header or values, changes it). Every read of the
+  table (`samples`) checks it.
+- The config: `fingerprint`, the sha256 of the *parsed, normalised* config's result
+  sections (`SweepConfig.fingerprint`: every section but `[run]`, defaults filled
+  in, `batching = "auto"` resolved), not of the TOML's bytes, so that a comment,
+  the order of keys, a `[run]` setting (how to compute, not what) or a config given
+  as a dict resumes, while any change to what is computed is refused. The manifest's
+  own copy of the config (`config`) must reproduce it (`check_config`).
+
+A manifest of the previous version (`version` 1: no `samples_sha256`) is upgraded
+on resume when its `samples.npy` is exactly the design its `[sampling]` draws
+(method and seed are deterministic): that is the table the chunks were computed
+from. Otherwise (a design of one's own, `run_sweep(samples=...)`, or an edited
+file) nothing can tell the table apart from the one the chunks saw, and the resume
+is refused in one line (`upgrade_legacy`).
 """
 
 from __future__ import annotations
@@ -44,7 +67,9 @@ from ._config import SweepConfig
 from ._summaries import FLAGS, SUMMARIES, SUMMARY_UNITS, sensitivity_key, trace_times
 
 FORMAT = "jslew-sweep"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Earlier versions a resume accepts (and upgrades: `SweepStore.upgrade_legacy`).
+LEGACY_VERSIONS = (1,)
 _CHUNK = re.compile(r"^chunk-(\d{6,})\.npz$")
 
 
@@ -115,6 +140,7 @@ class SweepStore:
             "format": FORMAT,
             "version": FORMAT_VERSION,
             "fingerprint": config.fingerprint(),
+            "samples_sha256": sha256(buf.getvalue()),
             "n_samples": int(n),
             "chunk_size": int(chunk_size),
             "n_chunks": int(-(-n // chunk_size)),
@@ -138,17 +164,65 @@ class SweepStore:
             m = json.loads(self.manifest_path.read_text())
         except (OSError, json.JSONDecodeError, UnicodeDecodeError) as e:
             raise InvalidInput(f"{self.manifest_path}: not a readable manifest ({e})") from None
-        if (
-            not isinstance(m, dict)
-            or m.get("format") != FORMAT
-            or m.get("version") != FORMAT_VERSION
-        ):
-            raise InvalidInput(f"{self.manifest_path}: not a {FORMAT} v{FORMAT_VERSION} manifest")
+        versions = (FORMAT_VERSION, *LEGACY_VERSIONS)
+        if not isinstance(m, dict) or m.get("format") != FORMAT or m.get("version") not in versions:
+            raise InvalidInput(
+                f"{self.manifest_path}: not a {FORMAT} manifest of version "
+                f"{' or '.join(map(str, versions))}"
+            )
         sums = m.setdefault("chunk_sha256", {})
         if not isinstance(sums, dict):
             raise InvalidInput(f"{self.manifest_path}: chunk_sha256 must map chunk to checksum")
+        if m["version"] == FORMAT_VERSION and not isinstance(m.get("samples_sha256"), str):
+            raise InvalidInput(
+                f"{self.manifest_path}: field 'samples_sha256' must be the sha256 of "
+                "samples.npy (a version 2 manifest always has it)"
+            )
         self._manifest = m
         return m
+
+    @property
+    def legacy(self) -> bool:
+        """Whether the manifest is of an earlier version (no `samples_sha256`)."""
+        return self.manifest()["version"] != FORMAT_VERSION
+
+    def check_config(self) -> None:
+        """Refuse a manifest whose config (`config`) does not reproduce its own
+        `fingerprint`: edited by hand, or read differently by this jslew."""
+        m = self.manifest()
+        config = self.config()
+        if config.fingerprint() != m.get("fingerprint"):
+            raise InvalidInput(
+                f"{self.manifest_path}: field 'config' does not match the manifest's "
+                "fingerprint (edited, or written by a jslew that reads configs "
+                "differently): the chunks cannot be trusted to be of this config"
+            )
+
+    def upgrade_legacy(self, config: SweepConfig, log: Callable[[str], None]) -> None:
+        """Give an earlier version's manifest the sha256 of `samples.npy`, if that file
+        is exactly the design `config`'s `[sampling]` draws; else refuse (see the
+        module docstring)."""
+        from ._distributions import draw_samples
+
+        m = self.manifest()
+        data = self._samples_bytes()
+        samples = self._parse_samples(data)
+        drawn = draw_samples(
+            config.parameters, config.n_samples, method=config.method, seed=config.seed
+        )
+        if samples.shape != drawn.shape or not np.array_equal(samples, drawn):
+            raise InvalidInput(
+                f"{self.samples_path}: cannot be checked: the manifest (version "
+                f"{m['version']}, an earlier jslew) has no checksum of it, and it is not "
+                "the design [sampling] draws (a design of your own, or edited); restore "
+                "the table the sweep was started with, or start again in another folder"
+            )
+        upgraded = {**m, "version": FORMAT_VERSION, "samples_sha256": sha256(data)}
+        self._write_manifest(upgraded)
+        log(
+            f"sweep: {self.manifest_path}: upgraded from version {m['version']} (samples.npy "
+            "is the design [sampling] draws; its sha256 is now recorded)"
+        )
 
     def record_chunks(self, sums: dict[int, str]) -> None:
         """Record finished chunks' sha256 in the manifest (rewritten atomically)."""
@@ -161,13 +235,46 @@ class SweepStore:
     def config(self) -> SweepConfig:
         return SweepConfig.from_dict(self.manifest()["config"], source=str(self.manifest_path))
 
-    def samples(self) -> np.ndarray:
+    def _samples_bytes(self) -> bytes:
         try:
-            return np.load(self.samples_path)
+            return self.samples_path.read_bytes()
+        except OSError as e:
+            raise InvalidInput(f"{self.samples_path}: cannot be read ({e.strerror or e})") from None
+
+    def _parse_samples(self, data: bytes) -> np.ndarray:
+        m = self.manifest()
+        try:
+            samples = np.load(io.BytesIO(data), allow_pickle=False)
         except _UNREADABLE as e:
             raise InvalidInput(
                 f"{self.samples_path}: not a readable samples file ({type(e).__name__}: {e})"
             ) from None
+        want = (m["n_samples"], len(m["parameters"]))
+        if samples.shape != want or samples.dtype != np.float64:
+            raise InvalidInput(
+                f"{self.samples_path}: holds {samples.dtype} {samples.shape}: must be "
+                f"float64 {want} (n_samples, parameters)"
+            )
+        return samples
+
+    def samples(self) -> np.ndarray:
+        """The sample table, checked against the manifest's `samples_sha256`: the
+        table every chunk was computed from, or `InvalidInput` naming the file."""
+        data = self._samples_bytes()
+        m = self.manifest()
+        if self.legacy:
+            raise InvalidInput(
+                f"{self.manifest_path}: version {m['version']} (an earlier jslew) has no "
+                "checksum of samples.npy; resume the sweep to check and upgrade it"
+            )
+        if sha256(data) != m["samples_sha256"]:
+            raise InvalidInput(
+                f"{self.samples_path}: differs from the sample table the sweep was started "
+                "with (fails its sha256 in the manifest: edited or replaced); its finished "
+                "chunks were computed from that table: restore it, or start again in "
+                "another folder"
+            )
+        return self._parse_samples(data)
 
     # -- chunks -----------------------------------------------------------------
 

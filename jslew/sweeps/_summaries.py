@@ -49,8 +49,10 @@ sharded program deadlocks (see `docs/sweeps.md`).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -59,9 +61,14 @@ from .._exceptions import InvalidInput
 from ..analysis._linear import state_matrix
 from ..model._drag import drag_force
 from ..model._model import SlewModel, assemble
-from ..model._parameters import parameter_checks, parameter_names, set_parameters
-from ..model._presets import paper
-from ..model._vector_field import initial_state, recorded_outputs
+from ..model._parameters import (
+    get_parameter,
+    parameter_checks,
+    parameter_names,
+    set_parameters,
+)
+from ..model._presets import paper, paper_atmosphere
+from ..model._vector_field import initial_state, recorded_outputs, vector_field
 from ..model.effects._registry import make_effect
 from ..solve._solve import simulate, simulate_batch
 from ._config import SweepConfig
@@ -147,10 +154,149 @@ def build_model(config: SweepConfig) -> SlewModel:
     return model
 
 
+def grid_size(config: SweepConfig) -> int:
+    """The number of times in `summary_grid`, from the config's numbers alone (nothing
+    allocated: a memory estimate of `rate = 1e9` must not itself need 160 GB)."""
+    steps = config.t_end * config.rate
+    # An overflowing product is only an estimate's input: any huge count refuses alike.
+    return max(2, int(round(steps if math.isfinite(steps) else 1e300)) + 1)
+
+
+def trace_size(config: SweepConfig) -> int:
+    """The number of times in `trace_times` (every `trace_every`-th of the grid)."""
+    return -(-grid_size(config) // config.trace_every)
+
+
+# -- parameters that cannot act --------------------------------------------------
+
+#: Where `check_parameters_act` looks for a swept parameter's effect: each
+#: distribution's quantiles, crossed with random states of these scales (wide, so
+#: that a dead zone or a gap a parameter sets is both entered and left).
+_ACT_QUANTILES = (0.2, 0.5, 0.8)
+_ACT_SCALES = (1e-3, 1e-1, 1e1)
+_ACT_CHECKED: set[str] = set()  # fingerprints that passed, in this process
+
+
+def _atmosphere_parameters(model: SlewModel) -> dict[str, float]:
+    """The parameters held by `model.atmosphere` (whatever its fields), by name,
+    with their values: each found by moving it and seeing the atmosphere move."""
+    found = {}
+    here = jax.tree_util.tree_leaves(model.atmosphere)
+    for name in parameter_names(model):
+        value = get_parameter(model, name)
+        moved = set_parameters(model, {name: value + 1.0}, check=False)
+        there = jax.tree_util.tree_leaves(moved.atmosphere)
+        if any(not np.array_equal(a, b) for a, b in zip(here, there, strict=True)):
+            found[name] = float(value)
+    return found
+
+
+def _inert_parameters(config: SweepConfig, model: SlewModel) -> list[str]:
+    """The swept parameters (but `slew_deg`) on which nothing the sweep computes
+    depends: the derivative of the vector field, the recorded channels and the initial
+    state by each is exactly zero at every checked point (`_ACT_QUANTILES` x
+    `_ACT_SCALES`). NaN counts as an effect (it cannot say there is none)."""
+    names = [n for n in config.parameter_names if n != SLEW]
+    if not names:
+        return []
+    slew = config.fixed.get(SLEW, config.slew_deg)
+    u = np.asarray(_ACT_QUANTILES)
+    theta = np.stack([np.asarray(config.parameters[n].ppf(u), float) for n in names], -1)
+    y0 = initial_state(model, slew)
+    leaves, tree = jax.tree_util.tree_flatten(y0)
+    rng = np.random.default_rng(0)
+    k = len(_ACT_QUANTILES) * len(_ACT_SCALES)
+    scales = np.tile(np.asarray(_ACT_SCALES), len(_ACT_QUANTILES))
+    states = jax.tree_util.tree_unflatten(
+        tree,
+        [
+            scales.reshape((k,) + (1,) * np.ndim(leaf)) * rng.standard_normal((k, *np.shape(leaf)))
+            for leaf in leaves
+        ],
+    )
+    thetas = np.repeat(theta, len(_ACT_SCALES), axis=0)
+
+    def response(th, y):
+        m = set_parameters(model, dict(zip(names, th, strict=True)), check=False)
+        sys = assemble(m)
+        return vector_field(0.0, y, sys), recorded_outputs(sys, y), initial_state(m, slew)
+
+    jac = jax.jit(jax.vmap(jax.jacfwd(response)))(jnp.asarray(thetas), states)
+    acts = np.zeros(len(names), bool)
+    for leaf in jax.tree_util.tree_leaves(jac):  # (k, *output, P)
+        acts |= np.any(np.asarray(leaf).reshape(-1, len(names)) != 0, axis=0)
+    return [n for n, a in zip(names, acts, strict=True) if not a]
+
+
+def check_parameters_act(config: SweepConfig) -> None:
+    """Refuse a sweep whose parameters cannot act as the config says, one line naming
+    the file, the key and the rule (issue 33 item 9: a vacuum sweep of `C1` gave
+    results bit-identical to the air sweep, labelled vacuum). Two rules, read off
+    the model rather than a list:
+
+    - **vacuum is no air.** With `atmosphere = "vacuum"` the model's atmosphere is
+      the absence of air, every parameter it holds zero (`paper_atmosphere`:
+      `rho_a = C1 = C2 = 0`, MODEL-SPEC section 6). The drag law reads `C1` and `C2`
+      whatever the atmosphere's name, so sweeping one (or fixing it elsewhere than
+      the vacuum's value) puts air back into a sweep labelled vacuum; and `rho_a`
+      acts on nothing there. So none of the atmosphere's parameters may be swept,
+      or fixed off the vacuum's value.
+    - **nothing depends on it.** A swept parameter by which the vector field, the
+      recorded channels and the initial state have zero derivative at every checked
+      point (`_inert_parameters`) would give every sample the same results: e.g.
+      `rho_a` in air (only the theory of `added_mass`'s `mu_a` reads it), `added_mass`'s
+      `mu_a` in vacuum, `bending_drag`'s `kappa` where `C1 = 0`, or the panel's
+      `W` and `h` (documentation only in this model).
+
+    Costs one small compilation (the vector field's Jacobian by the swept
+    parameters), once per config and process."""
+    fingerprint = config.fingerprint()
+    if fingerprint in _ACT_CHECKED:
+        return
+    model = build_model(config)
+    if model.atmosphere.name == "vacuum":
+        vacuum = eqx.tree_at(lambda m: m.atmosphere, model, paper_atmosphere("vacuum"))
+        air = _atmosphere_parameters(vacuum)
+        rule = (
+            "atmosphere = 'vacuum' is no air (its "
+            + ", ".join(f"{n} = {v:g}" for n, v in air.items())
+            + ": MODEL-SPEC section 6)"
+        )
+        for name in config.parameter_names:
+            if name in air:
+                _fail(
+                    config,
+                    f"parameters.{name}",
+                    f"cannot be swept in vacuum: {rule}, so a swept {name} would act on "
+                    "nothing or put air into a sweep labelled vacuum; set [model] atmosphere "
+                    f'= "air" to sweep it',
+                )
+        for name, value in config.fixed.items():
+            if name in air and value != air[name]:
+                _fail(
+                    config,
+                    f"fixed.{name}",
+                    f'= {value:g} in vacuum: {rule}; set [model] atmosphere = "air", or '
+                    "leave it out",
+                )
+    inert = _inert_parameters(config, model)
+    if inert:
+        effects = ", ".join(config.effects) or "none"
+        _fail(
+            config,
+            f"parameters.{inert[0]}",
+            f"has no effect in this model (atmosphere = {config.atmosphere!r}, effects: "
+            f"{effects}): the equations of motion, the recorded channels and the initial "
+            "state do not depend on it, so every sample would give the same results; "
+            "leave it out of [parameters]",
+        )
+    _ACT_CHECKED.add(fingerprint)
+
+
 def summary_grid(config: SweepConfig) -> np.ndarray:
-    """The times the summaries are computed on: `0..t_end` at `rate`."""
-    n = max(2, int(round(config.t_end * config.rate)) + 1)
-    return np.linspace(0.0, config.t_end, n)
+    """The times the summaries are computed on: `0..t_end` at `rate` (`grid_size`
+    of them)."""
+    return np.linspace(0.0, config.t_end, grid_size(config))
 
 
 def trace_times(config: SweepConfig) -> np.ndarray:
