@@ -237,6 +237,20 @@ def run_case(name: str, case: Case, seed: int) -> dict:
         seed=seed,
         what=case.what,
         present=list(case.present),
+        **loop_row(res),
+        floor=floor,
+        wall_s=wall,
+        **judge_case(case, res, floor),
+    )
+    return row
+
+
+def loop_row(res) -> dict:
+    """The JSON-ready part of a row that a loop result alone gives (`selected`, the
+    aliases in words and as sets for `judge_names`, the re-tests, the verdict, the
+    final error and the loop's floor, the estimates); `benchmarks/random_lab.py`
+    writes the same."""
+    return dict(
         selected=list(res.selected),
         aliases=[
             f"{'+'.join(a.chosen)} ~ {'+'.join(a.alternative)} (dBIC {a.delta_bic:.1f})"
@@ -247,13 +261,9 @@ def run_case(name: str, case: Case, seed: int) -> dict:
         verdict=res.verdict_label,
         verdict_text=res.verdict,
         error=res.final.error,
-        floor=floor,
         loop_floor=res.noise_floor,
-        wall_s=wall,
         estimates={k: float(v) for k, v in res.final.values.items()},
-        **judge_case(case, res, floor),
     )
-    return row
 
 
 def rejudge(row: dict) -> dict:
