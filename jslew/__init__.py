@@ -23,7 +23,6 @@ __getattr__, __dir__, __all__ = lazy_exports(
         "._exceptions": (
             "InvalidInput",
             "JslewError",
-            "SolveError",
         ),
         ".analysis": (
             "PAPER_TABLE3",
@@ -132,6 +131,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
         ".solve": (
             "STATUS",
             "STATUS_MESSAGES",
+            "SolveError",
             "Simulation",
             "SolveOptions",
             "Status",

@@ -5,11 +5,14 @@ that failed; a file that cannot be written) is a `JslewError`, so that a caller 
 `jslew` command line first) catches what jslew means to refuse and nothing else: a
 bug stays a traceback. Each subclass keeps the built-in class it has always been, so
 `except ValueError` and `except OSError` still catch what they did.
+
+A failed solve is `jslew.SolveError`, a `JslewError` defined beside the statuses it
+reports (`jslew/solve/_status.py`): it is also an `equinox.EquinoxRuntimeError`, and
+this module imports nothing but the standard library, so that the command line's
+`--help` loads no JAX.
 """
 
 from __future__ import annotations
-
-import equinox as eqx
 
 
 class JslewError(Exception):
@@ -19,10 +22,3 @@ class JslewError(Exception):
 
 class InvalidInput(JslewError, ValueError):
     """An argument, a file's field, an option or a setting breaks its rule."""
-
-
-class SolveError(JslewError, eqx.EquinoxRuntimeError):
-    """A simulation that failed, raised on the host by `jslew.simulate(...,
-    throw=True)` with its status's message (`jslew.Status`). An
-    `equinox.EquinoxRuntimeError`, as the same failure raised inside a caller's `jit`
-    is."""

@@ -15,6 +15,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
         "._status": (
             "STATUS",
             "STATUS_MESSAGES",
+            "SolveError",
             "Status",
         ),
     },

@@ -14,6 +14,15 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Int, PyTree
 
+from .._exceptions import JslewError
+
+
+class SolveError(JslewError, eqx.EquinoxRuntimeError):
+    """A simulation that failed, raised on the host by `jslew.simulate(...,
+    throw=True)` with its status's message (`Status`). An
+    `equinox.EquinoxRuntimeError`, as the same failure raised inside a caller's `jit`
+    is."""
+
 
 class Status(eqx.Enumeration):
     """The status of a simulation (or of one member of a batch), code in brackets:
