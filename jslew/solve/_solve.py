@@ -14,7 +14,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Float, Int, PyTree
 
-from .._exceptions import InvalidInput, SolveError
+from .._exceptions import InvalidInput
 from ..model._controllers import controller_name
 from ..model._model import SlewModel, assemble
 from ..model._parameters import parameter_checks, parameter_rules
@@ -22,7 +22,16 @@ from ..model._validation import check
 from ..model._vector_field import initial_state, recorded_outputs, vector_field
 from ._lockstep import lockstep
 from ._options import SolveOptions, solve_options
-from ._status import INVALID, OK, STATUS, STATUS_MESSAGES, Status, as_status, solve_status
+from ._status import (
+    INVALID,
+    OK,
+    STATUS,
+    STATUS_MESSAGES,
+    SolveError,
+    Status,
+    as_status,
+    solve_status,
+)
 
 if TYPE_CHECKING:
     from ..io._traces import Trace
