@@ -125,7 +125,7 @@ def test_fit_refuses_an_absurd_cell_naming_it(tmp_path, capsys):
 def test_simulate_keeps_out_when_the_plot_fails(tmp_path, capsys, monkeypatch):
     """Issue 12 item 8: `--out` was replaced although `--plot` then failed. Both are
     written to temporaries and land together, or neither does."""
-    import jslew.cli._simulate as cli_simulate
+    import jslew.io._plots
 
     out = tmp_path / "trace.csv"
     out.write_text("the user's old trace\n")
@@ -135,7 +135,7 @@ def test_simulate_keeps_out_when_the_plot_fails(tmp_path, capsys, monkeypatch):
             f.write("half a png")
         raise OSError(28, "No space left on device", path)
 
-    monkeypatch.setattr(cli_simulate, "plot_slew", disk_full)
+    monkeypatch.setattr(jslew.io._plots, "plot_slew", disk_full)  # imported as it runs
     argv = ["simulate", "--t-end", "1", "--rate", "10", "--out", str(out)]
     assert main([*argv, "--plot", str(tmp_path / "plot.png")]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -25,21 +25,23 @@ import fitting
 import fitting.loop._loop
 import fitting.reports._loop_report as loop_report
 import jslew
-import jslew.cli._era
-import jslew.cli._simulate
+import jslew.analysis._era
+import jslew.analysis._table3
 import jslew.io.importers
+import jslew.solve._solve
 import jslew.sweeps._config
 import jslew.sweeps._run
 from jslew.cli._main import main
 from jslew.io._record_clock import align_start
 
-WORK = {  # (module, name) of each command's work: reaching one fails the test
+WORK = {  # (module, name) of each command's work: reaching one fails the test (the
+    # commands import their work as they run, so the tripwire sits where it is defined)
     "fit": (fitting, "Problem"),
     "closeloop": (fitting.loop._loop, "close_loop"),
-    "era": (jslew.cli._era, "era"),
-    "table3": (jslew.cli._era, "table3"),
-    "simulate": (jslew.cli._simulate, "simulate"),
-    "paper": (jslew.cli._simulate, "simulate"),
+    "era": (jslew.analysis._era, "era"),
+    "table3": (jslew.analysis._table3, "table3"),
+    "simulate": (jslew.solve._solve, "simulate"),
+    "paper": (jslew.solve._solve, "simulate"),
     "import": (jslew.io.importers, "import_trace"),
     "sweep": (jslew.sweeps._run, "run_sweep"),
 }

@@ -9,15 +9,18 @@ import hashlib
 import math
 import os
 from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._exceptions import InvalidInput
 from ..io._atomic import check_file_target, check_folder_target
 from ..io._record_clock import START_TOLERANCE_STEPS, align_start
-from ..model._model import SlewModel
-from ..model._presets import CONTROLLER_NAMES, paper
+from ..model._names import ATMOSPHERES, CONTROLLER_NAMES, DRAG_MODELS
 from ..solve._memory import DEFAULT_MAX_MEMORY, format_size, parse_size
+
+if TYPE_CHECKING:
+    from ..model._model import SlewModel
 
 
 def finite_float(text: str) -> float:
@@ -34,12 +37,12 @@ def finite_float(text: str) -> float:
 def add_model_options(p: argparse.ArgumentParser, *, atmosphere=True, controller=True):
     """`--atmosphere --controller --drag --modes` (preset `paper`)."""
     if atmosphere:
-        p.add_argument("--atmosphere", choices=("air", "vacuum"), default="air")
+        p.add_argument("--atmosphere", choices=ATMOSPHERES, default="air")
     if controller:
         p.add_argument("--controller", choices=CONTROLLER_NAMES, default="output_feedback")
     p.add_argument(
         "--drag",
-        choices=("full", "reduced"),
+        choices=DRAG_MODELS,
         default="full",
         help="full: eqs. 8-9 (default); reduced: the paper's eqs. 11-12",
     )
@@ -53,6 +56,8 @@ def positive_int(name: str, value: int) -> int:
 
 
 def model_from_args(args, *, atmosphere=None, controller=None) -> SlewModel:
+    from ..model._presets import paper
+
     return paper(
         atmosphere or args.atmosphere,
         controller or args.controller,

@@ -1,4 +1,8 @@
-"""`jslew simulate`, `jslew modes` and `jslew paper`."""
+"""`jslew simulate`, `jslew modes` and `jslew paper`.
+
+The parsers need only the standard library and the model's names; each command
+imports the model, the solver and the plots when it runs (`jslew --help` loads no
+JAX)."""
 
 from __future__ import annotations
 
@@ -8,13 +12,9 @@ import os
 import numpy as np
 
 from .._exceptions import InvalidInput
-from ..analysis._linear import modal_table
 from ..io._atomic import atomic_paths, write_json, write_text
-from ..io._plots import plot_slew
-from ..io._traces import write_trace
-from ..model._presets import CONTROLLER_NAMES, paper
+from ..model._names import CONTROLLER_NAMES, DRAG_MODELS
 from ..solve._memory import check_memory
-from ..solve._solve import simulate, simulation_bytes
 from ._common import (
     add_memory_option,
     add_model_options,
@@ -62,7 +62,7 @@ def register(sub) -> None:
         "controllers, print the modal tables and write traces and plots to --out.",
     )
     p.add_argument("--out", default="paper-out", help="output folder")
-    p.add_argument("--drag", choices=("full", "reduced"), default="full")
+    p.add_argument("--drag", choices=DRAG_MODELS, default="full")
     p.add_argument("--modes", type=int, default=3)
     p.add_argument("--t-end", type=finite_float, default=20.0)
     p.add_argument("--rate", type=finite_float, default=100.0)
@@ -73,6 +73,8 @@ def register(sub) -> None:
 def sample_times(t_end: float, rate: float, models=(), limit: int | None = None) -> np.ndarray:
     """The sample times `0, 1/rate, .., t_end`; with `models`, the memory of simulating
     each of them is checked against `limit` first (before anything is allocated)."""
+    from ..solve._solve import simulation_bytes
+
     if not t_end > 0:
         raise InvalidInput(f"--t-end = {t_end}: must be > 0")
     if not rate > 0:
@@ -93,6 +95,8 @@ def sample_times(t_end: float, rate: float, models=(), limit: int | None = None)
 
 
 def _simulate_trace(model, slew_deg, ts, rtol=1e-8, atol=1e-10):
+    from ..solve._solve import simulate
+
     sim = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol)
     meta = {
         "source": f"jslew simulate (noise-free canonical model, drag={model.drag}, "
@@ -102,6 +106,9 @@ def _simulate_trace(model, slew_deg, ts, rtol=1e-8, atol=1e-10):
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    from ..io._plots import plot_slew
+    from ..io._traces import write_trace
+
     check_outputs({"--out": args.out, "--plot": args.plot})
     model = model_from_args(args)
     ts = sample_times(args.t_end, args.rate, [model], max_memory(args))
@@ -130,6 +137,8 @@ def format_table(table, title: str) -> str:
 
 
 def run_modes(args: argparse.Namespace) -> int:
+    from ..analysis._linear import modal_table
+
     check_outputs({"--json": args.json})
     model = model_from_args(args)
     table = modal_table(model)
@@ -152,6 +161,11 @@ def paper_files() -> list[str]:
 
 
 def run_paper(args: argparse.Namespace) -> int:
+    from ..analysis._linear import modal_table
+    from ..io._plots import plot_slew
+    from ..io._traces import write_trace
+    from ..model._presets import paper
+
     check_outputs(folders={"--out": (args.out, paper_files())})
     model = paper("air", "torque_shaping", n_modes=positive_int("modes", args.modes))
     ts = sample_times(args.t_end, args.rate, [model], max_memory(args))

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .._exceptions import InvalidInput
+from ..model import _names
 from ..model._channels import CHANNELS
 from ._atomic import write_bytes
 
@@ -48,10 +49,10 @@ __all__ = [
     "write_trace",
 ]
 
-ATMOSPHERES: tuple[str, ...] = ("air", "vacuum")
+ATMOSPHERES: tuple[str, ...] = _names.ATMOSPHERES
 """Known values of the `atmosphere` metadata."""
 
-CONTROLLERS: tuple[str, ...] = ("output_feedback", "torque_shaping")
+CONTROLLERS: tuple[str, ...] = _names.CONTROLLER_NAMES
 """Known values of the `controller` metadata (MODEL-SPEC section 5)."""
 
 FORMAT_VERSION = "1"

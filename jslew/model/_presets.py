@@ -7,12 +7,11 @@ from ._atmosphere import Atmosphere, AtmosphereName
 from ._controllers import AbstractController, OutputFeedback, TorqueShaping
 from ._model import DragModel, SlewModel
 from ._motor import Motor
+from ._names import CONTROLLER_NAMES
 from ._panel import Panel
 from ._sensors import Sensors
 from ._validation import as_float
 from .effects._base import AbstractEffect
-
-CONTROLLER_NAMES = ("output_feedback", "torque_shaping")
 
 # Table 2, in its own sign convention (MODEL-SPEC section 5).
 PAPER_GAINS = {"k_p": -43.48, "k_o": (6.5, 11.8, 0.06), "a": 6.5}

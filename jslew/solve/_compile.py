@@ -33,8 +33,6 @@ import functools
 import os
 from pathlib import Path
 
-import equinox as eqx
-
 COMPILER_OPTIONS: dict[str, object] = {"xla_cpu_use_fusion_emitters": False}
 
 
@@ -47,6 +45,8 @@ def filter_jit(fun):
 
     Where the CLI's cache is on (`use_persistent_cache`), a call is first looked up by
     what it is traced from (`jslew.solve._executables`): a hit skips the tracing too."""
+    import equinox as eqx
+
     from ._executables import cached_call
 
     jitted = eqx.filter_jit(fun, compiler_options=COMPILER_OPTIONS)
