@@ -83,6 +83,7 @@ from jslew.internal import solve_options
 from ..optimisation._composite import Composite
 from ..optimisation._layout import rows, score_residuals
 from ..optimisation._optimise import evaluate
+from ..optimisation._options import check_fit_options
 from ..optimisation._result import FitResult
 from ..problem._problem import Experiment, FreeParameter, Problem, record_parameter
 from ..statistics import _diagnostics as diag
@@ -896,6 +897,16 @@ def close_loop(
       refits the rounds report.
     """
     say = progress if progress is not None else _silent
+    check_fit_options(  # every fit of the loop runs with these: refused before any work
+        "close_loop",
+        {"rtol": "fit_rtol", "atol": "fit_atol", "lr_tol": "fit_lr_tol"},
+        rtol=fit_rtol,
+        atol=fit_atol,
+        lr_tol=fit_lr_tol,
+        max_steps=max_steps,
+    )
+    check_fit_options("close_loop", starts=starts)
+    check_fit_options("close_loop", {"starts": "refit_starts"}, starts=refit_starts)
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InvalidInput(f"close_loop: workers must be at least 1, not {workers}")

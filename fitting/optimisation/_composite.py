@@ -38,6 +38,7 @@ from ..problem._problem import FreeParameter, Problem
 from ._fit import build_result, starts_for
 from ._layout import Selection, row_scale, score_residuals
 from ._optimise import Solved, make_solver, run_starts
+from ._options import check_fit_options
 from ._result import FitResult
 
 
@@ -129,6 +130,15 @@ class Composite:
         - `starts`, `spread`, `solver`, `max_steps`, `rtol`, `atol`, `lr_tol`,
           `throw`: as `fitting.fit`.
         """
+        check_fit_options(
+            "Composite.fit",
+            rtol=rtol,
+            atol=atol,
+            lr_tol=lr_tol,
+            max_steps=max_steps,
+            starts=starts,
+            spread=spread,
+        )
         effects = dict(effects or {})
         view = self.view(free, effects, hold_out)
         names = view.names

@@ -19,6 +19,7 @@ from ._layout import (
     score_residuals,
 )
 from ._optimise import FitError, Solved, make_solver, run_starts, solver_name, spread_starts
+from ._options import check_fit_options
 from ._result import METHOD, ExperimentFit, FitResult, StartSummary, analyse
 
 
@@ -81,9 +82,10 @@ def fit(
     - `starts`: the number of starts (the initial values, then a Halton design within
       `spread` decades for log parameters), or explicit starts (rows of values or
       mappings). All run at once, vmapped; the best converged one is kept.
-    - `max_steps`: optimistix's step limit per start.
+    - `max_steps`: optimistix's step limit per start, an integer >= 1.
     - `rtol`, `atol`: optimistix's convergence tolerances on the fit coordinates and
-      the cost.
+      the cost, finite and > 0 (every option is checked before any work:
+      `fitting.optimisation._options`).
     - `lr_tol`: also stop where the cost is within this of its linearised minimum in
       likelihood-ratio units (the Gauss-Newton decrement:
       `fitting.optimisation._optimise.StepStopped`); default `None`, off.
@@ -94,6 +96,15 @@ def fit(
     """
     if not isinstance(problem, Problem):
         raise InvalidInput(f"fit: problem must be a fitting.Problem, got {type(problem).__name__}")
+    check_fit_options(
+        "fit",
+        rtol=rtol,
+        atol=atol,
+        lr_tol=lr_tol,
+        max_steps=max_steps,
+        starts=starts,
+        spread=spread,
+    )
     layout = problem.layout()
     optimiser = make_solver(solver, rtol, atol, lr_tol)
     u0s = starts_for(problem, starts, spread)

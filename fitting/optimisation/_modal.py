@@ -37,6 +37,7 @@ from ..problem._problem import AIR_PARAMETERS, DEFAULT_INITIAL, FreeParameter
 from ..problem._transform import Transform
 from ._fit import FitContext, _values
 from ._optimise import FitError, make_solver, run_starts, solver_name, spread_starts
+from ._options import check_fit_options
 from ._result import METHOD, FitResult, StartSummary, _clean, analyse
 
 #: The paper's Table 3 (`jslew.PAPER_TABLE3`) by row:
@@ -366,6 +367,9 @@ def fit_modal(
 ) -> ModalFit:
     """Fit `problem`'s free parameters to its modal targets (arguments as
     `fitting.fit`)."""
+    check_fit_options(
+        "fit_modal", rtol=rtol, atol=atol, max_steps=max_steps, starts=starts, spread=spread
+    )
     optimiser = make_solver(solver, rtol, atol)
     u0 = problem.coordinates(problem.initial)
     if isinstance(starts, (int, np.integer)):

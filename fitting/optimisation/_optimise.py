@@ -40,6 +40,7 @@ from jslew import InvalidInput
 from jslew.internal import filter_jit
 
 from ._layout import Layout, at_bound, bounded_drives
+from ._options import check_fit_options
 
 
 class StepStopped(optx.AbstractLeastSquaresSolver):
@@ -163,10 +164,7 @@ def make_solver(solver, rtol: float = 1e-8, atol: float = 1e-10, lr_tol: float |
     """An optimistix solver from its name in `SOLVERS`, the Gauss-Newton-type ones
     `StepStopped` (with `lr_tol`, its decrement test); an optimistix instance is
     returned as it is."""
-    if lr_tol is not None and (
-        isinstance(lr_tol, bool) or not (isinstance(lr_tol, (int, float)) and lr_tol > 0)
-    ):
-        raise InvalidInput(f"lr_tol = {lr_tol!r}: must be a number > 0, or None")
+    check_fit_options("make_solver", rtol=rtol, atol=atol, lr_tol=lr_tol)
     if isinstance(solver, str):
         if solver not in SOLVERS:
             raise InvalidInput(f"solver {solver!r}: must be one of {', '.join(SOLVERS)}")
