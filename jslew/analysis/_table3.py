@@ -28,8 +28,11 @@ import numpy as np
 from .._exceptions import InvalidInput
 from ..model._parameters import set_parameters
 from ..model._presets import CONTROLLER_NAMES, paper
+from ..solve._memory import DEFAULT_MAX_MEMORY, check_memory
+from ..solve._solve import simulation_bytes
 from ._equivalent_linearisation import equivalent_linearisation
 from ._linear import modal_table, state_matrix
+from ._realisation import largest_hankel
 from ._slew_identification import DEFAULT_CHANNELS, identify_slew, simulate_slew
 
 #: The three ways a figure of [`table3`][] is obtained (module docstring).
@@ -211,6 +214,18 @@ def _paper(atmosphere, controller, mode):
     }
 
 
+def table3_bytes(n_samples: int, n_modes: int, drag: str, n_channels: int) -> int:
+    """A generous estimate of [`table3`][]'s memory for records of `n_samples`: its
+    four cases run one after another, so the largest one's: the simulated slew of the
+    torque-shaping model (one more state, `simulation_bytes`), and ERA on at most the
+    whole record, its Hankel matrix capped by `largest_hankel` (as `jslew era`
+    counts it: $H_0$, $H_1$, the SVD's factors and its workspace, five copies)."""
+    model = paper("air", "torque_shaping", n_modes=n_modes, drag=drag)
+    n_samples = int(n_samples)
+    rows, cols = largest_hankel(max(n_samples, 3), max(int(n_channels), 1))
+    return simulation_bytes(model, n_samples) + 5 * 8 * rows * max(int(n_channels), 1) * cols
+
+
 def table3(
     *,
     drag: str = "full",
@@ -222,6 +237,7 @@ def table3(
     parameters: Mapping[str, float] | None = None,
     t_start: float | None = None,
     order: int | None = None,
+    max_memory: int | None = DEFAULT_MAX_MEMORY,
 ) -> Table3:
     """The paper's Table 3 on the model (module docstring), side by side with the
     paper's analysis and experiment rows.
@@ -243,6 +259,8 @@ def table3(
       ([`set_parameters`][] names, e.g. `{"c_s": 0.00858}`).
     - `t_start`: ERA window start, s; default [`slew_window`][].
     - `order`: ERA order; default the linear closed loop's state dimension.
+    - `max_memory`: bytes; a request whose estimate (`table3_bytes`) exceeds it is
+      refused before any work (`None`: no limit).
 
     **Returns:** a [`Table3`][].
     """
@@ -250,7 +268,16 @@ def table3(
         raise InvalidInput(f"n_modes = {n_modes!r}: Table 3 needs at least 3 modes")
     if not (t_end > 0 and rate > 0):
         raise InvalidInput(f"t_end = {t_end!r}, rate = {rate!r}: both must be > 0")
-    ts = np.arange(int(round(t_end * rate)) + 1) / rate
+    if not np.isfinite(t_end * rate):
+        raise InvalidInput(f"t_end * rate = {t_end * rate!r}: must be finite")
+    n = int(round(t_end * rate)) + 1
+    check_memory(
+        f"table3: {n} samples (t_end {t_end:g} s at rate {rate:g} Hz) per simulated slew",
+        table3_bytes(n, n_modes, drag, len(channels)),
+        max_memory,
+        "lower t_end or rate",
+    )
+    ts = np.arange(n) / rate
     parameters = dict(parameters or {})
     rows: list[Table3Row] = []
     cases: dict = {}

@@ -133,6 +133,7 @@ def register(sub) -> None:
     )
     p.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     p.add_argument("--md", metavar="FILE", help="write the table as markdown")
+    add_memory_option(p)
     p.add_argument(
         "--readings",
         action="store_true",
@@ -488,12 +489,15 @@ def run_table3(args: argparse.Namespace) -> int:
         raise InvalidInput(f"--t-end = {args.t_end}: must be > 0")
     if not args.rate > 0:
         raise InvalidInput(f"--rate = {args.rate}: must be > 0")
+    if not np.isfinite(args.t_end * args.rate):
+        raise InvalidInput(f"--t-end * --rate = {args.t_end * args.rate}: must be finite")
     tab = table3(
         drag=args.drag,
         t_end=args.t_end,
         rate=args.rate,
         parameters=_parse_set(args.set),
         channels=DEFAULT_CHANNELS,
+        max_memory=max_memory(args),  # refused before any work, one line
     )
     print(tab.text())
     if args.json:
