@@ -25,8 +25,8 @@ import fitting
 import fitting.loop._loop
 import fitting.reports._loop_report as loop_report
 import jslew
-import jslew.analysis._era
 import jslew.analysis._table3
+import jslew.cli._era
 import jslew.io.importers
 import jslew.solve._solve
 import jslew.sweeps._config
@@ -38,7 +38,7 @@ WORK = {  # (module, name) of each command's work: reaching one fails the test (
     # commands import their work as they run, so the tripwire sits where it is defined)
     "fit": (fitting, "Problem"),
     "closeloop": (fitting.loop._loop, "close_loop"),
-    "era": (jslew.analysis._era, "era"),
+    "era": (jslew.cli._era, "era"),
     "table3": (jslew.analysis._table3, "table3"),
     "simulate": (jslew.solve._solve, "simulate"),
     "paper": (jslew.solve._solve, "simulate"),

@@ -1,5 +1,8 @@
 """`jslew era` (modal identification of a trace) and `jslew table3` (the paper's
-Table 3 on the model)."""
+Table 3 on the model).
+
+ERA's own modules are numpy's; the model (for the modes ERA's are matched to, and
+for Table 3) is imported when a command runs it, so `--help` loads no JAX."""
 
 from __future__ import annotations
 
@@ -10,17 +13,14 @@ import numpy as np
 from .._exceptions import InvalidInput
 from ..analysis._era import era
 from ..analysis._mac import mac_matrix
-from ..analysis._parameter_readings import parameter_readings
 from ..analysis._realisation import (
     DEFAULT_CMI_THRESHOLD,
     HANKEL_MAX_BYTES,
     largest_hankel,
     uniform_dt,
 )
-from ..analysis._slew_identification import DEFAULT_CHANNELS
 from ..analysis._stabilisation import GROWTH_DAMPING_PCT, noise_reasons, stabilisation
 from ..analysis._stabilisation_plot import plot_stabilisation
-from ..analysis._table3 import table3
 from ..analysis._windows import (
     MIN_PERIODS,
     check_span,
@@ -484,6 +484,9 @@ def _parse_set(items: list[str]) -> dict[str, float]:
 
 
 def run_table3(args: argparse.Namespace) -> int:
+    from ..analysis._parameter_readings import parameter_readings
+    from ..analysis._table3 import table3
+
     check_outputs({"--json": args.json, "--md": args.md})
     if not args.t_end > 0:
         raise InvalidInput(f"--t-end = {args.t_end}: must be > 0")
@@ -496,7 +499,6 @@ def run_table3(args: argparse.Namespace) -> int:
         t_end=args.t_end,
         rate=args.rate,
         parameters=_parse_set(args.set),
-        channels=DEFAULT_CHANNELS,
         max_memory=max_memory(args),  # refused before any work, one line
     )
     print(tab.text())
