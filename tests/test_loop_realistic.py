@@ -11,6 +11,10 @@ error against the noisy data) and call the data explained. Each case runs on see
 (the benchmark's table is seed 1): the cases of one shape share their compiled
 programs within a worker, so after a worker's first case each costs its loop's
 solver steps.
+
+A family, not a unit: it runs in the second command (`python -m pytest -q -m family`,
+which `.ci/run` runs after the README's), so that the README's test command stays
+within its budget.
 """
 
 import pytest
@@ -37,6 +41,7 @@ assert sorted(TESTED) == sorted(CASES)
 SEED = 2
 
 
+@pytest.mark.family
 @pytest.mark.slow
 @pytest.mark.parametrize("name", TESTED)
 def test_loop_names_every_departure_and_nothing_else(name):
