@@ -31,11 +31,13 @@ from .._exceptions import InvalidInput
 def _beta_roots(n: int) -> tuple[float, ...]:
     roots = []
     for i in range(1, n + 1):
-        # Roots of g(b) = cos b + 1/cosh b (same roots as 1 + cos b cosh b, but O(1)).
+        # Roots of g(b) = cos b + 1/cosh b (same roots as 1 + cos b cosh b, but O(1)),
+        # 1/cosh b as 2 e^-b / (1 + e^-2b): cosh overflows from b = 710 (mode 226).
         b = (2 * i - 1) * np.pi / 2
         for _ in range(100):
-            g = np.cos(b) + 1.0 / np.cosh(b)
-            dg = -np.sin(b) - np.tanh(b) / np.cosh(b)
+            sech = 2 * np.exp(-b) / (1 + np.exp(-2 * b))
+            g = np.cos(b) + sech
+            dg = -np.sin(b) - np.tanh(b) * sech
             step = g / dg
             b -= step
             if abs(step) < 1e-16 * b:

@@ -45,11 +45,19 @@ one-sided secant of the residuals at each non-smooth null instead.
 **Statuses** (`jslew.Status`). A member whose state leaves `divergence_bound`, or whose
 states, tangents or vector field turn non-finite, is frozen (states and tangents held
 still, so it cannot stall the others) and gets `diverged` / `nonfinite`;
-`max_steps_reached` (and any other failure of the solve) fails the whole batch. A
-member whose parameters break a physical rule (`parameter_checks`: a few comparisons
-once per solve; `signed` parameters keep only their finiteness) or whose slew is not
-finite is frozen from the start as `invalid_parameter`. A failed member's outputs,
-states and tangents are NaN.
+`max_steps_reached` (and any other failure of the solve) fails the whole batch
+(`jslew.simulate_batch` then solves those members again, each alone). A member whose
+parameters break a physical rule (`parameter_checks`: a few comparisons once per
+solve; `signed` parameters keep only their finiteness) or whose slew is not finite is
+frozen from the start as `invalid_parameter`, at a zero state: its own initial state
+may be NaN, and one NaN in the stacked state made the shared error norm NaN, so that
+every step was rejected and its healthy neighbours ended at `max_steps`. A failed
+member's outputs, states and tangents are NaN.
+
+**Near rest** (`jslew.solve._near_rest`). Each member's absolute tolerance follows its
+own small slew, and a member that starts at rest (a slew of 0) is solved from a
+vanishing kick and recorded as the rest, so that its tangents are those of the
+response they measure: the step-size controller's `atol` is one per member.
 """
 
 from __future__ import annotations
@@ -67,7 +75,8 @@ from jaxtyping import Array, Float, Int, PyTree
 
 from ..model._model import SlewModel, assemble
 from ..model._parameters import parameter_checks
-from ..model._vector_field import initial_state, recorded_outputs, vector_field
+from ..model._vector_field import recorded_outputs, vector_field
+from ._near_rest import held, start
 from ._options import SolveOptions
 from ._status import DIVERGED, INVALID, NONFINITE, OK, solve_status
 
@@ -176,10 +185,14 @@ def lockstep(
     else:
         save_ts, t_end = ts, ts[-1]
 
-    def prepared(v):  # the members' assembled-model leaves and flat initial states (E, N)
+    def starts(v):  # each member's `_near_rest.start`: (rest, solve's y0, still, atol)
         models = setup(v)
         sys = jax.vmap(assemble)(models)
-        y0 = jax.vmap(initial_state)(models, slew_of(v))
+        at = jax.vmap(start, in_axes=(0, 0, 0, None, None))
+        return models, sys, at(models, sys, slew_of(v), options.rtol, options.atol)
+
+    def prepared(v):  # the members' assembled-model leaves and flat initial states (E, N)
+        models, sys, (_, y0, _, _) = starts(v)
         arrays, static = eqx.partition(sys, eqx.is_inexact_array)
         if sensitivities and jax.tree.leaves(static):
             raise TypeError("lockstep: the assembled model has non-float array leaves")
@@ -199,6 +212,12 @@ def lockstep(
         mask = [False] * len(leaves)
         dyn_t = None
         Y0 = y_flat[None]
+    # An invalid member starts at zero, not at its (maybe non-finite) initial state: a
+    # NaN in the stacked state makes the shared error norm NaN, every step is rejected
+    # and the whole batch ends at max_steps (a NaN slew failed its healthy neighbours).
+    Y0 = jnp.where(invalid[None, :, None], 0.0, Y0)
+    rest, _, still, member_atol = starts(u)[2]
+    rest = jax.vmap(lambda y: ravel_pytree(y)[0])(rest)  # (E, N)
     const = [x for x, m in zip(leaves, mask, strict=True) if not m]
     dyn = [x for x, m in zip(leaves, mask, strict=True) if m]
     treedef, static, unravel = structure["treedef"], structure["static"], structure["unravel"]
@@ -246,8 +265,8 @@ def lockstep(
         y0=Y0,
         args=args,
         saveat=diffrax.SaveAt(ts=save_ts),
-        stepsize_controller=diffrax.PIDController(
-            rtol=options.rtol, atol=options.atol, norm=lambda e: optx.max_norm(e[0])
+        stepsize_controller=diffrax.PIDController(  # each member its own atol
+            rtol=options.rtol, atol=member_atol[:, None], norm=lambda e: optx.max_norm(e[0])
         ),
         max_steps=options.max_steps,
         adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
@@ -256,7 +275,7 @@ def lockstep(
     sol_ys = sol.ys
     if delay is not None:  # each member's own (shifted) samples: (T, 1 + p, E, N)
         sol_ys = jnp.stack([sol.ys[where_saved[k], :, k] for k in range(batch)], axis=2)
-    ys = sol_ys[:, 0]  # (T, E, N)
+    ys = held(still[None, :, None], rest[None], sol_ys[:, 0])  # (T, E, N)
     peak = jnp.max(jnp.abs(sol.ys[:, 0]), axis=(0, 2))
     finite = jnp.all(jnp.isfinite(sol.ys), axis=(0, 1, 3))
     # A member frozen where its field is non-finite keeps finite states: ask the field.

@@ -12,6 +12,7 @@ import jax
 import numpy as np
 
 from .._exceptions import InvalidInput
+from ..model._validation import check
 
 #: The fields of `SolveOptions`, in order.
 FIELDS = ("rtol", "atol", "solver", "max_steps", "divergence_bound", "dt0")
@@ -27,16 +28,22 @@ class SolveOptions(eqx.Module):
       each step's error estimate must be within `atol + rtol |y|`, in the max norm
       over all states (`optimistix.max_norm`).
     - `atol`: absolute tolerance, > 0, in each state's own unit (rad, rad/s, modal
-      coordinates, A, V); `rtol` and `atol` may be traced in `jslew.simulate`.
+      coordinates, A, V); `rtol` and `atol` may be traced in `jslew.simulate`. A slew
+      whose angle is below `atol / rtol` radians is solved at `rtol` times its angle
+      instead, so that its response is resolved (`jslew.solve._near_rest`).
     - `solver`: a diffrax solver; `None`: `diffrax.Dopri8()`.
-    - `max_steps`: the most solver steps (accepted and rejected) before the solve
-      stops as `max_steps_reached`; `None`: the caller's default (200 000 for
-      `simulate` and `simulate_batch`, 16 384 for a fit's trial point, 100 000 for a
-      sweep).
+    - `max_steps`: an integer >= 1, the most solver steps (accepted and rejected)
+      before the solve stops as `max_steps_reached`; `None`: the caller's default
+      (200 000 for `simulate` and `simulate_batch`, 16 384 for a fit's trial point,
+      100 000 for a sweep).
     - `divergence_bound`: a state magnitude (the states' own units), > 0, beyond
       which a solve stops (`simulate`) or a member is frozen (`simulate_batch`, the
       fits) as `diverged`.
     - `dt0`: the first step, s, > 0; `None`: chosen by the step-size controller.
+
+    Every given (concrete) field is checked here, `check_option`: a negative, zero or
+    non-finite tolerance, bound or first step, or a step limit below 1, is refused
+    in one line naming the field and the rule.
     """
 
     rtol: float = 1e-8
@@ -47,15 +54,37 @@ class SolveOptions(eqx.Module):
     dt0: float | None = None
 
     def __check_init__(self):
-        if self.solver is not None and not isinstance(self.solver, diffrax.AbstractSolver):
-            raise InvalidInput(
-                f"SolveOptions.solver = {self.solver!r}: must be a diffrax solver or None"
-            )
-        steps = self.max_steps
-        if steps is not None and (
-            isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1
-        ):
-            raise InvalidInput(f"SolveOptions.max_steps = {steps!r}: must be an integer >= 1")
+        for f in FIELDS:
+            check_option("SolveOptions", f, f, getattr(self, f))
+
+
+#: The rule of each positive field (`check_option`), in words.
+_POSITIVE = {
+    "rtol": "tolerances must be > 0",
+    "atol": "tolerances must be > 0",
+    "divergence_bound": "must be > 0",
+    "dt0": "must be > 0",
+}
+
+
+def check_option(owner: str, name: str, field: str, value) -> None:
+    """Refuse (`InvalidInput`, one line naming `owner.name`, the value and the rule) a
+    value of the `SolveOptions` field `field` that breaks its rule: `rtol`, `atol`,
+    `divergence_bound`, `dt0` finite and > 0, `max_steps` an integer >= 1, `solver`
+    a diffrax solver; `None` passes (a default fills it). A traced value is not
+    checked (the solve cannot read it): `rtol` and `atol` may be traced in
+    `jslew.simulate`. The one check of a solve's options, for `SolveOptions` and for
+    every function's keyword shortcuts (`solve_options`)."""
+    if value is None:
+        return
+    if field == "solver":
+        if not isinstance(value, diffrax.AbstractSolver):
+            raise InvalidInput(f"{owner}.{name} = {value!r}: must be a diffrax solver or None")
+    elif field == "max_steps":
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InvalidInput(f"{owner}.{name} = {value!r}: must be an integer >= 1")
+    elif field in _POSITIVE:
+        check(owner, name, value, _POSITIVE[field], lambda v: v > 0)
 
 
 def _same(a, b) -> bool:
@@ -88,12 +117,15 @@ def solve_options(
       `max_ode_steps` for `max_steps`).
     - `given`: the keyword shortcuts, by field name.
 
-    **Raises:** `InvalidInput` (one line naming both) when a keyword and a field of
-    `options` are both given and disagree.
+    **Raises:** `InvalidInput` (one line) for a keyword that breaks its rule
+    (`check_option`, naming the keyword), or when a keyword and a field of `options`
+    are both given and disagree (naming both).
     """
     names = names or {}
     if options is not None and not isinstance(options, SolveOptions):
         raise InvalidInput(f"{owner}.options = {options!r}: must be a jslew.SolveOptions")
+    for f, value in given.items():
+        check_option(owner, names.get(f, f), f, value)
     base = defaults if options is None else options
     out = {f: getattr(base, f) for f in FIELDS}
     for f in FIELDS:

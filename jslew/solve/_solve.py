@@ -18,12 +18,13 @@ from .._exceptions import InvalidInput
 from ..model._controllers import controller_name
 from ..model._model import SlewModel, assemble
 from ..model._parameters import parameter_checks, parameter_rules
-from ..model._validation import check
 from ..model._vector_field import initial_state, recorded_outputs, vector_field
 from ._lockstep import lockstep
+from ._near_rest import held, start
 from ._options import SolveOptions, solve_options
 from ._status import (
     INVALID,
+    MAX_STEPS_REACHED,
     OK,
     STATUS,
     STATUS_MESSAGES,
@@ -32,6 +33,7 @@ from ._status import (
     as_status,
     solve_status,
 )
+from ._steps import fewest_steps
 
 if TYPE_CHECKING:
     from ..io._traces import Trace
@@ -103,7 +105,7 @@ class Simulation(eqx.Module):
         )
 
 
-def _check_times(ts, options: SolveOptions):
+def _check_times(ts):
     ts = jnp.asarray(ts, float)
     if ts.ndim != 1 or ts.shape[0] < 1:
         raise InvalidInput(f"ts has shape {ts.shape}: must be a 1-d array of times")
@@ -113,9 +115,7 @@ def _check_times(ts, options: SolveOptions):
             raise InvalidInput("ts: sample times must be finite, >= 0 and non-decreasing")
         if tsn[-1] <= 0:
             raise InvalidInput("ts: the last sample time must be > 0")
-    for name in ("rtol", "atol"):
-        check("simulate", name, getattr(options, name), "tolerances must be > 0", lambda v: v > 0)
-    return ts
+    return ts  # the options were checked as they were made (`SolveOptions`)
 
 
 def simulate(
@@ -158,7 +158,12 @@ def simulate(
     **Returns:** a `Simulation`. A model whose parameters break a physical rule (the
     construction rules of its parts, here evaluated on traced values too: under `jit`,
     `vmap`, `grad`), or a non-finite `slew_deg` or `y0`, is not solved: its status is
-    `invalid_parameter` and its outputs NaN.
+    `invalid_parameter` and its outputs NaN. A solve that cannot finish in `max_steps`
+    (Dopri8's stability bound on its highest mode, `jslew.solve._steps`: 1000 modes for
+    30 s) is not started: `max_steps_reached` at once. Near rest the derivatives stay
+    right (`jslew.solve._near_rest`): a slew below `atol / rtol` radians runs at the
+    absolute tolerance `rtol` times its angle, and a start at rest (a slew of 0, an
+    angle gain of 0) is solved from a vanishing kick and recorded as the rest.
     """
     options = solve_options(
         "simulate",
@@ -171,7 +176,13 @@ def simulate(
         divergence_bound=divergence_bound,
         dt0=dt0,
     )
-    ts = _check_times(ts, options)
+    ts = _check_times(ts)
+    fewest = None if isinstance(ts, jax.core.Tracer) else fewest_steps(model, ts[-1], options)
+    if fewest is not None and fewest.steps > options.max_steps:
+        if throw:  # a solve that cannot finish is not started (`_steps`)
+            message = STATUS_MESSAGES[MAX_STEPS_REACHED]
+            raise SolveError(fewest.message(message, model.n_modes, options.max_steps))
+        return _unsolved(model, ts, MAX_STEPS_REACHED)
     f = jnp.asarray
     sim, broken, rules = _simulate(
         model,
@@ -187,6 +198,20 @@ def simulate(
         None if options.dt0 is None else f(options.dt0, float),
     )
     return _raise_failed(sim, broken, rules) if throw else sim
+
+
+def _unsolved(model: SlewModel, ts, status: int) -> Simulation:
+    """A `Simulation` of `model` at `ts` that was not solved: NaN, with `status`."""
+    y = jax.eval_shape(initial_state, model, 0.0)
+    out = jax.eval_shape(lambda m: recorded_outputs(assemble(m), initial_state(m, 0.0)), model)
+    nan = lambda x: jnp.full(ts.shape + x.shape, jnp.nan)  # noqa: E731
+    return Simulation(
+        ts=ts,
+        outputs=jax.tree_util.tree_map(nan, out),
+        states=jax.tree_util.tree_map(nan, y),
+        status=jnp.asarray(status),
+        num_steps=jnp.asarray(0),
+    )
 
 
 def _raise_failed(sim, broken, rules):
@@ -242,8 +267,11 @@ def _simulate(
     sys = assemble(model)
     broken, rules = _invalid(model, slew_deg, y0)
     invalid = jnp.any(broken)
-    if y0 is None:
-        y0 = initial_state(model, slew_deg)
+    still = None
+    if y0 is None:  # a small slew's tolerance, a start at rest kicked (`_near_rest`)
+        rest, y0, still, atol = start(model, sys, slew_deg, rtol, atol)
+    # An invalid model starts at zero: a NaN state makes the error norm NaN.
+    y0 = jax.tree_util.tree_map(lambda x: jnp.where(invalid, 0.0, x), y0)
     solver = diffrax.Dopri8() if solver is None else solver
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
 
@@ -267,7 +295,10 @@ def _simulate(
     )
     status = jnp.where(invalid, INVALID, solve_status(sol.result, sol.ys))
     ok = status == OK
-    states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), sol.ys)
+    ys = sol.ys
+    if still is not None:
+        ys = jax.tree_util.tree_map(lambda r, y: held(still, r, y), rest, ys)
+    states = jax.tree_util.tree_map(lambda x: jnp.where(ok, x, jnp.nan), ys)
     outputs = jax.vmap(lambda y: recorded_outputs(sys, y))(states)
     sim = Simulation(
         ts=ts,
@@ -316,10 +347,16 @@ def simulate_batch(
     its hardest member needs, which is what a vmapped solve costs anyway) and the
     save loop is unbatched. A member that diverges (a state beyond
     `divergence_bound`) or turns non-finite is frozen, so it cannot stall the
-    others, and gets its own status; `max_steps_reached` fails the whole batch. A
-    member whose parameters break a physical rule (as `simulate`) is frozen from the
-    start with status `invalid_parameter`; one whose vector field is non-finite
-    where it stopped (frozen without its states turning non-finite) is `nonfinite`.
+    others, and gets its own status. A member whose parameters break a physical rule
+    (as `simulate`), or whose slew is not finite, is frozen from the start (at a zero
+    state, so that it adds nothing to the shared error norm) with status
+    `invalid_parameter`; one whose vector field is non-finite where it stopped (frozen
+    without its states turning non-finite) is `nonfinite`. When the shared steps
+    reach `max_steps`, the members that did are solved again each alone (`jax.vmap`
+    of `simulate`): only those that need more steps themselves keep
+    `max_steps_reached`. That second solve is decided on the host, so it is not made
+    where `simulate_batch` is traced (inside the caller's `jit` or `vmap`): there a
+    batch that reaches `max_steps` reports it for every member still running.
 
     **Arguments:**
 
@@ -343,7 +380,7 @@ def simulate_batch(
         divergence_bound=divergence_bound,
         dt0=dt0,
     )
-    ts = _check_times(ts, options)
+    ts = _check_times(ts)
     leaves = jax.tree_util.tree_leaves(eqx.filter(models, eqx.is_array))
     if not leaves or jnp.ndim(leaves[0]) < 1:
         raise InvalidInput("simulate_batch: models must carry a leading batch axis")
@@ -352,10 +389,32 @@ def simulate_batch(
     members = jax.vmap(lambda m: dataclasses.replace(m, small_products="dot"))(models)
     slew = jnp.broadcast_to(jnp.asarray(slew_deg, float), (batch,))
     out = lockstep(lambda u: members, jnp.zeros((0,)), ts, slew, options, adjoint=adjoint)
-    return Simulation(
+    sim = Simulation(
         ts=jnp.broadcast_to(ts, (batch,) + ts.shape),
         outputs=out.outputs,
         states=out.states,
         status=out.status,
         num_steps=jnp.broadcast_to(out.num_steps, (batch,)),
     )
+    if isinstance(sim.status, jax.core.Tracer):
+        return sim
+    return _alone_where_out_of_steps(sim, models, ts, slew, options, adjoint)
+
+
+def _alone_where_out_of_steps(sim, models, ts, slew, options, adjoint) -> Simulation:
+    """`sim` (an eager lockstep batch), its members that reached `max_steps` solved
+    again each on its own steps (`jax.vmap(simulate)`): the lockstep's steps are its
+    hardest member's, so one member that needs more than `max_steps` stops them all;
+    alone, only the members that need them do (as the sweeps' fallback,
+    `jslew.sweeps._run.ChunkRunner`)."""
+    again = np.flatnonzero(np.asarray(sim.status) == MAX_STEPS_REACHED)
+    if again.size == 0:
+        return sim
+    idx = jnp.asarray(again)
+    sub = jax.tree.map(lambda x: x[idx] if eqx.is_array(x) else x, models)
+
+    def one(m, s):
+        return simulate(m, ts, slew_deg=s, options=options, throw=False, adjoint=adjoint)
+
+    alone = jax.vmap(one)(sub, slew[idx])
+    return jax.tree.map(lambda whole, part: whole.at[idx].set(part), sim, alone)
