@@ -23,13 +23,14 @@ S seconds (a case stopped so is not right).
   `RATES` (50 to 200 Hz), both the same; each record's logged slew U(20, 45) degrees
   (to 0.1); channels `e_p, e_o1, e_o2, e_a`;
 - the truth's modes: 3 to 6, uniform (the fit has 3: a truth with more has the
-  departure `n_modes`, removed as the 3-mode truth);
+  departure `n_modes`, removed as the 3-mode truth; it is not one of the 0 to 4);
 - the drag that the baseline fit frees (not departures): `C1` U(2.4, 3.2),
   `C_v` logU(1e-5, 4e-5);
 - 0 to 4 departures, uniform: each draws a class by `CLASS_WEIGHTS`, then a member of
   it not drawn yet (one transmission effect: `gear_compliance` or `backlash`; `a`
   with torque shaping only), at a magnitude of `MAGNITUDES` ("+-": either sign, 1/2
-  each; "logU": log-uniform). Every candidate of the loop's library is in `CLASSES`
+  each; "logU": log-uniform; friction and deadband at a tenth under torque shaping,
+  `COMMAND_SCALE`). Every candidate of the loop's library is in `CLASSES`
   but `bending_drag`, a candidate only of `reduced`-drag fits (a `full`-drag truth has
   it already);
 - the noise (`jslew.LabNoise`): white at `relative` logU(0.002, 0.01) of each
@@ -49,9 +50,9 @@ S seconds (a case stopped so is not right).
 atol 1e-12 (`TRUTH_SOLVE`: the loop's simulations run at 1e-6 / 1e-8). A record is
 simulated here with `jslew.simulate` (`simulate_record`), not `jslew.lab_traces`,
 because the lab's solve takes neither a step limit nor a model with its own quadrature:
-a law that near 1/100 of its width (friction against a compliant mesh, the hub held in
-its stick phase) takes about 14 000 steps a second of record, past `simulate`'s
-default 200 000 for a 20 s record.
+Coulomb friction at 1/100 of its width against a compliant mesh (the hub held in its
+stick phase) takes about 14 000 steps a second of record, past `simulate`'s default
+200 000 for a 20 s record.
 
 **Present or indistinguishable** (`lab`): the truth without a departure is the truth
 with that departure's parameters at their nulls (an effect stays in the model at its
@@ -138,6 +139,11 @@ CLASS_WEIGHTS = {
     "controller": 0.12,
     "point": 0.12,
 }
+#: The scale of the command-side magnitudes (friction torque, deadband) by controller:
+#: torque shaping's command peaks near 0.6 V (its motor torque near 4 N m) against
+#: output feedback's 5 V, so a friction or deadband of output feedback's size would
+#: hold its slew still.
+COMMAND_SCALE = {"output_feedback": 1.0, "torque_shaping": 0.1}
 #: What a selected name also names: the backlash effect holds a compliant mesh
 #: (`jslew.model.effects._backlash`), so it names `gear_compliance` too.
 HOLDS = {"backlash": ("gear_compliance",)}
@@ -145,8 +151,8 @@ HOLDS = {"backlash": ("gear_compliance",)}
 MAGNITUDES = {
     "gear_compliance": "1/k_g logU(2e-4, 1e-3) rad/(N m), c_g U(1, 4) N m s/rad",
     "backlash": "a gap b logU(5e-4, 3e-3) rad in a mesh drawn as gear_compliance's",
-    "coulomb_friction": "T_c U(1, 5) N m",
-    "motor_deadband": "e_0 U(0.1, 0.6) V",
+    "coulomb_friction": "T_c U(1, 5) N m (x COMMAND_SCALE)",
+    "motor_deadband": "e_0 U(0.1, 0.6) V (x COMMAND_SCALE)",
     "added_mass": "mu_a U(0.2, 0.5) kg/m (theory 0.37)",
     "sensor_offset": "1 or 2 of e_p, e_o1, e_o2, each +-logU(1, 8) mV",
     "motor_inductance": "L_a U(0.01, 0.06) H (Table 1: 0.01)",
@@ -324,10 +330,10 @@ def _magnitude(name: str, rng, controller: str, slews) -> Departure | tuple[Depa
             "backlash", f"gap b {b:.2g} rad", ((("effect", "backlash", "b"), b, 0.0),)
         )
     if name == "coulomb_friction":
-        v = float(rng.uniform(1, 5))
+        v = float(rng.uniform(1, 5)) * COMMAND_SCALE[controller]
         return Departure(name, f"T_c {v:.2g} N m", ((("effect", name, "T_c"), v, 0.0),))
     if name == "motor_deadband":
-        v = float(rng.uniform(0.1, 0.6))
+        v = float(rng.uniform(0.1, 0.6)) * COMMAND_SCALE[controller]
         return Departure(name, f"e_0 {v:.2g} V", ((("effect", name, "e_0"), v, 0.0),))
     if name == "added_mass":
         v = float(rng.uniform(0.2, 0.5))
@@ -668,6 +674,7 @@ def run_case(seed: int, progress=None, on_lab=None) -> dict:
         }
     row.update(loop_row(res), wall_s=time.perf_counter() - t0)
     row["final_modes"] = res.final.context.problem.n_modes
+    row["rounds"] = [dict(chosen=r.chosen, reasons=list(r.reasons)) for r in res.rounds]
     row["baseline_over_floor"] = res.baseline.error / data.floor
     row.update(judge(row["present"], row["indistinguishable"], row))
     return row
@@ -694,6 +701,8 @@ def rejudge(row: dict) -> dict:
 
 
 def case_lines(row: dict) -> list[str]:
+    if "drawn" not in row:  # a child that left no row
+        return [f"seed {row['seed']}: wrong: " + "; ".join(row["why"])]
     hidden = ", ".join(row["indistinguishable"]) or "none"
     lines = [
         f"seed {row['seed']}: {row['what']}",
@@ -735,7 +744,8 @@ def describe_summary(rows) -> list[str]:
         kinds["AR(1)"] += r["noise"]["ar1"] > 0
         kinds["hum"] += r["noise"]["hum"] > 0
         kinds["ADC step"] += r["noise"]["quantum"] > 0
-    drawn = [sum(name != "n_modes" for name in r["drawn"]) for r in rows]
+    drawn = [sum(name not in ("n_modes", "backlash") for name in r["drawn"]) for r in rows]
+    plain = sum(not (r["noise"]["ar1"] or r["noise"]["hum"]) for r in rows)
     return [
         f"{n} cases: {sum(r['controller'] == 'torque_shaping' for r in rows)} torque shaping; "
         f"durations {min(r['duration'] for r in rows):g}-{max(r['duration'] for r in rows):g} s; "
@@ -744,7 +754,7 @@ def describe_summary(rows) -> list[str]:
         "departures drawn a case (besides the modes): "
         + ", ".join(f"{k}: {drawn.count(k)}" for k in range(5)),
         "by class, drawn (present): " + ", ".join(f"{k} {v[0]} ({v[1]})" for k, v in count.items()),
-        f"noise: white only {sum(not (r['noise']['ar1'] or r['noise']['hum']) for r in rows)}; "
+        f"noise: neither AR(1) nor hum {plain}; "
         + ", ".join(f"{k} {v}" for k, v in kinds.items())
         + f"; relative {100 * min(r['noise']['relative'] for r in rows):.2g}-"
         f"{100 * max(r['noise']['relative'] for r in rows):.2g} %",
@@ -758,7 +768,7 @@ def confusion(rows) -> str:
     when absent (wrongly); drawn but indistinguishable."""
     stats = {}
     for r in rows:
-        for n in r["drawn"]:
+        for n in r.get("drawn", ()):
             s = stats.setdefault(n, dict(present=0, named=0, missed=0, wrong=0, hidden=0))
             if n in r["indistinguishable"]:
                 s["hidden"] += 1
@@ -788,15 +798,16 @@ def confusion(rows) -> str:
 def summary(rows) -> list[str]:
     judged = [r for r in rows if "right" in r]
     right = sum(r["right"] for r in judged)
-    walls = [r["wall_s"] + r["lab_s"] for r in judged if "wall_s" in r]
+    timed = [r for r in judged if "wall_s" in r]
+    walls = [r["wall_s"] + r["lab_s"] for r in timed]
     out = [f"{right} of {len(judged)} right ({100 * right / max(1, len(judged)):.0f} %)"]
     if walls:
         out.append(
             f"time per case (presence simulations and loop): median "
             f"{statistics.median(walls):.0f} s, "
             f"worst {max(walls):.0f} s; the loop alone: median "
-            f"{statistics.median(r['wall_s'] for r in judged):.0f} s, worst "
-            f"{max(r['wall_s'] for r in judged):.0f} s"
+            f"{statistics.median(r['wall_s'] for r in timed):.0f} s, worst "
+            f"{max(r['wall_s'] for r in timed):.0f} s"
         )
     return [*out, "", confusion(judged)]
 
@@ -807,14 +818,15 @@ def summary(rows) -> list[str]:
 
 
 def _child(seed: int, out: str, timeout: float) -> dict:
-    """Case `seed` in a child process, stopped after `timeout` s: its row, or the
-    presence row with `why` saying so."""
+    """Case `seed` in a child process (its progress lines on stderr; the parent prints
+    its row), stopped after `timeout` s: its row, or the presence row with `why` saying
+    so."""
     lab_file = out + ".lab"
     cmd = [sys.executable, os.path.abspath(__file__), "--seeds", str(seed), "--json", out]
     cmd += ["--lab-file", lab_file]
     t0 = time.perf_counter()
     try:
-        subprocess.run(cmd, timeout=timeout, check=False)
+        subprocess.run(cmd, timeout=timeout, check=False, stdout=subprocess.DEVNULL)
     except subprocess.TimeoutExpired:
         pass
     for path, stopped in ((out, False), (lab_file, True)):
@@ -843,7 +855,8 @@ def main():
             rows = [rejudge(json.loads(line)) for line in f if line.strip()]
         for r in rows:
             print("\n".join(case_lines(r)))
-        print("\n".join(summary(rows)))
+        described = not any("right" in r for r in rows)  # a --describe file
+        print("\n".join(describe_summary(rows) if described else summary(rows)))
         return
     if not args.seeds:
         ap.error("give --seeds (or --table)")

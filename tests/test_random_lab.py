@@ -79,6 +79,9 @@ def test_draws_within_the_stated_distributions(cases):
                 elif key in RELATIVE:
                     lo, hi = RELATIVE[key]
                     assert _inside(abs(value / null - 1), lo / 100, hi / 100), (d, value)
+                elif key in ("T_c", "e_0"):  # the command's scale
+                    lo, hi = (x * R.COMMAND_SCALE[c.controller] for x in ABSOLUTE[key])
+                    assert _inside(value, lo, hi), (d, value)
                 elif key in ABSOLUTE:
                     assert _inside(abs(value - null), *ABSOLUTE[key]), (d, value)
                 elif key in ("xi_p", "xi_r", "c_g"):
