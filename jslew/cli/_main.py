@@ -16,6 +16,9 @@ before it starts any work.
 
 Compiled programs are kept between runs in a per-user folder (`jslew.solve._compile.
 cache_dir`); `--no-cache`, or `JSLEW_NO_CACHE=1` in the environment, turns that off.
+Their runtime checks compile without host callbacks (`host_checks`): the command
+imports no JAX or equinox before its work starts, so that equinox, imported in that
+block, reads its `EQX_ON_ERROR` variable from there (`jslew.solve._host_checks`).
 """
 
 from __future__ import annotations
@@ -120,9 +123,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(args) -> int:
     try:
-        if not args.no_cache and os.environ.get("JSLEW_NO_CACHE", "") in ("", "0"):
-            _start_cache()
+        # The block first: the cache's set-up imports equinox, which reads its check
+        # mode when it is imported (`host_checks`).
         with host_checks():
+            if not args.no_cache and os.environ.get("JSLEW_NO_CACHE", "") in ("", "0"):
+                _start_cache()
             return int(args.func(args) or 0)
     except (JslewError, OSError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__

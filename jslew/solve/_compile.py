@@ -1,14 +1,7 @@
-"""How jslew's and fitting's programs are compiled.
+"""How jslew's and fitting's programs are compiled: `filter_jit` and the CLI's cache.
 
-`COMPILER_OPTIONS` are the XLA options every compiled program of the project gets
-where they are compiled from the host (`filter_jit`, and
-`jax.jit(..., compiler_options=COMPILER_OPTIONS)` where a plain `jax.jit` is needed),
-and that the CLI sets for its whole process (`XLA_FLAGS`, before JAX starts):
-
-- `xla_cpu_use_fusion_emitters = False`: XLA:CPU's default MLIR fusion emitters compile
-  these programs (loops over many small fused kernels) slower than its classic
-  emitters, and run them no faster (`benchmarks/README.md`, simulate and fit). Other
-  backends ignore the option.
+Every program compiled from the host gets `COMPILER_OPTIONS`
+(`jslew.solve._compiler_options`, which the CLI also sets for its whole process).
 
 The CLI keeps its compiled programs on disk, in JAX's persistent compilation cache
 (`use_persistent_cache`, folder `cache_dir()`), so that a command compiles once per
@@ -21,19 +14,34 @@ host, and a traced `equinox.error_if` is such a callback. The CLI's programs car
 - what is left is diffrax's check on `SaveAt(ts)`, which the host has already made
   (`jslew.simulate` checks `ts`; a `Trace`'s times are strictly increasing and a fit's
   window starts at t >= 0; the sweeps', lab's and Table 3's grids are made from
-  checked settings). The CLI traces its programs under `host_checks()`, where such a
-  check compiles as under `EQX_ON_ERROR=nan` (a failed check gives NaN, and so a
-  failed status), without a callback.
+  checked settings). The CLI traces its programs under `host_checks()`
+  (`jslew.solve._host_checks`), where such a check compiles as under `EQX_ON_ERROR=nan`
+  (a failed check gives NaN, and so a failed status), without a callback.
+
+The options and the check mode are defined in the modules below this one, because the
+program cache (`jslew.solve._executables`, which this module calls) keys by both; they
+are named here too, beside the cache, as the one set-up the CLI, the suite and the
+benchmarks take.
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import os
 from pathlib import Path
 
-COMPILER_OPTIONS: dict[str, object] = {"xla_cpu_use_fusion_emitters": False}
+from ._compiler_options import COMPILER_OPTIONS, set_process_flags
+from ._host_checks import host_checks
+
+__all__ = [
+    "CACHE_MIN_COMPILE_SECS",
+    "COMPILER_OPTIONS",
+    "cache_dir",
+    "filter_jit",
+    "host_checks",
+    "set_process_flags",
+    "use_persistent_cache",
+]
 
 
 def filter_jit(fun):
@@ -57,18 +65,6 @@ def filter_jit(fun):
 
     call.lower = jitted.lower  # equinox's ahead-of-time lowering, uncached
     return call
-
-
-def set_process_flags() -> None:
-    """Give every program of this process `COMPILER_OPTIONS`, through `XLA_FLAGS`: for
-    the CLI and the test suite, which call this before JAX starts its backends (after,
-    it changes nothing). An option the user already set in `XLA_FLAGS` is kept."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    for name, value in COMPILER_OPTIONS.items():
-        if name not in flags:
-            text = str(value).lower() if isinstance(value, bool) else str(value)
-            flags = f"{flags} --{name}={text}".strip()
-    os.environ["XLA_FLAGS"] = flags
 
 
 #: The smallest compile time, s, of a program the CLI writes to the persistent cache:
@@ -107,36 +103,3 @@ def use_persistent_cache(folder: str | os.PathLike) -> None:
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_SECS)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
-
-
-@contextlib.contextmanager
-def host_checks():
-    """Within this block, `equinox.error_if` traces as under `EQX_ON_ERROR=nan` (a failed
-    check returns NaN instead of calling back to the host to raise), so that the
-    programs traced here can be held by the persistent compilation cache. For callers
-    whose programs' every check is also made on the host or returned as a status (the
-    CLI's): their errors are raised there, with the same messages.
-
-    equinox reads `EQX_ON_ERROR` once, when it is imported (before any jslew code runs),
-    and `error_if` then reads its module's copy at trace time; this sets that copy for
-    the block (equinox is pinned: `pyproject.toml`) and restores it after. JAX's
-    in-memory tracing cache does not know the mode: a program (or a check) traced
-    before the block with the same shapes comes back from it with its callback (and is
-    not cached on disk), and one traced in the block comes back without, after it, in
-    the same process (the CLI's process ends with its command)."""
-    errors = _equinox_errors()
-    if errors is None:  # another equinox: nothing to switch, the programs stay uncached
-        yield
-        return
-    before = errors.EQX_ON_ERROR
-    errors.EQX_ON_ERROR = "nan"
-    try:
-        yield
-    finally:
-        errors.EQX_ON_ERROR = before
-
-
-def _equinox_errors():
-    from equinox import _errors
-
-    return _errors if isinstance(getattr(_errors, "EQX_ON_ERROR", None), str) else None

@@ -11,7 +11,7 @@ the program is traced *from*, so a hit skips the tracing, the lowering and the c
   lineax and numpy;
 - the machine and the settings that change a trace: the backend, its devices' kind,
   `XLA_FLAGS`, `COMPILER_OPTIONS`, JAX's `jax_enable_x64` and equinox's
-  `EQX_ON_ERROR` mode (`host_checks`);
+  `EQX_ON_ERROR` mode (`jslew.solve._host_checks`);
 - the call: the function's qualified name, and every argument, walked as a pytree
   down to its leaves: an array leaf by its shape, dtype and weak type (the program's
   input), every other leaf and every static field by its value (`_fingerprint`).
@@ -48,6 +48,9 @@ from pathlib import Path
 import equinox as eqx
 import jax
 import numpy as np
+
+from ._compiler_options import COMPILER_OPTIONS
+from ._host_checks import check_mode
 
 #: Bumped when the entries' layout or the key's recipe changes.
 FORMAT = "jslew-programs-1"
@@ -161,9 +164,6 @@ def _environment(packages: tuple[str, ...]) -> str:
 
 
 def _trace_settings() -> str:
-    from ._compile import COMPILER_OPTIONS, _equinox_errors
-
-    errors = _equinox_errors()
     devices = jax.devices()
     return ";".join(
         [
@@ -173,7 +173,7 @@ def _trace_settings() -> str:
             os.environ.get("XLA_FLAGS", ""),
             repr(sorted(COMPILER_OPTIONS.items())),
             *(f"{name}={getattr(jax.config, name, None)}" for name in _JAX_SETTINGS),
-            f"eqx={errors.EQX_ON_ERROR if errors else 'unknown'}",
+            f"eqx={check_mode()}",
         ]
     )
 
@@ -275,8 +275,6 @@ def _compile(fun, args, kwargs, key: str):
     the folder; None where it is left to `jitted` (and so to JAX's cache): a call
     `jax.jit` refuses, or a program marked before as one that cannot be written."""
     from jax.experimental import serialize_executable
-
-    from ._compile import COMPILER_OPTIONS
 
     if (_folder / f"{key}.jax").exists():
         return None
