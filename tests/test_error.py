@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from jslew.analysis._error import channel_errors, error_figure, nrmse
-from jslew.io._traces import Trace, read_trace, write_trace
+from jslew.io._read import read_trace
+from jslew.io._traces import Trace, write_trace
 
 
 def _measured(n=400, seed=0, channels=("e_p", "e_o1", "e_a")):

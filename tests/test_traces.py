@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from jslew.io._read import read_trace
 from jslew.io._traces import (
     ATMOSPHERES,
     CHANNELS,
     CONTROLLERS,
     Trace,
     TraceError,
-    read_trace,
     write_trace,
 )
 

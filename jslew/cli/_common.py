@@ -358,7 +358,7 @@ def mapping_from_args(args, *, always: bool = False):
 def read_input(path: str, args, **metadata):
     """A trace from `path`: through the mapping options where any is given, else as
     a trace file (`jslew.read_trace`, `metadata` as its overrides)."""
-    from ..io._traces import read_trace
+    from ..io._read import read_trace
 
     return read_trace(path, mapping=mapping_from_args(args), **metadata)
 

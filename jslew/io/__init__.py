@@ -14,13 +14,13 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "read_lab_truth",
             "write_lab",
         ),
+        "._read": ("read_trace",),
         "._traces": (
             "ATMOSPHERES",
             "CHANNELS",
             "CONTROLLERS",
             "Trace",
             "TraceError",
-            "read_trace",
             "write_trace",
         ),
         ".importers": (

@@ -36,6 +36,10 @@ hooks:
 
 A stage an effect does not derive from leaves the model as it is there. Each effect
 must reduce exactly to the canonical model at its null parameters.
+
+Every hook is handed `model`, the `jslew.model.SlewModel` the effect is part of. This
+module names it in words only: the model is made of its effects and imports this module
+(a final effect, which the model does not import, may annotate it).
 """
 
 # No `from __future__ import annotations` here: equinox reads `AbstractVar` and
@@ -50,7 +54,6 @@ from jaxtyping import Array, Float
 from .. import _validation
 
 if TYPE_CHECKING:
-    from .._model import SlewModel
     from .._panel import Structure
 
 
@@ -105,7 +108,7 @@ class AbstractMassEffect(AbstractEffect):
     """An effect on the mass per length (stage 1)."""
 
     @abc.abstractmethod
-    def mass_per_length(self, rho, model: "SlewModel"):
+    def mass_per_length(self, rho, model):
         """$\\rho$ as every mass integral sees it, from the `rho` before this effect,
         kg/m."""
 
@@ -114,7 +117,7 @@ class AbstractCommandEffect(AbstractEffect):
     """An effect on the command the armature receives (stage 2)."""
 
     @abc.abstractmethod
-    def command(self, e_a, model: "SlewModel"):
+    def command(self, e_a, model):
         """The voltage passed on from the command `e_a` (before this effect), V."""
 
 
@@ -122,7 +125,7 @@ class AbstractForceEffect(AbstractEffect):
     """An effect that adds generalised forces on $w$ (stage 5)."""
 
     @abc.abstractmethod
-    def hub_forces(self, state, s: Signals, model: "SlewModel"):
+    def hub_forces(self, state, s: Signals, model):
         """Generalised forces on $w$, shape `(n+1,)`. `state`: the effect's states
         (zero-size for a stateless effect)."""
 
@@ -131,7 +134,7 @@ class AbstractStructureEffect(AbstractEffect):
     """Concentrated terms in the structure matrices (stage 1, after the integrals)."""
 
     @abc.abstractmethod
-    def structure(self, structure: "Structure", model: "SlewModel") -> "Structure":
+    def structure(self, structure: "Structure", model) -> "Structure":
         """The structure matrices $m$, $k$ of eq. 14 with this effect's concentrated
         terms added."""
 
@@ -141,7 +144,7 @@ class AbstractSensorEffect(AbstractEffect):
     recorder alike."""
 
     @abc.abstractmethod
-    def sensed(self, e_p, e_o, model: "SlewModel"):
+    def sensed(self, e_p, e_o, model):
         """The sensor signals `(e_p, e_o)` as the sensors put them out, from eq. 16's."""
 
 
@@ -149,7 +152,7 @@ class AbstractRecorderEffect(AbstractEffect):
     """An effect on the recorded channels (stage 8)."""
 
     @abc.abstractmethod
-    def recorded(self, outputs: dict[str, Array], model: "SlewModel") -> dict[str, Array]:
+    def recorded(self, outputs: dict[str, Array], model) -> dict[str, Array]:
         """The record from the channels `outputs` (channel name -> value) before this
         effect."""
 
@@ -160,11 +163,11 @@ class AbstractStatefulEffect(AbstractEffect):
     n_states: eqx.AbstractClassVar[int]
 
     @abc.abstractmethod
-    def initial_state(self, w0: Float[Array, " n+1"], model: "SlewModel") -> Array:
+    def initial_state(self, w0: Float[Array, " n+1"], model) -> Array:
         """The effect's states at $t = 0$, shape `(n_states,)`, given $w(0)$."""
 
     @abc.abstractmethod
-    def state_derivative(self, state, s: Signals, model: "SlewModel") -> Array:
+    def state_derivative(self, state, s: Signals, model) -> Array:
         """The time derivative of the effect's states, shape `(n_states,)` (`s` with
         `w_ddot` set)."""
 
@@ -173,7 +176,7 @@ class AbstractElectricalEffect(AbstractStatefulEffect):
     """The electrical role (stage 3): the armature circuit."""
 
     @abc.abstractmethod
-    def motor_torque(self, state, s: Signals, model: "SlewModel"):
+    def motor_torque(self, state, s: Signals, model):
         """The electromagnetic torque at the output, N m (`s` without `tau_motor`)."""
 
 
@@ -186,11 +189,11 @@ class AbstractTransmissionEffect(AbstractStatefulEffect):
         on $\\theta$ and `hub_torque` must return `tau_motor`."""
 
     @abc.abstractmethod
-    def motor_speed(self, state, w_dot, model: "SlewModel"):
+    def motor_speed(self, state, w_dot, model):
         """The motor-side shaft speed, output-referred, rad/s."""
 
     @abc.abstractmethod
-    def hub_torque(self, state, s: Signals, model: "SlewModel"):
+    def hub_torque(self, state, s: Signals, model):
         """The torque the mesh passes to the beam root, N m."""
 
 
