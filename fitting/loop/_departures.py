@@ -1,7 +1,7 @@
 r"""The close-the-loop candidates beside the section 7 effects: departures of the
 model's own parameters and what the library lacks (MODEL-SPEC section 7a).
 
-Each is a `fitting.loop._loop.CandidateSpec`, tested and refitted by the same score
+Each is a `fitting.loop._candidate.CandidateSpec`, tested and refitted by the same score
 test and refit machinery as the effects, inside the same composite model, with its null at the
 preset (the value the baseline fit holds it at) and its physical unit:
 
@@ -48,6 +48,7 @@ from jslew.internal import PAST_TIP
 from ..optimisation._composite import Composite
 from ..optimisation._result import FitResult
 from ..problem._problem import Problem, record_parameter
+from ._candidate import CandidateSpec
 
 #: Structure departures, shared by air and vacuum.
 STRUCTURE = ("EI", "rho", "I_m")
@@ -67,10 +68,9 @@ STATION = (0.0, PAST_TIP)
 POINT_SPRING_START = 10.0
 
 
-def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list:
+def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list[CandidateSpec]:
     """The section 7a candidates for fits of `problem` (its channels, controllers and
     records); parameters in `exclude` (the baseline's free ones) are left out."""
-    from ._loop import CandidateSpec  # the loop owns the type; it imports this module
 
     def preset(n):
         return problem.preset_value(n)
