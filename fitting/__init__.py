@@ -16,6 +16,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "TABLE3",
             "Composite",
             "FitError",
+            "FitOptions",
             "FitResult",
             "ModalFit",
             "ModalProblem",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import functools
-import inspect
 from pathlib import Path
 
 import equinox as eqx
@@ -19,19 +18,18 @@ EXAMPLES = Path(jslew.__file__).parent / "examples"
 
 
 def _loop_fit_options() -> dict:
-    from fitting import close_loop
+    from fitting.loop._loop import FIT_OPTIONS
 
-    default = {k: p.default for k, p in inspect.signature(close_loop).parameters.items()}
     return dict(
-        rtol=default["fit_rtol"],
-        atol=default["fit_atol"],
-        lr_tol=default["fit_lr_tol"],
-        max_steps=default["max_steps"],
+        rtol=FIT_OPTIONS.rtol,
+        atol=FIT_OPTIONS.atol,
+        lr_tol=FIT_OPTIONS.lr_tol,
+        max_steps=FIT_OPTIONS.max_steps,
     )
 
 
-#: The options of every fit `fitting.close_loop` makes (its defaults `fit_rtol`,
-#: `fit_atol`, `fit_lr_tol`, `max_steps`), for tests of the loop's parts: their fits
+#: The options of every fit `fitting.close_loop` makes (its default `FIT_OPTIONS`'
+#: `rtol`, `atol`, `lr_tol`, `max_steps`), for tests of the loop's parts: their fits
 #: are the loop's, and share its compiled programs (the solver's options are static).
 LOOP_FIT_OPTIONS = _loop_fit_options()
 

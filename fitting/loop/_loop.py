@@ -82,8 +82,8 @@ from jslew.internal import solve_options
 
 from ..optimisation._composite import Composite
 from ..optimisation._layout import rows, score_residuals
-from ..optimisation._optimise import evaluate
-from ..optimisation._options import check_fit_options
+from ..optimisation._optimise import FitError, evaluate
+from ..optimisation._options import UNSET, FitOptions, check_fit_options, fit_options
 from ..optimisation._result import FitResult
 from ..problem._problem import Experiment, FreeParameter, Problem, record_parameter
 from ..statistics import _diagnostics as diag
@@ -105,17 +105,15 @@ from ._selection import (
 )
 from ._verdict import judge, more_modes_blocks, residual_error
 
-#: The loop's simulations' solver settings, where the caller gives none (`close_loop`'s
-#: `options`, `rtol`, `atol`): Dopri8 at rtol 1e-6 / atol 1e-8, not `fitting.Problem`'s
-#: 1e-8 / 1e-10. The loop decides on likelihood ratios and BIC differences of several
-#: units; the solver's error moves a fit's cost by about $2D$ of them, $D^2 = \sum_i
-#: (\Delta y_i / \sigma_i)^2$ the solution's error in noise units. At the truths of
-#: `benchmarks/realistic.py` (3200 samples, 0.5 % noise; `benchmarks/loop_tolerance.py`)
-#: $D^2$ at 1e-6 is 7e-7 to 4e-5 under output feedback (1.6e-4 with a fourth mode in
-#: the truth) and 2.6e-3 under torque shaping: at most 0.1 of a unit. 1e-5 would move
-#: torque shaping's by up to 0.9. An 8 s slew takes 226 accepted steps at 1e-6 against
-#: 400 at 1e-8, and the loop runs 1.2-1.4x faster (`benchmarks/README.md`, closeloop).
+#: The loop's simulations' solver settings where the caller gives none: Dopri8 at
+#: rtol 1e-6 / atol 1e-8, where the solver moves a fit's cost by under 0.1 of a
+#: likelihood-ratio unit (`benchmarks/loop_tolerance.py`).
 SOLVE_OPTIONS = jslew.SolveOptions(rtol=1e-6, atol=1e-8)
+
+#: Every fit's search settings where the caller gives none (`close_loop`'s `fit`): 2
+#: starts, 60 steps, rtol 1e-6 / atol 1e-8 and the decrement test at 1e-3 likelihood-
+#: ratio units, so that a refit stops once the data cannot tell (`benchmarks/closeloop.py`).
+FIT_OPTIONS = FitOptions(starts=2, max_steps=60, rtol=1e-6, atol=1e-8, lr_tol=1e-3)
 
 #: Baseline free parameters (signed coordinates for those whose truth may be 0).
 BASELINE = (
@@ -149,28 +147,13 @@ def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
 
 
 #: The secant steps of the non-smooth nulls: large against each law's smoothing width
-#: (the effects' default `width`: 1e-3 rad/s for friction, 1e-3 V for the deadband,
-#: 1e-5 rad for the gap), so that the secant is the one-sided derivative of the exact
-#: law rather than of its smoothing, and small against any effect worth naming
-#: (0.03 N m is 0.03 % of the motor's stall torque; 0.01 V against commands of volts;
-#: 1e-4 rad against gaps of 1e-3).
+#: (the effects' `width`), so that the secant is the exact law's one-sided derivative,
+#: and small against any effect worth naming (0.03 N m: 0.03 % of the stall torque).
 SECANT = {"T_c": 0.03, "e_0": 0.01, "b": 1e-4}
 
-#: The gear mesh a refit may reach (both transmission candidates: one effect holds
-#: them), as bounded coordinates. A mesh stiffer than 1/k_g = 1e-5 rad/(N m) (ten
-#: times the score test's probe: mode ~180 Hz, first-mode shift ~0.17 %) is rigid for a
-#: slew sampled at 50-100 Hz, and the structure departures (EI) hold so small a shift.
-#: The damping may reach c_g = 150 N m s/rad, an overdamped mesh: gear compliance
-#: imitating a backlash gap (the loop's way to backlash: the compliance first, its gap
-#: tested at that estimate) fits c_g = 47 at 1/k_g = 5.5e-4 on tests/test_loop.py's
-#: backlash data; 150 is three times that. Beyond either bound the explicit solve is
-#: stiff, and refits of wrong transmission candidates ran there (on the realistic
-#: three-effect case: to 1/k_g 4.4e-7 with c_g 0.8, and to c_g 699; 155 and 175 s, the
-#: rest of that loop ~150 s). A 4-mode 5 s slew at `jslew.simulate`'s tolerances takes
-#: 510 steps rigid, at most 3857 at the bounds' corners with c_g >= 1, 12134 at
-#: (4.4e-7, 0.8), 17998 at c_g 700 (tests/test_stiff_probe.py). The bounds stop such a
-#: walk; they do not make every mesh inside cheap (the stiffest undamped corner, 1e-5
-#: with c_g -> 0, takes 18x the rigid steps).
+#: The gear mesh a refit may reach: stiffer than 1/k_g = 1e-5 is rigid at the sampling
+#: rates, c_g to 150 is three times a backlash gap's imitation; wrong refits beyond
+#: them walked into a stiff solve (`benchmarks/stiff.py`, tests/test_stiff_probe.py).
 MESH_LOWER = {"1/k_g": 1e-5}
 MESH_UPPER = {"1/k_g": 1e-2, "c_g": 150.0}
 
@@ -245,44 +228,27 @@ BACKLASH = CandidateSpec(
 )
 
 #: Nested candidates: the key holds the value's law at a null of its own (backlash at
-#: b = 0 is gear compliance). The larger one is refitted only once the smaller is
-#: selected, its extra parameter score-tested at the smaller one's estimate; kept, it
-#: replaces the smaller one.
+#: b = 0 is gear compliance); it is refitted once the smaller one is selected and, kept,
+#: replaces it.
 SUBSUMES = {"backlash": "gear_compliance"}
 
-#: A significant candidate is not refitted when a kept refit of the same round already
-#: reached an error within this factor of its residual's noise floor (`noise_floor`):
-#: another effect could not explain more. The refit, not the score's one-step
-#: prediction, decides: a dead zone's prediction from its null understates its refit
-#: several fold, so a rule on predictions would let a rival's refit win unopposed.
+#: A significant candidate is not refitted when a kept refit of the round already
+#: reached an error within this factor of its noise floor (the refit decides, not the
+#: score's prediction, which understates a dead zone's several fold).
 PASS_OVER = 1.1
 
 #: ... unless the score predicts it at least this share of that refit's drop of the sum
-#: of squares: then it may be an alias and is refitted (a dead zone's one-step
-#: prediction from its null understates its refit fourfold).
+#: of squares: then it may be an alias and is refitted (`benchmarks/pass_over.py`).
 ALIAS_SHARE = 0.25
 
 #: ... or, short of the floor, a kept refit that left at most this share of what the
-#: round's model did not explain above that refit's noise floor: a candidate the score
-#: predicts under `ALIAS_SHARE` of its drop could then be no alias of it, nor explain
-#: more, without the same fourfold understatement (it would need the refit's drop and
-#: a little more). So a round whose model lacks a second, small departure (the example's
-#: missing modes, ~1.3x the floor after gear compliance's refit) does not refit every
-#: other significant candidate of the library to learn that each explains less.
+#: round's model left above the floor (the example's missing modes: not every other
+#: candidate is refitted to learn that each explains less).
 EXPLAINED_SHARE = 0.01
 
-#: ... or, at any error, a candidate whose law is smooth at its null (no secant: every
-#: effect and departure but friction, the dead zone and the gap) that the score
-#: predicts under this share of the best kept refit's drop: it could be neither the
-#: round's pick nor an alias of it (within ALIAS_BIC it would need nearly that refit's
-#: drop) unless its one-step prediction understated its refit tenfold; it is
-#: score-tested again next round, at the model the round keeps. A smooth law's
-#: prediction is a Gauss-Newton step: the largest understatement measured over the
-#: realistic family, the test family's backlash under both controllers and five of its
-#: other cases was a structure scale's 3.6x (`EI`: a frequency shift is not linear in
-#: the residual; benchmarks/README.md, "Passing over smooth candidates"). The refits
-#: passed over this way are the costly ones (wrong candidates walking to a bound or
-#: into a stiff mesh).
+#: ... or, at any error, a candidate smooth at its null (no secant) predicted under this
+#: share of the best kept refit's drop: its one-step prediction would have to understate
+#: it tenfold (3.6x the largest measured, `benchmarks/pass_over.py`).
 SMOOTH_SHARE = 0.1
 
 
@@ -399,68 +365,56 @@ def _diagnostics(result: FitResult, problem: Problem) -> list[str]:
                 whiteness=white, cross=cross, peaks=peaks, correlations=corr, dt=dt
             )
             out.extend(f"{label} {c}: {s}" for s in sentences)
-        try:
-            out.extend(f"{label}: {x}" for x in _era_shift(ef, dt))
-        except ValueError as e:
-            out.append(f"{label}: ERA of data against model not possible ({e})")
+        shifts, why = _era_shift(ef, dt)
+        if why is None:
+            out.extend(f"{label}: {x}" for x in shifts)
+        else:
+            out.append(f"{label}: ERA of data against model not possible ({why})")
     return out
 
 
-def _era_shift(ef, dt: float) -> list[str]:
+def _era_shift(ef, dt: float) -> tuple[list[str], str | None]:
+    """`(sentences, None)`: the frequency and damping shifts of ERA on the data against
+    ERA on the model in the free decay, or `([], why)` where ERA cannot be made there."""
     chans = [c for c in ("e_o1", "e_o2") if c in ef.measured.channels]
+    if not chans:
+        return [], "no gauge channel (e_o1, e_o2) fitted"
     t = ef.measured.t
     y = np.stack([ef.measured.channels[c] for c in chans], axis=1)
     m = np.stack([ef.model.channels[c] for c in chans], axis=1)
-    t0, t1, _ = jslew.slew_window(t, y)
+    try:
+        t0, t1, _ = jslew.slew_window(t, y)
+    except InvalidInput as e:  # the record's refusal (no free decay) is this finding
+        return [], str(e)
     sel = (t >= t0) & (t <= t1)
     step = max(1, int(round(0.04 / dt)))
     if np.count_nonzero(sel) // step < 60:
-        raise InvalidInput("free decay too short")
-    d = jslew.era(y[sel][::step], dt * step, order=6)
-    mm = jslew.era(m[sel][::step], dt * step, order=6)
+        return [], "free decay too short"
+    try:  # ERA's refusal of the window (a dead channel), or its SVD's, is this finding
+        d = jslew.era(y[sel][::step], dt * step, order=6)
+        mm = jslew.era(m[sel][::step], dt * step, order=6)
+    except (InvalidInput, np.linalg.LinAlgError) as e:
+        return [], str(e)
     comp = diag.modal_shift(
         [(x.frequency_hz, x.damping_pct) for x in mm.modes],
         [(x.frequency_hz, x.damping_pct) for x in d.modes],
     )
-    return diag.describe_modal_shifts(comp)
+    return diag.describe_modal_shifts(comp), None
 
 
-#: The probe of a singular null (a rigid mesh: the exact null is a `where` with no
-#: derivative): 1/k_g = 1e-4 rad/(N m) (mesh mode 57 Hz with 3 modes, 87 Hz with 4:
-#: the hub side's inertia falls with the modes kept; first-mode shift 1.7 %, linear in
-#: 1/k_g), damped (c_g = 10 N m s/rad: 16-33 % of critical for 3-5 modes) so that the
-#: Jacobian is not dominated by an undamped mesh ringing. More damping overdamps the
-#: mesh into a stiff mode: at c_g = 100 a real eigenvalue near -2500 1/s (4 modes)
-#: limits the explicit solver by stability, 4x the steps of c_g = 10
-#: (`benchmarks/stiff.py`). b = 0 with a compliance is gear_compliance exactly, so
-#: backlash's gap is tested there too.
+#: The probe of a singular null (a rigid mesh): a first-mode shift of about 1.7 %,
+#: damped but not overdamped (c_g = 100 is a stiff mode, 4x the steps); backlash's gap
+#: is tested there too (`benchmarks/stiff.py`).
 TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 10.0}
 
-#: A second start for the refit of a nested candidate once its smaller law is
-#: selected: the parameters the two share at the smaller law's probe (the mesh above),
-#: the nested law's own from its score as usual. The first start, the smaller law's
-#: estimate, is an imitation when the larger law is the truth: gear compliance fitted
-#: to a backlash gap is a soft overdamped mesh, how soft depending on the slew
-#: (tests/test_loop.py's backlash data: 1/k_g 5.5e-4, c_g 47 under output feedback,
-#: from which the backlash refit reaches the truth; 2.27e-3, c_g 97 under torque
-#: shaping, from which it does not converge in 60 steps, C1 running to 0 at 36x the
-#: noise floor, while from the probe it reaches the truth in 24). The refit keeps the
-#: converged start of lower cost.
+#: A second start for a nested candidate's refit once its smaller law is selected (the
+#: probe mesh): the smaller law's estimate can be an imitation the larger law's refit
+#: does not leave (backlash under torque shaping, `benchmarks/loop_cases.py`).
 NESTED_START = {"backlash": TRANSMISSION_PROBE}
 
-#: A second start for the refit of a law with a non-smooth null (friction, the dead
-#: zone): small, 0.1 N m (0.1 % of the motor's stall torque, see `SECANT`) and 0.1 V,
-#: given `SMALL_START_STEPS` times the loop's LM step limit (a refit not converged at
-#: the limit goes on from where it stopped). The score's one-step estimate from the
-#: secant at the null can overshoot into a basin where the baseline imitates the law
-#: with drag: on tests/test_loop.py's data under torque shaping (truth T_c 3 N m, e_0
-#: 0.4 V; baseline C1 200-280, C_v 35-54x the truth's), refits from T_c 10 or e_0 1.5
-#: converge at 220-250x the noise floor with C_v negative (the loop's one-step T_c was
-#: 4.6: 150x; its e_0 0.51 had not converged in 60 steps, at 4.8x). From T_c 0.1 and e_0
-#: 0.1 the refits walk towards the truth as the baseline's imitation unwinds, slowly: at
-#: 60 steps they were at 1.04x and 1.007x the floor, not converged. (Starting the
-#: baseline's parameters at the preset instead converged friction in 43 steps but sent
-#: the dead zone to e_0 1.5 at 247x.)
+#: A second start for a law with a non-smooth null, given `SMALL_START_STEPS` times the
+#: step limit: the score's one-step estimate can overshoot into a basin where the
+#: baseline's drag imitates the law (torque shaping, `benchmarks/loop_cases.py`).
 SMALL_START = {"T_c": 0.1, "e_0": 0.1}
 SMALL_START_STEPS = 2
 
@@ -576,7 +530,7 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
                 jac[:, column[n]] = (r_h - r_at) / h
         jacobians[key] = jac
     if () not in jacobians:
-        raise InvalidInput(f"score tests: the current model's simulation failed ({failed})")
+        raise jslew.SolveError(f"score tests: the current model's simulation failed ({failed})")
     # Prewhitening (`fitting.statistics._noise`): each fitted channel of each trace by the noise
     # model of its own residual, so that the tests stay calibrated for coloured noise
     # and mains hum. The noise model is estimated from the residual with every
@@ -685,7 +639,7 @@ def _refit(
     selected_values: dict[str, dict[str, float]],
     starts: int,
     start_at: dict[str, float] | None = None,
-    **fit_options,
+    **shortcuts,
 ) -> FitResult:
     """Refit `current`'s parameters (from its estimate; those in `start_at` from
     there instead) plus `spec`'s (from the score's one-step estimate, else their
@@ -717,16 +671,27 @@ def _refit(
             dataclasses.replace(p, initial=start_at[p.name]) if p.name in start_at else p
             for p in free
         ]
-    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
+    return comp.fit(free, effects, starts=starts, throw=False, **shortcuts)
 
 
-def _refit_candidate(*args, **fit_options) -> tuple[FitResult, str]:
-    """`_refit(*args, **fit_options)`, and a second start where the first may lie in
+def _refit_candidate(
+    comp: Composite,
+    current: FitResult,
+    spec: CandidateSpec,
+    score: ScoreResult,
+    selected_values: dict[str, dict[str, float]],
+    options: FitOptions,
+) -> tuple[FitResult, str]:
+    """`_refit` with `options`, and a second start where the first may lie in
     another basin: a nested candidate whose smaller law is selected (`NESTED_START`),
     a law with a non-smooth null (`SMALL_START`). The converged one of lower cost, with
     a note of the starts for the report ("" where there was one)."""
-    _, current, spec, _, selected_values, _ = args
-    refit = _refit(*args, **fit_options)
+
+    def again(start_at=None):
+        args = (comp, current, spec, score, selected_values, options.starts, start_at)
+        return _refit(*args, options=options)
+
+    refit = again()
     if spec.name in NESTED_START and SUBSUMES[spec.name] in selected_values:
         at = {n: v for n, v in NESTED_START[spec.name].items() if n in current.values}
         first = f"{SUBSUMES[spec.name]}'s estimate"
@@ -736,13 +701,13 @@ def _refit_candidate(*args, **fit_options) -> tuple[FitResult, str]:
         first, second = "the score's one-step estimate", "a small law"
     else:
         return refit, ""
-    other = _refit(*args, start_at=at, **fit_options)
+    other = again(at)
     for _ in range(SMALL_START_STEPS - 1 if at.keys() & SMALL_START.keys() else 0):
         # From a small law the walk is longer (the baseline's imitation unwinds): it
         # goes on from where it stopped (the same compiled program).
         if other.converged or not all(map(math.isfinite, other.values.values())):
             break
-        other = _refit(*args, start_at=dict(other.values), **fit_options)
+        other = again(dict(other.values))
     where = ", ".join(f"{n} {v:g}" for n, v in at.items())
     if other.converged and (not refit.converged or other.cost < refit.cost):
         return other, (
@@ -766,15 +731,17 @@ def close_loop(
     alpha: float = 0.01,
     max_rounds: int = 3,
     refit_top: int | None = None,
-    starts: int = 2,
+    starts: int = UNSET,
     refit_starts: int = 1,
+    solve: jslew.SolveOptions | None = None,
     options: jslew.SolveOptions | None = None,
     rtol: float | None = None,
     atol: float | None = None,
-    fit_rtol: float = 1e-6,
-    fit_atol: float = 1e-8,
-    fit_lr_tol: float | None = 1e-3,
-    max_steps: int = 60,
+    fit: FitOptions | None = None,
+    fit_rtol: float = UNSET,
+    fit_atol: float = UNSET,
+    fit_lr_tol: float | None = UNSET,
+    max_steps: int = UNSET,
     vacuum_from_air: bool = True,
     progress: Callable[[str], None] | None = None,
     workers: int | None = None,
@@ -787,11 +754,17 @@ def close_loop(
       atmosphere, controller and slew.
     - `n_modes`, `drag`, `channels`: the fit model (default `full` drag, as
       MODEL-SPEC section 2 says fits must).
-    - `options`, `rtol`, `atol`: the simulations' solver settings, as
-      `fitting.Problem`'s (`rtol`, `atol` shortcuts for those fields of `options`;
-      `options.max_steps` is the ODE's step limit, not `max_steps` below); a field
-      given neither way is `SOLVE_OPTIONS`' (rtol 1e-6, atol 1e-8: the solver's error
-      under 0.1 of a likelihood-ratio unit), then `fitting.Problem`'s.
+    - `solve` (or `options`, its earlier name), `rtol`, `atol`: the simulations' solver
+      settings, a `jslew.SolveOptions`, as `fitting.Problem`'s (`rtol`, `atol` shortcuts
+      for those fields; `solve.max_steps` is the ODE's step limit, not `max_steps`
+      below); default `SOLVE_OPTIONS` (rtol 1e-6, atol 1e-8: the solver's error under
+      0.1 of a likelihood-ratio unit), its unset fields `fitting.Problem`'s.
+    - `fit`: every fit's search settings, a `fitting.FitOptions`; default `FIT_OPTIONS`
+      (Levenberg-Marquardt, 2 starts, 60 steps, rtol 1e-6, atol 1e-8, lr_tol 1e-3).
+      `starts`, `fit_rtol`, `fit_atol`, `fit_lr_tol`, `max_steps` are shortcuts for its
+      fields `starts`, `rtol`, `atol`, `lr_tol`, `max_steps`; one given both ways with
+      two values is refused. Its `starts` are the baseline fit's; the refits and the
+      air-only fits take `refit_starts`.
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
     - `max_rounds`: at most this many rounds that grow the selection (each adds at
       most one pick). A round whose re-tests remove an earlier pick (the new pick made
@@ -801,24 +774,24 @@ def close_loop(
     - `refit_top`: how many significant candidates (by score p-value) are refitted per
       round; default all of them (refits share one compiled program, so each costs its
       solver steps only).
-    - `starts`: multistart count of the baseline fit; `refit_starts` of the refits
-      (which start from the current estimate and the score's one-step estimate) and
-      the air-only fits (which start from the joint estimate).
-    - `fit_rtol`, `fit_atol`, `max_steps`: optimistix's tolerances and step limit for
-      every fit of the loop. Levenberg-Marquardt's last steps at `fitting.fit`'s
-      1e-8 / 1e-10 are rejected trust-region steps that leave the estimate unchanged
-      to the last digit, so the loop stops at 1e-6 / 1e-8. A fit that needs more
-      than `max_steps` (a parameter running off to its null, e.g. $L_a \to 0$) is not
-      a result.
-    - `fit_lr_tol`: every fit of the loop also stops where its cost is within this of
-      its linearised minimum in likelihood-ratio units (the Gauss-Newton decrement,
-      `fitting.fit`'s `lr_tol`): 1e-3 puts each likelihood ratio and BIC difference
-      the loop decides on within 1e-3 of the minima's, and each estimate within about
-      0.03 of its standard error of the minimum. Most of a refit's steps were spent
-      past that point: a misfit's Levenberg-Marquardt converges slowly in the last
-      digits, and a poorly determined parameter (a mesh damping) creeps along a flat
-      valley until `max_steps` (`benchmarks/README.md`, closeloop). `None`: the step
-      tests only.
+    - `refit_starts`: multistart count of the refits (which start from the current
+      estimate and the score's one-step estimate) and the air-only fits (which start
+      from the joint estimate); `fit.starts` (`starts`) is the baseline fit's.
+    - `fit.rtol`, `fit.atol`, `fit.max_steps` (`fit_rtol`, `fit_atol`, `max_steps`):
+      optimistix's tolerances and step limit for every fit of the loop.
+      Levenberg-Marquardt's last steps at `fitting.fit`'s 1e-8 / 1e-10 are rejected
+      trust-region steps that leave the estimate unchanged to the last digit, so the
+      loop stops at 1e-6 / 1e-8. A fit that needs more than `max_steps` (a parameter
+      running off to its null, e.g. $L_a \to 0$) is not a result.
+    - `fit.lr_tol` (`fit_lr_tol`): every fit of the loop also stops where its cost is
+      within this of its linearised minimum in likelihood-ratio units (the
+      Gauss-Newton decrement, `fitting.fit`'s `lr_tol`): 1e-3 puts each likelihood
+      ratio and BIC difference the loop decides on within 1e-3 of the minima's, and
+      each estimate within about 0.03 of its standard error of the minimum. Most of a
+      refit's steps were spent past that point: a misfit's Levenberg-Marquardt
+      converges slowly in the last digits, and a poorly determined parameter (a mesh
+      damping) creeps along a flat valley until `max_steps` (`benchmarks/README.md`,
+      closeloop). `None`: the step tests only.
     - `vacuum_from_air`: also fit the air traces alone and score the vacuum prediction,
       before and after.
     - `progress`: called with one line of text as each stage starts, in this order:
@@ -839,18 +812,34 @@ def close_loop(
       `"round k: refit <candidate>"` lines come as the loop takes each refit's result
       (with several workers it may have started earlier), so they name exactly the
       refits the rounds report.
+
+    **Raises:** `InvalidInput` for an argument that breaks its rule (before any work);
+    `FitError` where the baseline fit does not converge; `jslew.SolveError` where the
+    current model's simulation fails in a round's score tests.
     """
     say = progress if progress is not None else _silent
-    check_fit_options(  # every fit of the loop runs with these: refused before any work
+    fit = fit_options(  # every fit of the loop runs with these: refused before any work
         "close_loop",
-        {"rtol": "fit_rtol", "atol": "fit_atol", "lr_tol": "fit_lr_tol"},
+        fit,
+        FIT_OPTIONS,
+        names={"rtol": "fit_rtol", "atol": "fit_atol", "lr_tol": "fit_lr_tol"},
+        param="fit",
+        starts=starts,
         rtol=fit_rtol,
         atol=fit_atol,
         lr_tol=fit_lr_tol,
         max_steps=max_steps,
     )
-    check_fit_options("close_loop", starts=starts)
     check_fit_options("close_loop", {"starts": "refit_starts"}, starts=refit_starts)
+    refits = dataclasses.replace(fit, starts=refit_starts)  # the refits and air-only fits
+    if solve is not None and options is not None and not bool(solve == options):
+        raise InvalidInput(
+            "close_loop: solve and options (its earlier name) disagree; give one of them"
+        )
+    param = "options" if solve is None and options is not None else "solve"
+    solve = solve_options(
+        "close_loop", solve or options, SOLVE_OPTIONS, param=param, rtol=rtol, atol=atol
+    )
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InvalidInput(f"close_loop: workers must be at least 1, not {workers}")
@@ -862,14 +851,13 @@ def close_loop(
         n_modes=n_modes,
         drag=drag,
         channels=channels,
-        options=solve_options("close_loop", options, SOLVE_OPTIONS, rtol=rtol, atol=atol),
+        options=solve,
     )
     specs = candidate_specs(base.channels, drag, base)
     comp = _composite_model(base, specs, base.free)
-    fit_kw = dict(rtol=fit_rtol, atol=fit_atol, lr_tol=fit_lr_tol, max_steps=max_steps)
     t0 = time.perf_counter()
-    say(f"baseline fit ({', '.join(base.names)} free; {starts} start(s))")
-    current = comp.fit(base.free, starts=starts, throw=False, **fit_kw)
+    say(f"baseline fit ({', '.join(base.names)} free; {fit.starts} start(s))")
+    current = comp.fit(base.free, options=fit, throw=False)
     loop_warnings = []
     signed = _signed_baseline(base.free) if not current.converged else None
     if signed is not None:
@@ -879,17 +867,17 @@ def close_loop(
         # score tests need the baseline at a stationary point.
         free, names = signed
         ran = ", ".join(f"{n} = {current.values[n]:.3g}" for n in names)
-        say(f"baseline fit again ({', '.join(names)} signed; {starts} start(s))")
+        say(f"baseline fit again ({', '.join(names)} signed; {fit.starts} start(s))")
         base = base.replace(free=free)
         comp = _composite_model(base, specs, base.free)
-        again = comp.fit(base.free, starts=starts, throw=False, **fit_kw)
+        again = comp.fit(base.free, options=fit, throw=False)
         if again.converged:
             values = ", ".join(
                 f"{n} = {again.values[n]:.4g} +- {again.stderr.get(n, math.nan):.2g}" for n in names
             )
             loop_warnings.append(
                 f"the baseline fit with {', '.join(names)} positive (log coordinate) did "
-                f"not converge ({current.status}: {ran} after {max_steps} steps, running "
+                f"not converge ({current.status}: {ran} after {fit.max_steps} steps, running "
                 f"towards 0); refitted with {', '.join(names)} signed: {values}; every "
                 "later fit keeps the signed coordinate"
                 + (
@@ -902,7 +890,7 @@ def close_loop(
         current = again
     timings["baseline fit"] = time.perf_counter() - t0
     if not current.converged:
-        raise InvalidInput(f"the baseline fit did not converge ({current.status}): no loop")
+        raise FitError(f"the baseline fit did not converge ({current.status}): no loop")
     baseline = current
     selected: list[str] = []
     selected_values: dict[str, dict[str, float]] = {}
@@ -976,8 +964,7 @@ def close_loop(
                 selected_values,
                 n_cand,
                 alpha,
-                refit_starts,
-                fit_kw,
+                refits,
                 say,
                 index,
                 significant[0],
@@ -990,7 +977,7 @@ def close_loop(
 
         def job(name, specs_of=specs_of, state=(comp, current, dict(selected_values))):
             spec, sc = specs_of[name]
-            return _refit_candidate(*state[:2], spec, sc, state[2], refit_starts, **fit_kw)
+            return _refit_candidate(*state[:2], spec, sc, state[2], refits)
 
         ahead = RunAhead(
             job,
@@ -1122,7 +1109,7 @@ def close_loop(
         reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
         if not significant:  # the spectrum's sign only
             order_report = _model_order(
-                current, selected_values, n_cand, alpha, refit_starts, fit_kw, say, index, None
+                current, selected_values, n_cand, alpha, refits, say, index, None
             )
         if order_report is not None:
             reports.append(order_report[0])
@@ -1195,7 +1182,7 @@ def close_loop(
         if len(selected) > 1:
             earlier = ", ".join(n for n in selected if n != name)
             say(f"round {index + 1}: re-test earlier picks ({earlier})")
-            removal = _removal(comp, by_name, n_cand, alpha, refit_starts, fit_kw)
+            removal = _removal(comp, by_name, n_cand, alpha, refits)
             t0 = time.perf_counter()
             survivors, (current, selected_values), said = backward_eliminate(
                 selected, [name], (current, dict(selected_values)), removal
@@ -1233,10 +1220,9 @@ def close_loop(
         swapped = _swap(
             comp,
             state,
-            [(by_name[c], by_name[a], fit) for c, a, fit in changes],
+            [(by_name[c], by_name[a], alt_fit) for c, a, alt_fit in changes],
             values,
-            refit_starts,
-            **fit_kw,
+            refits,
         )
         timings[f"alias check {words}"] = time.perf_counter() - t0
         return swapped if swapped.converged else None
@@ -1260,7 +1246,7 @@ def close_loop(
         values = {
             n: _effect_values(current, by_name[n].refit) for n in selected if n != MODEL_ORDER.name
         }
-        rule = _removal(comp, by_name, n_cand, alpha, refit_starts, fit_kw, "after the exchange")
+        rule = _removal(comp, by_name, n_cand, alpha, refits, "after the exchange")
         survivors, (current, _), said = backward_eliminate(selected, [], (current, values), rule)
         timings["re-tests after the exchange"] = time.perf_counter() - t0
         elimination.extend(said)
@@ -1310,9 +1296,7 @@ def close_loop(
                 if (record_parameter(p.name) or ("", ""))[1] not in vacuum
             ]
             return extrapolation(
-                comp.fit(
-                    free, effects, hold_out="vacuum", starts=refit_starts, throw=False, **fit_kw
-                ),
+                comp.fit(free, effects, hold_out="vacuum", options=refits, throw=False),
                 preset=False,
             )
 
@@ -1356,7 +1340,7 @@ def close_loop(
 MODEL_ORDER = CandidateSpec("n_modes", (), {}, {})
 
 
-def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, index, rival):
+def _model_order(current, selected_values, n_cand, alpha, options, say, index, rival):
     """The model-order candidate of one round (`fitting.loop._departures`): the current
     model refitted with one mode more and judged by the same likelihood-ratio and BIC
     rule as an effect with one parameter, where either the residual's spectrum asks for
@@ -1418,7 +1402,9 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
     if not indicated:
         return None
     say(f"round {index + 1}: refit with {n + 1} modes")
-    refit = refit_model_order(current, dict(selected_values), starts=starts, **fit_kw)
+    refit = refit_model_order(
+        current, dict(selected_values), starts=options.starts, options=options
+    )
     keep = None
     if refit.converged:
         n_eff = _n_eff(refit.n_obs, _lag1(refit))
@@ -1433,7 +1419,7 @@ def _model_order(current, selected_values, n_cand, alpha, starts, fit_kw, say, i
     return report(error, method, decision, refit), keep
 
 
-def _removal(comp, by_name, n_cand, alpha, starts, fit_kw, beside="beside the later picks"):
+def _removal(comp, by_name, n_cand, alpha, options, beside="beside the later picks"):
     """The re-test of a pick for `backward_eliminate`: the state `(fit, effect values)`
     refitted without the pick, and the selection rule on the two (the model order is
     decided by its own refit and stays)."""
@@ -1442,7 +1428,7 @@ def _removal(comp, by_name, n_cand, alpha, starts, fit_kw, beside="beside the la
         fit_, values_ = state
         if n == MODEL_ORDER.name:
             return Removal(False, math.inf, f"{n} stays: the model order is not re-tested")
-        reduced = _without(comp, fit_, by_name[n], values_, starts, **fit_kw)
+        reduced = _without(comp, fit_, by_name[n], values_, options)
         if not reduced.converged:
             return Removal(False, math.inf, f"{n} stays: the fit without it did not converge")
         n_eff = _n_eff(fit_.n_obs, _lag1(fit_))
@@ -1519,8 +1505,7 @@ def _without(
     current: FitResult,
     spec: CandidateSpec,
     selected_values: dict[str, dict[str, float]],
-    starts: int,
-    **fit_options,
+    options: FitOptions,
 ) -> FitResult:
     """`current` refitted without `spec`'s effect (its parameters pinned at their
     nulls), every other parameter free from its current estimate."""
@@ -1531,7 +1516,7 @@ def _without(
         if p.name not in drop
     ]
     effects = {n: v for n, v in selected_values.items() if n != spec.name}
-    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
+    return comp.fit(free, effects, options=options, throw=False)
 
 
 def _swap(
@@ -1539,8 +1524,7 @@ def _swap(
     current: FitResult,
     changes: Sequence[tuple[CandidateSpec, CandidateSpec, FitResult]],
     selected_values: dict[str, dict[str, float]],
-    starts: int,
-    **fit_options,
+    options: FitOptions,
 ) -> FitResult:
     """`current` (the fit of the effects in `selected_values`) refitted with each
     `(out, into, into_fit)` of `changes` applied: `into`'s effect in place of `out`'s,
@@ -1563,7 +1547,7 @@ def _swap(
                 free.append(_refit_parameter(into, n, float(into_fit.values.get(n, default))))
                 have.add(n)
         effects[into.name] = _effect_values(into_fit, into.refit)
-    return comp.fit(free, effects, starts=starts, throw=False, **fit_options)
+    return comp.fit(free, effects, options=options, throw=False)
 
 
 def _lag1(result: FitResult) -> float:

@@ -19,6 +19,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "table3_targets",
         ),
         "._optimise": ("FitError",),
+        "._options": ("FitOptions",),
         "._result": ("FitResult",),
     },
 )

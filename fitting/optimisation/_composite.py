@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 import numpy as np
@@ -35,11 +36,18 @@ import jslew
 from jslew import InvalidInput
 
 from ..problem._problem import FreeParameter, Problem
-from ._fit import build_result, starts_for
+from ._fit import build_result, run_fit
 from ._layout import Selection, row_scale, score_residuals
-from ._optimise import Solved, make_solver, run_starts
-from ._options import check_fit_options
+from ._optimise import Solved
+from ._options import FitOptions, FitShortcuts, fit_options
 from ._result import FitResult
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
+#: `Composite.fit`'s options where the caller gives none: `fitting.fit`'s, from two
+#: starts.
+DEFAULT_OPTIONS = FitOptions(starts=2)
 
 
 class Composite:
@@ -107,14 +115,9 @@ class Composite:
         effects: Mapping[str, Mapping[str, float]] | None = None,
         *,
         hold_out: str | None = None,
-        starts=2,
-        spread: float = 1.0,
-        solver="levenberg_marquardt",
-        max_steps: int = 100,
-        rtol: float = 1e-8,
-        atol: float = 1e-10,
-        lr_tol: float | None = None,
+        options: FitOptions | None = None,
         throw: bool = True,
+        **shortcuts: Unpack[FitShortcuts],
     ) -> FitResult:
         """Fit `free` with `effects` switched on at the given values (the rest of the
         composite at its nulls), as `fitting.fit` would fit the view problem.
@@ -127,18 +130,10 @@ class Composite:
           (values of free parameters are only the view's defaults; the others are
           pinned there).
         - `hold_out`: an atmosphere whose experiments are simulated but not fitted.
-        - `starts`, `spread`, `solver`, `max_steps`, `rtol`, `atol`, `lr_tol`,
-          `throw`: as `fitting.fit`.
+        - `options`, its shortcuts (`solver`, `starts`, ...) and `throw`: as
+          `fitting.fit`; the default options start twice (`DEFAULT_OPTIONS`).
         """
-        check_fit_options(
-            "Composite.fit",
-            rtol=rtol,
-            atol=atol,
-            lr_tol=lr_tol,
-            max_steps=max_steps,
-            starts=starts,
-            spread=spread,
-        )
+        options = fit_options("Composite.fit", options, DEFAULT_OPTIONS, **shortcuts)
         effects = dict(effects or {})
         view = self.view(free, effects, hold_out)
         names = view.names
@@ -180,13 +175,9 @@ class Composite:
                 pinned=jnp.asarray([pinned[n] for n in self.names], float),
             ),
         )
-        optimiser = make_solver(solver, rtol, atol, lr_tol)
-        u0s = starts_for(view, starts, spread)
-        padded = np.zeros((u0s.shape[0], slots))
-        padded[:, :k] = u0s
-        solved = run_starts(score_residuals, row_scale, optimiser, padded, layout, max_steps)
+        optimiser, solved = run_fit(view, options, score_residuals, row_scale, layout, slots)
         return build_result(
-            view, layout, optimiser, _first(solved, k), max_steps, throw=throw, slots=slots
+            view, layout, optimiser, _first(solved, k), options.max_steps, throw=throw, slots=slots
         )
 
 

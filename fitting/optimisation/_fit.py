@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,8 +20,11 @@ from ._layout import (
     score_residuals,
 )
 from ._optimise import FitError, Solved, make_solver, run_starts, solver_name, spread_starts
-from ._options import check_fit_options
+from ._options import FitOptions, FitShortcuts, fit_options
 from ._result import METHOD, ExperimentFit, FitResult, StartSummary, analyse
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -60,35 +64,28 @@ def starts_for(problem: Problem, starts, spread: float = 1.0) -> np.ndarray:
     return np.stack([problem.coordinates(r) for r in rows_])
 
 
+#: `fit`'s options where the caller gives none (`FitOptions`' defaults).
+DEFAULT_OPTIONS = FitOptions()
+
+
 def fit(
     problem: Problem,
     *,
-    solver="levenberg_marquardt",
-    starts=4,
-    spread: float = 1.0,
-    max_steps: int = 100,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    lr_tol: float | None = None,
+    options: FitOptions | None = None,
     throw: bool = True,
+    **shortcuts: Unpack[FitShortcuts],
 ) -> FitResult:
     """Fit `problem`'s free parameters to its (fitted) experiments.
 
     **Arguments:**
 
     - `problem`: a `fitting.Problem`.
-    - `solver`: `"levenberg_marquardt"` (default), `"gauss_newton"`, `"dogleg"`,
-      `"bfgs"`, or an optimistix solver.
-    - `starts`: the number of starts (the initial values, then a Halton design within
-      `spread` decades for log parameters), or explicit starts (rows of values or
-      mappings). All run at once, vmapped; the best converged one is kept.
-    - `max_steps`: optimistix's step limit per start, an integer >= 1.
-    - `rtol`, `atol`: optimistix's convergence tolerances on the fit coordinates and
-      the cost, finite and > 0 (every option is checked before any work:
-      `fitting.optimisation._options`).
-    - `lr_tol`: also stop where the cost is within this of its linearised minimum in
-      likelihood-ratio units (the Gauss-Newton decrement:
-      `fitting.optimisation._optimise.StepStopped`); default `None`, off.
+    - `options`: the search settings, a `fitting.FitOptions` (default: its defaults:
+      Levenberg-Marquardt from 4 starts, 100 steps, rtol 1e-8, atol 1e-10, no `lr_tol`).
+    - `solver`, `starts`, `spread`, `max_steps`, `rtol`, `atol`, `lr_tol`: shortcuts
+      for the fields of `options` (`FitOptions` says what each is); one given both ways
+      with two values is refused, and every option is checked before any work
+      (`fitting.optimisation._options`).
     - `throw`: raise `FitError` when no start converged; with `False` the result is
       returned with `converged = False` (and must not be used as an estimate).
 
@@ -96,20 +93,26 @@ def fit(
     """
     if not isinstance(problem, Problem):
         raise InvalidInput(f"fit: problem must be a fitting.Problem, got {type(problem).__name__}")
-    check_fit_options(
-        "fit",
-        rtol=rtol,
-        atol=atol,
-        lr_tol=lr_tol,
-        max_steps=max_steps,
-        starts=starts,
-        spread=spread,
-    )
+    options = fit_options("fit", options, DEFAULT_OPTIONS, **shortcuts)
     layout = problem.layout()
-    optimiser = make_solver(solver, rtol, atol, lr_tol)
-    u0s = starts_for(problem, starts, spread)
-    solved = run_starts(score_residuals, layout_row_scale, optimiser, u0s, layout, max_steps)
-    return build_result(problem, layout, optimiser, solved, max_steps, throw=throw)
+    optimiser, solved = run_fit(problem, options, score_residuals, layout_row_scale, layout)
+    return build_result(problem, layout, optimiser, solved, options.max_steps, throw=throw)
+
+
+def run_fit(problem, options: FitOptions, fn, scale_fn, args, slots: int | None = None):
+    """`(optimiser, solved)`: `problem`'s residuals `fn(u, args)` (fit rows
+    `scale_fn(args)`) solved from `options`' starts with its solver, each start padded
+    with zeros to `slots` coordinates where given (`fitting.optimisation._composite`)."""
+    optimiser = make_solver(options.solver, options.rtol, options.atol, options.lr_tol)
+    u0s = starts_for(problem, options.starts, options.spread)
+    if slots is not None:
+        u0s = np.concatenate([u0s, np.zeros((u0s.shape[0], slots - u0s.shape[1]))], axis=1)
+    return optimiser, run_starts(fn, scale_fn, optimiser, u0s, args, options.max_steps)
+
+
+def not_converged(solved: Solved) -> str:
+    """Why no start of `solved` converged, start by start (for `FitError`)."""
+    return "; ".join(f"start {i}: {solved.reason(i)}" for i in range(len(solved.cost)))
 
 
 def row_scale(layout: Layout) -> np.ndarray:
@@ -127,10 +130,13 @@ def build_result(
     throw: bool,
     slots: int | None = None,
 ) -> FitResult:
+    """The `FitResult` of a trace fit (`fit`, `Composite.fit`: `slots` its coordinate
+    count) from what the solver found; `FitError` where no start converged and
+    `throw`."""
     best = solved.best
     names = problem.names
     if not solved.ok and throw:
-        reasons = "; ".join(f"start {i}: {solved.reason(i)}" for i in range(len(solved.cost)))
+        reasons = not_converged(solved)
         raise FitError(f"fit did not converge from any of {len(solved.cost)} starts ({reasons})")
     u = solved.u[best]
     aux = solved.at(best)
@@ -189,24 +195,64 @@ def build_result(
             error = jslew.error_figure(measured, model)
         experiments.append(ExperimentFit(e, measured, model, errors, error, e.held_out))
 
-    start_rows = []
-    for i in range(len(solved.cost)):
-        start_rows.append(
-            StartSummary(
-                index=i,
-                initial=_values(problem, solved.u0s[i]),
-                values=_values(problem, solved.u[i]),
-                cost_before=float(solved.cost0[i]),
-                cost=float(solved.cost[i]),
-                iterations=int(solved.steps[i]),
-                converged=bool(solved.converged[i]),
-                status=solved.reason(i),
-            )
-        )
+    return fit_result(
+        problem,
+        solved,
+        optimiser,
+        max_steps,
+        stats,
+        warnings,
+        n_obs=n_obs,
+        method=dict(METHOD),
+        residuals=(score_residuals, layout_row_scale, layout),
+        score=(r, jac, scale),
+        experiments=tuple(experiments),
+        slots=slots,
+    )
+
+
+def fit_result(
+    problem,
+    solved: Solved,
+    optimiser,
+    max_steps: int,
+    stats: dict,
+    warnings,
+    *,
+    n_obs: int,
+    method: dict,
+    residuals: tuple,
+    score: tuple,
+    experiments: tuple = (),
+    slots: int | None = None,
+) -> FitResult:
+    """The `FitResult` of `problem` (a trace or a modal problem: `names`, `transforms`)
+    from what the solver found, `solved` (its best start the estimate), and `stats`
+    (`analyse`'s, less its warnings: `warnings`). `residuals` is `(fn, scale_fn,
+    args)`, the residual function, its row scale and its arguments; `score` the score
+    residuals, their Jacobian and the row scale at the estimate; `slots` a composite
+    fit's coordinate count: with them the result profiles and predicts (`FitContext`)."""
+    best = solved.best
+    names = problem.names
+    fn, scale_fn, args = residuals
+    r, jac, scale = score
     cost = float(solved.cost[best])
+    starts = tuple(
+        StartSummary(
+            index=i,
+            initial=_values(problem, solved.u0s[i]),
+            values=_values(problem, solved.u[i]),
+            cost_before=float(solved.cost0[i]),
+            cost=float(solved.cost[i]),
+            iterations=int(solved.steps[i]),
+            converged=bool(solved.converged[i]),
+            status=solved.reason(i),
+        )
+        for i in range(len(solved.cost))
+    )
     return FitResult(
         names=names,
-        coordinates=np.asarray(u),
+        coordinates=np.asarray(solved.u[best]),
         coordinate_labels=tuple(t.label(n) for n, t in zip(names, problem.transforms, strict=True)),
         cost=cost,
         error=math.sqrt(cost) if math.isfinite(cost) else math.nan,
@@ -216,14 +262,14 @@ def build_result(
         status=solved.reason(best),
         solver=solver_name(optimiser),
         iterations=int(solved.steps[best]),
-        starts=tuple(start_rows),
+        starts=starts,
         warnings=tuple(warnings),
-        experiments=tuple(experiments),
-        method=dict(METHOD),
+        experiments=experiments,
+        method=method,
         context=FitContext(
-            fn=score_residuals,
-            scale_fn=layout_row_scale,
-            args=layout,
+            fn=fn,
+            scale_fn=scale_fn,
+            args=args,
             solver=optimiser,
             max_steps=int(max_steps),
             batch=len(solved.cost),

@@ -24,6 +24,7 @@ import dataclasses
 import itertools
 import math
 from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -35,10 +36,13 @@ from jslew import InvalidInput
 
 from ..problem._problem import AIR_PARAMETERS, DEFAULT_INITIAL, FreeParameter
 from ..problem._transform import Transform
-from ._fit import FitContext, _values
-from ._optimise import FitError, make_solver, run_starts, solver_name, spread_starts
-from ._options import check_fit_options
-from ._result import METHOD, FitResult, StartSummary, _clean, analyse
+from ._fit import fit_result, not_converged, run_fit
+from ._optimise import FitError
+from ._options import FitOptions, FitShortcuts, fit_options
+from ._result import METHOD, FitResult, _clean, analyse
+
+if TYPE_CHECKING:
+    from typing_extensions import Unpack
 
 #: The paper's Table 3 (`jslew.PAPER_TABLE3`) by row:
 #: `(rows, controller, atmosphere) -> [(frequency Hz, damping %)]` by mode, up to the
@@ -354,33 +358,24 @@ class ModalFit:
         return _clean({"fit": self.result.to_dict(), "rows": self.rows()})
 
 
+#: `fit_modal`'s options where the caller gives none: `fitting.fit`'s, with 200 steps.
+DEFAULT_OPTIONS = FitOptions(max_steps=200)
+
+
 def fit_modal(
     problem: ModalProblem,
     *,
-    solver="levenberg_marquardt",
-    starts=4,
-    spread: float = 1.0,
-    max_steps: int = 200,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    options: FitOptions | None = None,
     throw: bool = True,
+    **shortcuts: Unpack[FitShortcuts],
 ) -> ModalFit:
-    """Fit `problem`'s free parameters to its modal targets (arguments as
-    `fitting.fit`)."""
-    check_fit_options(
-        "fit_modal", rtol=rtol, atol=atol, max_steps=max_steps, starts=starts, spread=spread
-    )
-    optimiser = make_solver(solver, rtol, atol)
-    u0 = problem.coordinates(problem.initial)
-    if isinstance(starts, (int, np.integer)):
-        u0s = spread_starts(u0, problem.transforms, int(starts), spread)
-    else:
-        u0s = np.stack([problem.coordinates(s) for s in starts])
+    """Fit `problem`'s free parameters to its modal targets (`options`, its shortcuts
+    and `throw` as `fitting.fit`; the default options take 200 steps, `DEFAULT_OPTIONS`)."""
+    options = fit_options("fit_modal", options, DEFAULT_OPTIONS, **shortcuts)
     layout = problem.layout
-    solved = run_starts(modal_residuals, modal_scale, optimiser, u0s, layout, max_steps)
+    optimiser, solved = run_fit(problem, options, modal_residuals, modal_scale, layout)
     if not solved.ok and throw:
-        reasons = "; ".join(f"start {i}: {solved.reason(i)}" for i in range(len(solved.cost)))
-        raise FitError(f"modal fit did not converge from any start ({reasons})")
+        raise FitError(f"modal fit did not converge from any start ({not_converged(solved)})")
     u = solved.u[solved.best]
     aux = solved.at(solved.best)
     r, jac = np.asarray(aux["score"]), np.asarray(aux["jac"])
@@ -388,55 +383,23 @@ def fit_modal(
     stats = analyse(problem.names, problem.transforms, u, jac[keep], r[keep], problem.n_obs)
     warnings = stats.pop("warnings")
     values = stats["values"]
-    cost = float(solved.cost[solved.best])
     method = dict(METHOD)
     method["params"] = (
         "least squares on (f - f_m)/(sigma_f f_m) and (zeta - zeta_m)/sigma_zeta of the "
         "closed-loop modes linearised at rest, optimistix from several starts"
     )
     method["error"] = "root-mean-square of the normalised modal residuals"
-    result = FitResult(
-        names=problem.names,
-        coordinates=np.asarray(u),
-        coordinate_labels=tuple(
-            t.label(n) for n, t in zip(problem.names, problem.transforms, strict=True)
-        ),
-        cost=cost,
-        error=math.sqrt(cost),
-        error_before=math.sqrt(float(solved.cost0[0])),
+    result = fit_result(
+        problem,
+        solved,
+        optimiser,
+        options.max_steps,
+        stats,
+        warnings,
         n_obs=problem.n_obs,
-        converged=solved.ok,
-        status=solved.reason(solved.best),
-        solver=solver_name(optimiser),
-        iterations=int(solved.steps[solved.best]),
-        starts=tuple(
-            StartSummary(
-                index=i,
-                initial=_values(problem, solved.u0s[i]),
-                values=_values(problem, solved.u[i]),
-                cost_before=float(solved.cost0[i]),
-                cost=float(solved.cost[i]),
-                iterations=int(solved.steps[i]),
-                converged=bool(solved.converged[i]),
-                status=solved.reason(i),
-            )
-            for i in range(len(solved.cost))
-        ),
-        warnings=tuple(warnings),
         method=method,
-        context=FitContext(
-            fn=modal_residuals,
-            scale_fn=modal_scale,
-            args=layout,
-            solver=optimiser,
-            max_steps=int(max_steps),
-            batch=len(solved.cost),
-            problem=problem,
-            score_residuals=r,
-            score_jacobian=jac,
-            row_scale=np.ones(r.size),
-        ),
-        **stats,
+        residuals=(modal_residuals, modal_scale, layout),
+        score=(r, jac, np.ones(r.size)),
     )
     return ModalFit(
         result=result,

@@ -43,7 +43,28 @@ from ._layout import Layout, at_bound, bounded_drives
 from ._options import check_fit_options
 
 
-class StepStopped(optx.AbstractLeastSquaresSolver):
+class AbstractWrapper(optx.AbstractLeastSquaresSolver):
+    """A least-squares solver that wraps another, `solver`, and states its tolerances
+    and norm as that solver's (as `optimistix.BestSoFarLeastSquares` does): the
+    wrappers here (`StepStopped`, `_KeepStart`) change how it stops or what its state
+    keeps, never what it converges to."""
+
+    solver: eqx.AbstractVar[optx.AbstractLeastSquaresSolver]
+
+    @property
+    def rtol(self):
+        return self.solver.rtol
+
+    @property
+    def atol(self):
+        return self.solver.atol
+
+    @property
+    def norm(self):
+        return self.solver.norm
+
+
+class StepStopped(AbstractWrapper):
     """An optimistix Gauss-Newton-type solver (Levenberg-Marquardt, Gauss-Newton,
     dogleg), with one more way to stop: when the point it would try next is within the
     tolerance on the coordinates of the iterate before the last step,
@@ -93,18 +114,6 @@ class StepStopped(optx.AbstractLeastSquaresSolver):
 
     solver: optx.AbstractGaussNewton
     lr_tol: float | None = eqx.field(default=None, static=True)
-
-    @property
-    def rtol(self):
-        return self.solver.rtol
-
-    @property
-    def atol(self):
-        return self.solver.atol
-
-    @property
-    def norm(self):
-        return self.solver.norm
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         return self.solver.init(fn, y, args, options, f_struct, aux_struct, tags)
@@ -257,25 +266,13 @@ def linearised(fn, scale_fn):
     return residual
 
 
-class _KeepStart(optx.AbstractLeastSquaresSolver):
+class _KeepStart(AbstractWrapper):
     """`solver`, keeping in its state the aux of its first step. A Gauss-Newton-type
     first step evaluates the residuals at the start and accepts it, so that aux is the
     start's (the starting cost and statuses), and the start costs no solve of its own
     (nor its compilation)."""
 
     solver: optx.AbstractLeastSquaresSolver
-
-    @property
-    def rtol(self):
-        return self.solver.rtol
-
-    @property
-    def atol(self):
-        return self.solver.atol
-
-    @property
-    def norm(self):
-        return self.solver.norm
 
     def init(self, fn, y, args, options, f_struct, aux_struct, tags):
         inner = self.solver.init(fn, y, args, options, f_struct, aux_struct, tags)

@@ -1,10 +1,13 @@
 """How a simulation is solved, as one object (diffrax groups its options the same way:
 `PIDController(rtol, atol)`, `SaveAt(ts=...)`), accepted as `options=` by
 `jslew.simulate`, `jslew.simulate_batch`, `jslew.SweepConfig`, `fitting.Problem` and
-`fitting.close_loop`; their keywords of the same names stay as shortcuts.
+`fitting.close_loop` (also as `solve=`); their keywords of the same names stay as
+shortcuts (`SolveShortcuts`), turned into the object in one place, `solve_options`.
 """
 
 from __future__ import annotations
+
+from typing import TypedDict
 
 import diffrax
 import equinox as eqx
@@ -58,6 +61,18 @@ class SolveOptions(eqx.Module):
             check_option("SolveOptions", f, f, getattr(self, f))
 
 
+class SolveShortcuts(TypedDict, total=False):
+    """The keyword shortcuts for `SolveOptions`' fields that `jslew.simulate` and
+    `jslew.simulate_batch` take (`**shortcuts`); one left out, or `None`, is not given."""
+
+    rtol: float | None
+    atol: float | None
+    solver: diffrax.AbstractSolver | None
+    max_steps: int | None
+    divergence_bound: float | None
+    dt0: float | None
+
+
 #: The rule of each positive field (`check_option`), in words.
 _POSITIVE = {
     "rtol": "tolerances must be > 0",
@@ -102,6 +117,7 @@ def solve_options(
     options: SolveOptions | None,
     defaults: SolveOptions,
     names: dict[str, str] | None = None,
+    param: str = "options",
     **given,
 ) -> SolveOptions:
     """The options a function runs with: `options` (else `defaults`), its `None`
@@ -114,16 +130,21 @@ def solve_options(
     - `options`: the caller's `SolveOptions`, or `None`.
     - `defaults`: the function's own defaults.
     - `names`: a keyword's name where it is not the field's (`fitting.Problem`'s
-      `max_ode_steps` for `max_steps`).
+      `max_ode_steps` for `max_steps`); `param`: the name of the function's options
+      argument (`fitting.close_loop`'s `solve`).
     - `given`: the keyword shortcuts, by field name.
 
-    **Raises:** `InvalidInput` (one line) for a keyword that breaks its rule
-    (`check_option`, naming the keyword), or when a keyword and a field of `options`
-    are both given and disagree (naming both).
+    **Raises:** `TypeError` for a keyword that is no field (as Python's own);
+    `InvalidInput` (one line) for a keyword that breaks its rule (`check_option`,
+    naming the keyword), or when a keyword and a field of `options` are both given and
+    disagree (naming both).
     """
     names = names or {}
+    for f in given:
+        if f not in FIELDS:
+            raise TypeError(f"{owner}() got an unexpected keyword argument {f!r}")
     if options is not None and not isinstance(options, SolveOptions):
-        raise InvalidInput(f"{owner}.options = {options!r}: must be a jslew.SolveOptions")
+        raise InvalidInput(f"{owner}.{param} = {options!r}: must be a jslew.SolveOptions")
     for f, value in given.items():
         check_option(owner, names.get(f, f), f, value)
     base = defaults if options is None else options
@@ -137,7 +158,7 @@ def solve_options(
         if options is not None and getattr(options, f) is not None:
             if not _same(value, getattr(options, f)):
                 raise InvalidInput(
-                    f"{owner}: {names.get(f, f)} = {value!r} and options.{f} = "
+                    f"{owner}: {names.get(f, f)} = {value!r} and {param}.{f} = "
                     f"{getattr(options, f)!r} disagree; give one of them"
                 )
         out[f] = value

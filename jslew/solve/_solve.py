@@ -21,7 +21,7 @@ from ..model._parameters import parameter_checks, parameter_rules
 from ..model._vector_field import initial_state, recorded_outputs, vector_field
 from ._lockstep import lockstep
 from ._near_rest import held, start
-from ._options import SolveOptions, solve_options
+from ._options import SolveOptions, SolveShortcuts, solve_options
 from ._status import (
     INVALID,
     MAX_STEPS_REACHED,
@@ -36,6 +36,8 @@ from ._status import (
 from ._steps import fewest_steps
 
 if TYPE_CHECKING:
+    from typing_extensions import Unpack
+
     from ..io._traces import Trace
 
 #: `simulate`'s and `simulate_batch`'s solver settings where the caller gives none.
@@ -87,13 +89,15 @@ class Simulation(eqx.Module):
         - `slew_deg`: the slew simulated, degrees.
         - `channels`: which channels to keep; default all.
         - `meta`: extra metadata lines.
+
+        **Raises:** `jslew.SolveError` where the simulation failed (its status named).
         """
         # The io layer sits above this one (the virtual lab simulates): its trace type
         # is imported where it is made.
         from ..io._traces import Trace
 
         if int(self.status) != OK:
-            raise InvalidInput(f"simulation failed ({STATUS[int(self.status)]}): no trace")
+            raise SolveError(f"simulation failed ({STATUS[int(self.status)]}): no trace")
         names = tuple(self.outputs) if channels is None else tuple(channels)
         return Trace(
             t=np.asarray(self.ts),
@@ -124,15 +128,10 @@ def simulate(
     *,
     slew_deg: float | Float[Array, ""] = 30.0,
     options: SolveOptions | None = None,
-    rtol: float | None = None,
-    atol: float | None = None,
-    solver: diffrax.AbstractSolver | None = None,
-    max_steps: int | None = None,
     throw: bool = True,
     adjoint: diffrax.AbstractAdjoint | None = None,
-    divergence_bound: float | None = None,
     y0: PyTree | None = None,
-    dt0: float | None = None,
+    **shortcuts: Unpack[SolveShortcuts],
 ) -> Simulation:
     """Simulate a slew: $\\theta(0) = -S\\pi/180$, all else zero, to `ts[-1]`.
 
@@ -144,8 +143,8 @@ def simulate(
     - `options`: the solver settings, a `jslew.SolveOptions` (default: its defaults,
       `max_steps` 200 000).
     - `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`, `dt0`: shortcuts for
-      the fields of `options` (`SolveOptions` says what each is); one given both ways
-      with two values is refused. The solve stops as `diverged` when any state's
+      the fields of `options` (`SolveShortcuts`; `SolveOptions` says what each is); one
+      given both ways with two values is refused. The solve stops as `diverged` when any state's
       magnitude exceeds `divergence_bound`.
     - `throw`: raise on failure (eager or jit; the message names the broken rule of an
       invalid parameter): eagerly a `jslew.SolveError`, inside the caller's `jit` an
@@ -165,17 +164,7 @@ def simulate(
     absolute tolerance `rtol` times its angle, and a start at rest (a slew of 0, an
     angle gain of 0) is solved from a vanishing kick and recorded as the rest.
     """
-    options = solve_options(
-        "simulate",
-        options,
-        DEFAULT_OPTIONS,
-        rtol=rtol,
-        atol=atol,
-        solver=solver,
-        max_steps=max_steps,
-        divergence_bound=divergence_bound,
-        dt0=dt0,
-    )
+    options = solve_options("simulate", options, DEFAULT_OPTIONS, **shortcuts)
     ts = _check_times(ts)
     fewest = None if isinstance(ts, jax.core.Tracer) else fewest_steps(model, ts[-1], options)
     if fewest is not None and fewest.steps > options.max_steps:
@@ -329,13 +318,8 @@ def simulate_batch(
     *,
     slew_deg: float | Float[Array, " B"] = 30.0,
     options: SolveOptions | None = None,
-    rtol: float | None = None,
-    atol: float | None = None,
-    solver: diffrax.AbstractSolver | None = None,
-    max_steps: int | None = None,
-    divergence_bound: float | None = None,
-    dt0: float | None = None,
     adjoint: diffrax.AbstractAdjoint | None = None,
+    **shortcuts: Unpack[SolveShortcuts],
 ) -> Simulation:
     """Simulate a batch of parameter sets as one system stepped in lockstep
     (`jslew.solve._lockstep`, the engine the fits run too).
@@ -362,24 +346,14 @@ def simulate_batch(
 
     - `models`: a `SlewModel` whose array leaves carry a leading batch axis `B`
       (e.g. `jax.vmap(lambda c: set_parameters(base, {"C1": c}))(c1s)`).
-    - `ts`, `options`, `rtol`, `atol`, `solver`, `max_steps`, `divergence_bound`,
-      `dt0`, `adjoint`: as `simulate` (`diffrax.ForwardMode()` for forward-mode
-      derivatives).
+    - `ts`, `options` and its shortcuts (`rtol`, `atol`, `solver`, `max_steps`,
+      `divergence_bound`, `dt0`), `adjoint`: as `simulate` (`diffrax.ForwardMode()` for
+      forward-mode derivatives).
     - `slew_deg`: one slew, or one per member.
 
     **Returns:** a `Simulation` whose every field has a leading axis `B`.
     """
-    options = solve_options(
-        "simulate_batch",
-        options,
-        DEFAULT_OPTIONS,
-        rtol=rtol,
-        atol=atol,
-        solver=solver,
-        max_steps=max_steps,
-        divergence_bound=divergence_bound,
-        dt0=dt0,
-    )
+    options = solve_options("simulate_batch", options, DEFAULT_OPTIONS, **shortcuts)
     ts = _check_times(ts)
     leaves = jax.tree_util.tree_leaves(eqx.filter(models, eqx.is_array))
     if not leaves or jnp.ndim(leaves[0]) < 1:
