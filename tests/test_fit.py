@@ -188,7 +188,7 @@ def test_failed_fit_is_not_a_result(problem):
 
 
 def test_profile_likelihood(noisy_fit):
-    prof = noisy_fit.profile("C1")
+    prof = fitting.profile(noisy_fit, "C1")
     assert prof.values.size == 8 and prof.converged.all()
     assert not prof.lower_cost_found
     # Near the minimum the profile is the quadratic of the Wald standard error.
@@ -199,7 +199,7 @@ def test_profile_likelihood(noisy_fit):
     assert lo == pytest.approx(wlo, abs=0.1 * (whi - wlo))
     assert hi == pytest.approx(whi, abs=0.1 * (whi - wlo))
     with pytest.raises(ValueError, match="not a free parameter"):
-        noisy_fit.profile("EI")
+        fitting.profile(noisy_fit, "EI")
 
 
 def test_air_to_vacuum(problem):

@@ -36,7 +36,7 @@ def test_modal_recovery_noise_free():
         assert d == pytest.approx(target.damping_pct, abs=1e-6)
     # The same profile machinery as trace fits: on exact data the profile rises on both
     # sides of the truth.
-    prof = fit.result.profile("EI", values=[380.0, 390.0, 410.0, 420.0])
+    prof = fitting.profile(fit.result, "EI", values=[380.0, 390.0, 410.0, 420.0])
     assert prof.converged.all()
     np.testing.assert_allclose(prof.values, [380.0, 390.0, 410.0, 420.0], rtol=1e-6)
     assert np.all(prof.cost > 1e3 * fit.result.cost)

@@ -144,12 +144,6 @@ class FitResult:
     method: dict[str, str] = dataclasses.field(default_factory=dict)
     context: object = dataclasses.field(default=None, repr=False)
 
-    def profile(self, name: str, **kwargs):
-        """The profile likelihood of `name` (see `fitting.profile`)."""
-        from ..statistics._profile import profile
-
-        return profile(self, name, **kwargs)
-
     def summary(self) -> str:
         """A few lines of text."""
         lines = [

@@ -37,6 +37,7 @@ import jslew
 from jslew import InvalidInput
 from jslew.internal import solve_options
 
+from ._packed import Layout, build_layout
 from ._transform import TRANSFORMS, Bounded, Transform, make_transform
 
 #: Parameters that belong to the air (fixed at the vacuum preset's value in vacuum).
@@ -572,11 +573,10 @@ class Problem:
         kwargs.update(changes)
         return Problem(**kwargs)
 
-    def layout(self):
-        """The problem packed for the compiled solver (see `fitting.optimisation._layout`)."""
+    def layout(self) -> Layout:
+        """The problem packed for the compiled solver (`fitting.problem._packed`), made
+        once."""
         if self._layout is None:
-            from ..optimisation._layout import build_layout
-
             self._layout = build_layout(self)
         return self._layout
 
