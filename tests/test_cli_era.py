@@ -17,7 +17,7 @@ def vacuum_trace(tmp_path_factory):
     model = jslew.paper("vacuum", "output_feedback")
     sim = simulate_slew(model, TS)
     path = tmp_path_factory.mktemp("era") / "vacuum.csv"
-    jslew.write_trace(path, sim.to_trace(model, slew_deg=30.0))
+    jslew.write_trace(path, jslew.Trace.from_simulation(sim, model, slew_deg=30.0))
     return path, jslew.modal_table(model)
 
 

@@ -22,7 +22,7 @@ def decay():
     """The vacuum slew's free decay (from the strain peak, 0.52 s) at the root and 22 %
     gauges at 25 Hz (DT), and the model's linear modes with their shapes at those gauges."""
     model = jslew.paper("vacuum", "output_feedback")
-    tr = simulate_slew(model, TS).to_trace(model, slew_deg=30.0)
+    tr = jslew.Trace.from_simulation(simulate_slew(model, TS), model, slew_deg=30.0)
     y = tr.window(0.52, TS[-1]).as_array(list(CHANS))[::2]  # 25 Hz: a smaller SVD
     return y, jslew.modal_table(model, channels=CHANS)
 

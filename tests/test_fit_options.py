@@ -153,7 +153,7 @@ def test_a_trace_of_a_failed_simulation_is_a_solve_error():
         ts=np.zeros(2), outputs={}, states=None, status=np.asarray(1), num_steps=np.asarray(0)
     )
     with pytest.raises(jslew.SolveError, match=r"^simulation failed \(max_steps_reached\)"):
-        sim.to_trace(jslew.paper(), slew_deg=30.0)
+        jslew.Trace.from_simulation(sim, jslew.paper(), slew_deg=30.0)
 
 
 def test_a_misspelt_solver_setting_is_refused_by_name():

@@ -95,6 +95,7 @@ def sample_times(t_end: float, rate: float, models=(), limit: int | None = None)
 
 
 def _simulate_trace(model, slew_deg, ts, rtol=1e-8, atol=1e-10):
+    from ..io._traces import Trace
     from ..solve._solve import simulate
 
     sim = simulate(model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol)
@@ -102,7 +103,7 @@ def _simulate_trace(model, slew_deg, ts, rtol=1e-8, atol=1e-10):
         "source": f"jslew simulate (noise-free canonical model, drag={model.drag}, "
         f"n_modes={model.n_modes}, rtol={rtol:g})"
     }
-    return sim.to_trace(model, slew_deg=slew_deg, meta=meta)
+    return Trace.from_simulation(sim, model, slew_deg=slew_deg, meta=meta)
 
 
 def run_simulate(args: argparse.Namespace) -> int:

@@ -256,6 +256,46 @@ class Trace:
         if self.source is not None:
             object.__setattr__(self, "source", str(self.source))
 
+    @classmethod
+    def from_simulation(
+        cls,
+        sim: Any,
+        model: Any,
+        *,
+        slew_deg: float,
+        channels: Sequence[str] | None = None,
+        meta: dict[str, str] | None = None,
+    ) -> Trace:
+        """An (eager, successful) `jslew.Simulation` of `model` as a trace.
+
+        **Arguments:**
+
+        - `sim`: what `jslew.simulate` returned.
+        - `model`: the `jslew.SlewModel` simulated (its atmosphere and controller are
+            recorded).
+        - `slew_deg`: the slew simulated, degrees.
+        - `channels`: which channels to keep; default all.
+        - `meta`: extra metadata lines.
+
+        **Raises:** `jslew.SolveError` where the simulation failed (its status named).
+        """
+        # The model and the solve are layers below this one, imported where they are
+        # used: reading and writing traces needs no JAX.
+        from ..model._controllers import controller_name
+        from ..solve._status import OK, STATUS, SolveError
+
+        if int(sim.status) != OK:
+            raise SolveError(f"simulation failed ({STATUS[int(sim.status)]}): no trace")
+        names = tuple(sim.outputs) if channels is None else tuple(channels)
+        return cls(
+            t=np.asarray(sim.ts),
+            channels={k: np.asarray(sim.outputs[k]) for k in names},
+            atmosphere=model.atmosphere.name,
+            controller=controller_name(model.controller),
+            slew_deg=float(slew_deg),
+            meta=dict(meta or {}),
+        )
+
     @property
     def channel_names(self) -> tuple[str, ...]:
         """The channels present, in [`CHANNELS`][] order."""

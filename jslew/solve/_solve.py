@@ -15,7 +15,6 @@ import optimistix as optx
 from jaxtyping import Array, Float, Int, PyTree
 
 from .._exceptions import InvalidInput
-from ..model._controllers import controller_name
 from ..model._model import SlewModel, assemble
 from ..model._parameters import parameter_checks, parameter_rules
 from ..model._vector_field import initial_state, recorded_outputs, vector_field
@@ -26,7 +25,6 @@ from ._status import (
     INVALID,
     MAX_STEPS_REACHED,
     OK,
-    STATUS,
     STATUS_MESSAGES,
     SolveError,
     Status,
@@ -38,14 +36,13 @@ from ._steps import fewest_steps
 if TYPE_CHECKING:
     from typing_extensions import Unpack
 
-    from ..io._traces import Trace
-
 #: `simulate`'s and `simulate_batch`'s solver settings where the caller gives none.
 DEFAULT_OPTIONS = SolveOptions(max_steps=200_000)
 
 
 class Simulation(eqx.Module):
-    """The result of `simulate`.
+    """The result of `simulate` (`jslew.Trace.from_simulation` makes it a section 8
+    trace: the trace type is the io layer's, above this one).
 
     **Fields:**
 
@@ -72,41 +69,6 @@ class Simulation(eqx.Module):
     def result(self) -> Status:
         """`status` as a member of `jslew.Status` (batched where `status` is)."""
         return as_status(self.status)
-
-    def to_trace(
-        self,
-        model: SlewModel,
-        *,
-        slew_deg: float,
-        channels: tuple[str, ...] | None = None,
-        meta: dict[str, str] | None = None,
-    ) -> Trace:
-        """This (eager, successful) simulation as a section 8 `Trace`.
-
-        **Arguments:**
-
-        - `model`: the model simulated (its atmosphere and controller are recorded).
-        - `slew_deg`: the slew simulated, degrees.
-        - `channels`: which channels to keep; default all.
-        - `meta`: extra metadata lines.
-
-        **Raises:** `jslew.SolveError` where the simulation failed (its status named).
-        """
-        # The io layer sits above this one (the virtual lab simulates): its trace type
-        # is imported where it is made.
-        from ..io._traces import Trace
-
-        if int(self.status) != OK:
-            raise SolveError(f"simulation failed ({STATUS[int(self.status)]}): no trace")
-        names = tuple(self.outputs) if channels is None else tuple(channels)
-        return Trace(
-            t=np.asarray(self.ts),
-            channels={k: np.asarray(self.outputs[k]) for k in names},
-            atmosphere=model.atmosphere.name,
-            controller=controller_name(model.controller),
-            slew_deg=float(slew_deg),
-            meta=dict(meta or {}),
-        )
 
 
 def _check_times(ts):
