@@ -1,12 +1,16 @@
 """The house's layering, read from the source with `ast` (nothing is imported):
 jslew never imports fitting; fitting imports from jslew only `jslew` and
-`jslew.internal`; jslew's modules import one another without a cycle at module level.
+`jslew.internal`; neither package's modules import one another in a cycle, and no
+module imports from a layer above its own. The last two count every import: at module
+level, inside a function (the command line's deferred work, a method's lazy import)
+and under `if TYPE_CHECKING` (an annotation names what it needs as much as a call does).
 """
 
 from __future__ import annotations
 
 import ast
 import pathlib
+import sys
 
 import pytest
 
@@ -152,12 +156,12 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-def _graph(package: str) -> dict[str, set[str]]:
+def _graph(package: str, *, module_level: bool) -> dict[str, set[str]]:
     modules = _modules(package)
     graph = {}
     for name, path in modules.items():
         deps = set()
-        for module, names in _imports(name, path, module_level=True):
+        for module, names in _imports(name, path, module_level=module_level):
             for n in names or ("",):
                 sub = f"{module}.{n}"
                 deps.add(sub if sub in modules else module)
@@ -170,10 +174,35 @@ def test_the_cycle_finder_finds_a_cycle():
 
 
 @pytest.mark.parametrize("package", ["jslew", "fitting"])
-def test_no_import_cycle_at_module_level(package):
-    graph = _graph(package)
+@pytest.mark.parametrize("module_level", [True, False], ids=["module-level", "every-import"])
+def test_no_import_cycle(package, module_level):
+    """No cycle among the imports run on import, nor among all of them (a cycle closed
+    by a function-level import is a cycle all the same: what both modules need belongs
+    below both)."""
+    graph = _graph(package, module_level=module_level)
     assert graph[f"{package}"], f"{package}/__init__.py imports none of its modules"
     assert not _cycles(graph)
+
+
+@pytest.mark.parametrize(
+    "closing",
+    [
+        "def f():\n    from . import a\n",
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .a import A\n",
+    ],
+    ids=["in-a-function", "type-checking"],
+)
+def test_the_cycle_check_sees_a_deferred_import(tmp_path, monkeypatch, closing):
+    """A cycle closed only inside a function, or only for the type checker, is found by
+    the every-import graph alone."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from . import a\n")
+    (pkg / "a.py").write_text("from . import b\n")
+    (pkg / "b.py").write_text(closing)
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    assert not _cycles(_graph("pkg", module_level=True))
+    assert _cycles(_graph("pkg", module_level=False)) == [["pkg.a", "pkg.b"]]
 
 
 def test_the_architecture_page_names_every_module():
@@ -211,9 +240,10 @@ def test_fittings_commands_join_the_jslew_command_with_or_without_entry_points(m
     assert _command_names() == installed
 
 
-#: Each package's layers, lowest first (docs/architecture.md): a module imports, when
-#: it is imported, only from its own layer and the layers below; so importing any
-#: layer (which runs its `__init__`, re-exporting its family) never needs one above.
+#: Each package's layers, lowest first (docs/architecture.md): a module imports only
+#: from its own layer and the layers below, when it is imported and in its functions
+#: alike; so importing any layer (which runs its `__init__`, re-exporting its family),
+#: or calling into it, never needs one above.
 LAYERS = {
     "jslew": ("model", "solve", "io", "analysis", "sweeps", "cli", "internal"),
     "fitting": ("problem", "optimisation", "statistics", "loop", "reports", "cli"),
@@ -231,7 +261,7 @@ def test_layers_import_only_downward(package):
         parts = name.split(".")
         if len(parts) < 2 or parts[1] not in order:
             continue
-        for module, _ in _imports(name, path, module_level=True):
+        for module, _ in _imports(name, path, module_level=False):
             target = module.split(".")
             if target[0] == package and len(target) > 1 and target[1] in order:
                 if order[target[1]] > order[parts[1]]:
