@@ -37,7 +37,7 @@ def _canned(monkeypatch):
         "verdict": "canned",
     }
     monkeypatch.setattr(fitting.loop._loop, "close_loop", fake)
-    monkeypatch.setattr(loop_report, "write_loop_report", lambda res, out: dict(report))
+    monkeypatch.setattr(loop_report, "write_loop_report", lambda res, out, **options: dict(report))
     return seen
 
 
