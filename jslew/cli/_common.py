@@ -5,7 +5,6 @@ before any work starts; a record read for comparison with the model, on its cloc
 from __future__ import annotations
 
 import argparse
-import hashlib
 import math
 import os
 from collections.abc import Iterable, Mapping
@@ -15,6 +14,7 @@ import numpy as np
 
 from .._exceptions import InvalidInput
 from ..io._atomic import check_file_target, check_folder_target
+from ..io._checksum import file_sha256
 from ..io._record_clock import START_TOLERANCE_STEPS, align_start
 from ..model._names import ATMOSPHERES, CONTROLLER_NAMES, DRAG_MODELS
 from ..solve._memory import DEFAULT_MAX_MEMORY, format_size, parse_size
@@ -191,21 +191,13 @@ def check_distinct_records(records: Mapping[str, tuple[str | None, object]]) -> 
 def _same_record(a: str, b: str, tr_a, tr_b) -> str | None:
     if _same_file(a, b):
         return "the same file"
-    if os.path.getsize(a) == os.path.getsize(b) and _sha256(a) == _sha256(b):
+    if os.path.getsize(a) == os.path.getsize(b) and file_sha256(a) == file_sha256(b):
         return "identical bytes"
     if tr_a.t.shape == tr_b.t.shape and np.array_equal(tr_a.t, tr_b.t):
         common = set(tr_a.channels) & set(tr_b.channels)
         if common and all(np.array_equal(tr_a.channels[c], tr_b.channels[c]) for c in common):
             return f"identical samples of {', '.join(sorted(common))}"
     return None
-
-
-def _sha256(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _tail(e: ValueError, path: str) -> str:

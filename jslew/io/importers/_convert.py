@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import json
 import os
 import re
@@ -12,6 +11,7 @@ import re
 import numpy as np
 
 from .._atomic import atomic_path
+from .._checksum import file_sha256
 from .._traces import CHANNELS, MAX_ABS_VALUE, Trace, TraceError, write_trace
 from ._formats import format_of, read_columns
 from ._mapping import TraceMapping
@@ -314,14 +314,6 @@ def _onset(raw, mapping, times, volts, controller) -> Onset | None:
         raise raw.refuse(str(e)) from None
 
 
-def _sha256(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def import_trace(
     path: str | os.PathLike[str],
     mapping: TraceMapping | None = None,
@@ -479,7 +471,7 @@ def import_trace(
         "jslew-import": RECORD_VERSION,
         "source": name,
         "format": raw.format,
-        "sha256": _sha256(name),
+        "sha256": file_sha256(name),
         "clock": clock,
         "channels": channel_info,
         "trigger": trigger,
