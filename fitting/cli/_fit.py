@@ -213,8 +213,9 @@ def run(args: argparse.Namespace) -> int:
             plot_fit(result, tmp.pop(0), extrapolation=extrapolation if extrapolation else None)
             for prof in profiles.values():
                 plot_profile(prof, tmp.pop(0))
-    if failures:
-        raise InvalidInput("; ".join(failures) + (f" (report: {args.json})" if args.json else ""))
+    if failures:  # a fit, not the input, failed: written up first, then refused by kind
+        message = "; ".join(failures) + (f" (report: {args.json})" if args.json else "")
+        raise fitting.FitError(message)
     return 0
 
 
