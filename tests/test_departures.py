@@ -303,8 +303,15 @@ def test_no_departure_is_significant_without_one():
         assert scores[name][1].p_value >= ALPHA / n_cand, (name, scores[name][1].p_value)
 
 
+#: The README's command refits one departure class; the others are the family's
+#: (`python -m pytest -q -m family`, which CI runs too).
+EVERY_RUN = ("c_s_e_o1",)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize(
+    "case", [c if c in EVERY_RUN else pytest.param(c, marks=pytest.mark.family) for c in CASES]
+)
 def test_departure_is_found_and_one_refit_recovers_it(case):
     truth, param, value = dict(CASES[case][0]), CASES[case][1], CASES[case][2]
     air, vacuum = truth.pop("air", None), truth.pop("vacuum", None)

@@ -121,8 +121,17 @@ def check_recovered(res, floor, effect):
 DATA = {"backlash": dict(seed=4, small_products="dot", rtol=1e-10)}
 
 
+#: The README's command runs the loop once per behaviour: a smooth effect, a
+#: non-smooth law and the no-effect control; the other effects are the family's
+#: (`python -m pytest -q -m family`, which CI runs too).
+EVERY_RUN = ("gear_compliance", "coulomb_friction", None)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("effect", [*CASES, None])
+@pytest.mark.parametrize(
+    "effect",
+    [e if e in EVERY_RUN else pytest.param(e, marks=pytest.mark.family) for e in [*CASES, None]],
+)
 def test_loop_finds_the_undeclared_effect(effect):
     effects = [jslew.make_effect(effect, **CASES[effect])] if effect else []
     traces, floor = lab(effects, **DATA.get(effect, {}))

@@ -98,7 +98,9 @@ def test_gap_score_after_gear_compliance_is_the_same_for_every_variant():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("effect", ["motor_deadband", "coulomb_friction"])
+@pytest.mark.parametrize(  # the dead zone's variants: the family's (`-m family`)
+    "effect", [pytest.param("motor_deadband", marks=pytest.mark.family), "coulomb_friction"]
+)
 def test_dead_zone_and_friction_scores_are_significant_for_every_variant(effect):
     decisions = []
     for sp, rtol, seed in VARIANTS:
