@@ -6,6 +6,7 @@ import functools
 from pathlib import Path
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -34,9 +35,17 @@ def _loop_fit_options() -> dict:
 LOOP_FIT_OPTIONS = _loop_fit_options()
 
 
-@functools.cache
 def model(atmosphere="air", controller="output_feedback", n_modes=3, drag="full"):
-    return jslew.paper(atmosphere, controller, n_modes=n_modes, drag=drag)
+    """The paper's model, built once per argument set. Concrete whoever calls first:
+    a call inside a traced function (a test's `jit`-ed lambda) would otherwise cache
+    that trace's tracers, and the next test to call it would leak them."""
+    return _model(atmosphere, controller, n_modes, drag)
+
+
+@functools.cache
+def _model(atmosphere, controller, n_modes, drag):
+    with jax.ensure_compile_time_eval():
+        return jslew.paper(atmosphere, controller, n_modes=n_modes, drag=drag)
 
 
 @eqx.filter_jit
