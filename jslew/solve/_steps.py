@@ -22,7 +22,9 @@ import dataclasses
 import math
 
 import diffrax
+import equinox as eqx
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..model._model import SlewModel, assemble
@@ -57,6 +59,15 @@ class FewestSteps:
         )
 
 
+@eqx.filter_jit
+def _diagonals(model: SlewModel):
+    """The assembled structure's stiffness and mass diagonals, compiled: assembling
+    eagerly dispatches each quadrature operation on its own (1.7 s in a `jslew fit`
+    process against 0.14 s compiled, benchmarks/README.md "startup")."""
+    structure = assemble(model).structure
+    return jnp.diag(structure.stiffness), jnp.diag(structure.mass)
+
+
 def fewest_steps(model: SlewModel, t_end: float, options: SolveOptions) -> FewestSteps | None:
     """The `FewestSteps` of solving `model` (one model, concrete) to `t_end` with
     `options`; `None` where the bound does not apply: a traced model, a solver other
@@ -66,9 +77,7 @@ def fewest_steps(model: SlewModel, t_end: float, options: SolveOptions) -> Fewes
     leaves = jax.tree_util.tree_leaves(model)
     if any(isinstance(x, jax.core.Tracer) for x in leaves + [t_end, options.max_steps]):
         return None
-    structure = assemble(model).structure
-    k = np.diag(np.asarray(structure.stiffness))[1:]
-    m = np.diag(np.asarray(structure.mass))[1:]
+    k, m = (np.asarray(d)[1:] for d in _diagonals(model))
     with np.errstate(all="ignore"):
         omega = np.sqrt(k / m)
     if not np.all(np.isfinite(omega) & (omega > 0)):
