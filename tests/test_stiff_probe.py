@@ -1,7 +1,7 @@
 """The close-the-loop score tests' mesh probe adds no stiff mode (issue 15, item 1).
 
 A rigid mesh's null has no derivative, so the loop differentiates the residuals at a
-probe mesh (`fitting.loop._loop.TRANSMISSION_PROBE`). Overdamped, a mesh between the
+probe mesh (`fitting.loop._loop.BACKLASH.probe`). Overdamped, a mesh between the
 motor-side inertia and the much smaller hub-side one relaxes on a fast real eigenvalue
 (c_g = 100 N m s/rad: about -2500 1/s with 4 modes) and the explicit solver's steps are
 limited by its stability, not its accuracy (`benchmarks/stiff.py`: 4947 steps against
@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 
 import jslew
-from fitting.loop._loop import MESH_LOWER, MESH_UPPER, TRANSMISSION_PROBE
+from fitting.loop._loop import BACKLASH
+
+MESH_LOWER, MESH_UPPER = BACKLASH.lower, BACKLASH.upper
+TRANSMISSION_PROBE = BACKLASH.probe_at(())
 
 
 def _probe_model(n_modes, probe, controller="output_feedback"):

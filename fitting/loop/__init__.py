@@ -14,5 +14,6 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "LoopResult",
             "close_loop",
         ),
+        "._policy": ("RefitPolicy",),
     },
 )

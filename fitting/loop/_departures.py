@@ -48,7 +48,7 @@ from jslew.internal import PAST_TIP
 from ..optimisation._composite import Composite
 from ..optimisation._result import FitResult
 from ..problem._problem import Problem, record_parameter
-from ._candidate import CandidateSpec
+from ._candidate import CandidateSpec, DepartureCandidate, EffectCandidate
 
 #: Structure departures, shared by air and vacuum.
 STRUCTURE = ("EI", "rho", "I_m")
@@ -80,7 +80,7 @@ def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list[Can
         if not params:
             return None
         nulls = {p: preset(p) for p in params}
-        return CandidateSpec(
+        return DepartureCandidate(
             name, params, {}, dict(nulls), null=dict(nulls), two_sided=params, **kw
         )
 
@@ -89,7 +89,7 @@ def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list[Can
     for g in gauges:
         p = f"c_s_{g}"
         specs.append(
-            CandidateSpec(
+            DepartureCandidate(
                 p, (p,), {}, {p: 1.0}, null={p: 1.0}, two_sided=(p,), effect="gauge_calibration"
             )
         )
@@ -104,7 +104,7 @@ def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list[Can
     specs.append(departure("delay", tuple(f"delay@{k}" for k in fitted)))
     specs.append(departure("slew_deg", tuple(f"slew_deg@{k}" for k in fitted)))
     specs.append(
-        CandidateSpec(
+        EffectCandidate(
             "point_mass",
             ("m_p",),
             {},
@@ -114,7 +114,7 @@ def departure_specs(problem: Problem, exclude: tuple[str, ...] = ()) -> list[Can
         )
     )
     specs.append(
-        CandidateSpec(
+        EffectCandidate(
             "point_spring",
             ("k_r",),
             {},

@@ -90,9 +90,10 @@ from ..statistics import _diagnostics as diag
 from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_tests, whiten
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
 from ._ahead import RunAhead, default_workers
-from ._candidate import CandidateSpec
+from ._candidate import CandidateSpec, EffectCandidate, ModelOrderCandidate
 from ._departures import departure_specs, model_order_indicated, refit_model_order
 from ._extrapolate import extrapolation
+from ._policy import DEFAULT_POLICY, RefitPolicy
 from ._selection import (
     ALIAS_BIC,
     Alias,
@@ -146,16 +147,39 @@ def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
     return (FreeParameter("C1", transform="identity", initial=2.78), *BASELINE[1:])
 
 
-#: The secant steps of the non-smooth nulls: large against each law's smoothing width
-#: (the effects' `width`), so that the secant is the exact law's one-sided derivative,
-#: and small against any effect worth naming (0.03 N m: 0.03 % of the stall torque).
-SECANT = {"T_c": 0.03, "e_0": 0.01, "b": 1e-4}
+# ---------------------------------------------------------------------------------
+# The candidate library (MODEL-SPEC section 7): each candidate's own data on it
+# ---------------------------------------------------------------------------------
 
-#: The gear mesh a refit may reach: stiffer than 1/k_g = 1e-5 is rigid at the sampling
-#: rates, c_g to 150 is three times a backlash gap's imitation; wrong refits beyond
-#: them walked into a stiff solve (`benchmarks/stiff.py`, tests/test_stiff_probe.py).
-MESH_LOWER = {"1/k_g": 1e-5}
-MESH_UPPER = {"1/k_g": 1e-2, "c_g": 150.0}
+# Backlash is tested inside the same model as gear compliance: its gap `b` at 0 with a
+# compliance is gear compliance exactly, so one transmission effect carries both.
+BACKLASH = EffectCandidate(
+    "backlash",
+    ("b",),
+    # A rigid mesh's null has no derivative: the probe shifts the first mode ~1.7 %,
+    # damped but not overdamped (an overdamped mesh is a stiff mode, `benchmarks/stiff.py`).
+    {"b": 0.0, "1/k_g": 1e-4, "c_g": 10.0},
+    {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0},
+    # The secant step: large against the gap law's smoothing width, small against a
+    # gap worth naming.
+    secant={"b": 1e-4},
+    # Stiffer than 1/k_g = 1e-5 is rigid at the sampling rates; beyond these bounds a
+    # mesh is a stiff solve, not a transmission (`benchmarks/stiff.py`).
+    upper={"1/k_g": 1e-2, "c_g": 150.0},
+    lower={"1/k_g": 1e-5},
+    parent="gear_compliance",
+)
+
+#: Gear compliance: the rigid mesh's probe and bounds are backlash's (one effect).
+GEAR_COMPLIANCE = EffectCandidate(
+    "gear_compliance",
+    ("1/k_g",),
+    {"1/k_g": 1e-4, "c_g": 10.0},
+    {"1/k_g": 3e-4, "c_g": 1.0},
+    upper=BACKLASH.upper,
+    lower=BACKLASH.lower,
+    carrier=BACKLASH,
+)
 
 
 def candidate_specs(
@@ -163,27 +187,31 @@ def candidate_specs(
 ) -> list[CandidateSpec]:
     """The candidate library (MODEL-SPEC section 7) for fits of `channels`; with
     `problem`, the section 7a departures of its parameters and records too
-    (`fitting.loop._departures`)."""
+    (`fitting.loop._departures`). Secant steps are large against each law's smoothing
+    width (the effects' `width`), so that the secant is the exact law's one-sided
+    derivative, and small against any effect worth naming (0.03 N m: 0.03 % of the
+    stall torque); a small law's start is a tenth of the law's scale."""
     offsets = tuple(f"offset_{c}" for c in channels)
-    specs = [
-        # Rigid mesh: differentiate at 1/k_g = 1e-4 rad/(N m) (mesh mode ~57 Hz,
-        # first-mode shift 1.7 %, linear in 1/k_g).
-        CandidateSpec(
-            "gear_compliance",
-            ("1/k_g",),
-            {"1/k_g": 1e-4},
-            {"1/k_g": 3e-4, "c_g": 1.0},
-            upper=MESH_UPPER,
-            lower=MESH_LOWER,
+    specs: list[CandidateSpec] = [
+        GEAR_COMPLIANCE,
+        EffectCandidate(
+            "coulomb_friction",
+            ("T_c",),
+            {"T_c": 0.0},
+            {"T_c": 0.1},
+            secant={"T_c": 0.03},
+            small={"T_c": 0.1},
         ),
-        CandidateSpec(
-            "coulomb_friction", ("T_c",), {"T_c": 0.0}, {"T_c": 0.1}, secant={"T_c": SECANT["T_c"]}
+        EffectCandidate(
+            "motor_deadband",
+            ("e_0",),
+            {"e_0": 0.0},
+            {"e_0": 0.02},
+            secant={"e_0": 0.01},
+            small={"e_0": 0.1},
         ),
-        CandidateSpec(
-            "motor_deadband", ("e_0",), {"e_0": 0.0}, {"e_0": 0.02}, secant={"e_0": SECANT["e_0"]}
-        ),
-        CandidateSpec("added_mass", ("mu_a",), {"mu_a": 0.0}, {"mu_a": 0.37}, air_only=True),
-        CandidateSpec(
+        EffectCandidate("added_mass", ("mu_a",), {"mu_a": 0.0}, {"mu_a": 0.37}, air_only=True),
+        EffectCandidate(
             "sensor_offset",
             offsets,
             dict.fromkeys(offsets, 0.0),
@@ -192,7 +220,7 @@ def candidate_specs(
         ),
         # L_a = 0 has no derivative: differentiate at Table 1's 10 mH.
         # Bounded at 0.1 H (ten times Table 1's): a larger one is no armature.
-        CandidateSpec(
+        EffectCandidate(
             "motor_inductance", ("L_a",), {"L_a": 0.010}, {"L_a": 0.010}, upper={"L_a": 0.1}
         ),
     ]
@@ -201,7 +229,7 @@ def candidate_specs(
         # output-feedback slew takes C1 negative, which flips kappa's score; the
         # refit starts at kappa = 1 with C1 at the preset (full drag's).
         specs.append(
-            CandidateSpec(
+            EffectCandidate(
                 "bending_drag",
                 ("kappa",),
                 {"kappa": 0.0},
@@ -215,41 +243,8 @@ def candidate_specs(
     return specs
 
 
-# Backlash is tested inside the same model: its gap `b` at 0 with the probe compliance
-# is gear_compliance exactly, so one transmission effect carries both.
-BACKLASH = CandidateSpec(
-    "backlash",
-    ("b",),
-    {"b": 0.0},
-    {"b": 2e-3, "1/k_g": 3e-4, "c_g": 1.0},
-    secant={"b": SECANT["b"]},
-    upper=MESH_UPPER,
-    lower=MESH_LOWER,
-)
-
-#: Nested candidates: the key holds the value's law at a null of its own (backlash at
-#: b = 0 is gear compliance); it is refitted once the smaller one is selected and, kept,
-#: replaces it.
-SUBSUMES = {"backlash": "gear_compliance"}
-
-#: A significant candidate is not refitted when a kept refit of the round already
-#: reached an error within this factor of its noise floor (the refit decides, not the
-#: score's prediction, which understates a dead zone's several fold).
-PASS_OVER = 1.1
-
-#: ... unless the score predicts it at least this share of that refit's drop of the sum
-#: of squares: then it may be an alias and is refitted (`benchmarks/pass_over.py`).
-ALIAS_SHARE = 0.25
-
-#: ... or, short of the floor, a kept refit that left at most this share of what the
-#: round's model left above the floor (the example's missing modes: not every other
-#: candidate is refitted to learn that each explains less).
-EXPLAINED_SHARE = 0.01
-
-#: ... or, at any error, a candidate smooth at its null (no secant) predicted under this
-#: share of the best kept refit's drop: its one-step prediction would have to understate
-#: it tenfold (3.6x the largest measured, `benchmarks/pass_over.py`).
-SMOOTH_SHARE = 0.1
+#: The model order as a candidate (no parameter: `fitting.loop._departures`).
+MODEL_ORDER = ModelOrderCandidate("n_modes", (), {}, {})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -402,39 +397,32 @@ def _era_shift(ef, dt: float) -> tuple[list[str], str | None]:
     return diag.describe_modal_shifts(comp), None
 
 
-#: The probe of a singular null (a rigid mesh): a first-mode shift of about 1.7 %,
-#: damped but not overdamped (c_g = 100 is a stiff mode, 4x the steps); backlash's gap
-#: is tested there too (`benchmarks/stiff.py`).
-TRANSMISSION_PROBE = {"1/k_g": 1e-4, "c_g": 10.0}
-
-#: A second start for a nested candidate's refit once its smaller law is selected (the
-#: probe mesh): the smaller law's estimate can be an imitation the larger law's refit
-#: does not leave (backlash under torque shaping, `benchmarks/loop_cases.py`).
-NESTED_START = {"backlash": TRANSMISSION_PROBE}
-
-#: A second start for a law with a non-smooth null, given `SMALL_START_STEPS` times the
-#: step limit: the score's one-step estimate can overshoot into a basin where the
-#: baseline's drag imitates the law (torque shaping, `benchmarks/loop_cases.py`).
-SMALL_START = {"T_c": 0.1, "e_0": 0.1}
-SMALL_START_STEPS = 2
-
-
 def _candidates(base: Problem, specs: Sequence[CandidateSpec]):
     """The candidates the fitted experiments can show (air-only ones need an air trace)
     and the composite's effects: each once, at its null, with the spec whose `refit`
-    names its parameters. Backlash carries gear compliance (b = 0 with a compliance is
-    gear_compliance exactly: one transmission effect holds both)."""
+    names its parameters. A candidate with a `carrier` is held by the carrier's effect
+    (b = 0 with a compliance is gear_compliance exactly: one transmission effect holds
+    both)."""
     has_air = any(e.atmosphere == "air" for e in base.experiments if not e.held_out)
     specs = [s for s in specs if has_air or not s.air_only]
     effects, held = [], set()
     for s in specs:
-        if s.name == "gear_compliance":
-            effects.append((BACKLASH, jslew.make_effect("backlash")))
-            continue
-        holder = s.holder()  # several departures may share one effect (the gauges)
-        effects.append((s, None if holder is None or holder in held else jslew.make_effect(holder)))
+        carried = s.carrier if s.carrier is not None else s
+        holder = carried.holder()  # several departures may share one effect (the gauges)
+        effects.append(
+            (carried, None if holder is None or holder in held else jslew.make_effect(holder))
+        )
         held.add(holder)
     return specs, effects
+
+
+def _by_name(specs: Sequence[CandidateSpec]) -> dict[str, CandidateSpec]:
+    """`specs` by name, with the candidates their carriers hold beside them."""
+    out = {s.name: s for s in specs}
+    for s in specs:
+        if s.carrier is not None:
+            out[s.carrier.name] = s.carrier
+    return out
 
 
 def _composite(base: Problem, specs, selected_values):
@@ -446,18 +434,7 @@ def _composite(base: Problem, specs, selected_values):
     extra = {n: spec.null.get(n, 0.0) for spec, _ in effects for n in spec.refit}
     for values in selected_values.values():
         extra.update(values)
-    specs_by_name = {s.name: s for s in specs}
-    if "gear_compliance" in specs_by_name:
-        specs_by_name["backlash"] = BACKLASH
-    return [e for _, e in effects if e is not None], extra, specs_by_name
-
-
-def _probe(spec: CandidateSpec, selected) -> dict[str, float]:
-    """Where `spec`'s score is taken instead of its exact null, if that is singular."""
-    if spec.name in ("gear_compliance", "backlash"):
-        transmission = any(n in ("gear_compliance", "backlash") for n in selected)
-        return {} if transmission else dict(TRANSMISSION_PROBE)
-    return {n: v for n, v in spec.probe.items() if v != 0}
+    return [e for _, e in effects if e is not None], extra, _by_name(specs)
 
 
 def _score_all(current: FitResult, base: Problem, selected, selected_values, specs):
@@ -480,7 +457,7 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     rounding turned it into a score of either sign. The secant is a difference of two
     solutions, each converging with the solver's tolerance, so it converges to the
     exact solution's one-sided difference quotient; with $h$ large against the law's
-    smoothing width it is that of the exact law (`SECANT` says which $h$). Where the
+    smoothing width it is that of the exact law (`CandidateSpec.secant` says which $h$). Where the
     tangent is right (friction and the deadband at the baseline) the two agree, so the
     secant changes no answer there. Each secant costs one more evaluation of the score
     program already compiled (it computes the Jacobian too: no second program to
@@ -495,11 +472,11 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     here.update({n: v for n, v in current.values.items() if n in here})
     column = {f.name: j for j, f in enumerate(free)}
     r, scale = _residual_columns(current)
-    held = set(selected) | {SUBSUMES[n] for n in selected if n in SUBSUMES}
+    held = set(selected) | {by_name[n].parent for n in selected if n in by_name}
     tests = {name: s for name, s in by_name.items() if name not in held}
     points: dict[tuple, list[str]] = {}
     for name, s in tests.items():
-        points.setdefault(tuple(sorted(_probe(s, selected).items())), []).append(name)
+        points.setdefault(tuple(sorted(s.probe_at(selected).items())), []).append(name)
     points.setdefault((), [])  # the nuisance columns come from the model itself
     jacobians, failed = {}, {}
 
@@ -662,10 +639,10 @@ def _refit(
             guess = default  # a signed parameter with a known sign of interest
         free.append(_refit_parameter(spec, n, guess))
         starts_at[n] = free[-1].initial
-    effects = {n: v for n, v in selected_values.items() if n != SUBSUMES.get(spec.name)}
-    effects[spec.name] = {n: v for n, v in selected_values.get(SUBSUMES.get(spec.name), {}).items()}
-    if spec.name not in jslew.EFFECTS:  # a departure: its values name its holder, if any
-        effects[spec.name] = starts_at
+    effects = {n: v for n, v in selected_values.items() if n != spec.parent}
+    # A nested candidate starts from its parent's estimate; a departure's values name
+    # its holder, if any (`CandidateSpec.switched_on`).
+    effects[spec.name] = spec.switched_on(starts_at, selected_values.get(spec.parent, {}))
     if start_at is not None:
         free = [
             dataclasses.replace(p, initial=start_at[p.name]) if p.name in start_at else p
@@ -681,28 +658,33 @@ def _refit_candidate(
     score: ScoreResult,
     selected_values: dict[str, dict[str, float]],
     options: FitOptions,
+    policy: RefitPolicy = DEFAULT_POLICY,
 ) -> tuple[FitResult, str]:
     """`_refit` with `options`, and a second start where the first may lie in
-    another basin: a nested candidate whose smaller law is selected (`NESTED_START`),
-    a law with a non-smooth null (`SMALL_START`). The converged one of lower cost, with
-    a note of the starts for the report ("" where there was one)."""
+    another basin: a nested candidate whose parent is selected (from the score test's
+    probe: the parent's estimate can be an imitation the larger law's refit does not
+    leave), a law with a small start (`CandidateSpec.small`, given
+    `policy.small_start_steps` times the step limit). The converged one of lower cost,
+    with a note of the starts for the report ("" where there was one)."""
 
     def again(start_at=None):
         args = (comp, current, spec, score, selected_values, options.starts, start_at)
         return _refit(*args, options=options)
 
     refit = again()
-    if spec.name in NESTED_START and SUBSUMES[spec.name] in selected_values:
-        at = {n: v for n, v in NESTED_START[spec.name].items() if n in current.values}
-        first = f"{SUBSUMES[spec.name]}'s estimate"
+    if spec.parent is not None and spec.parent in selected_values:
+        at = {n: v for n, v in spec.probe.items() if v != 0 and n in current.values}
+        first = f"{spec.parent}'s estimate"
         second = "the score test's probe mesh"
-    elif any(n in SMALL_START for n in spec.refit) and spec.name not in SUBSUMES:
-        at = {n: SMALL_START[n] for n in spec.refit if n in SMALL_START}
+        steps = 1
+    elif spec.small:
+        at = dict(spec.small)
         first, second = "the score's one-step estimate", "a small law"
+        steps = policy.small_start_steps
     else:
         return refit, ""
     other = again(at)
-    for _ in range(SMALL_START_STEPS - 1 if at.keys() & SMALL_START.keys() else 0):
+    for _ in range(steps - 1):
         # From a small law the walk is longer (the baseline's imitation unwinds): it
         # goes on from where it stopped (the same compiled program).
         if other.converged or not all(map(math.isfinite, other.values.values())):
@@ -745,6 +727,7 @@ def close_loop(
     vacuum_from_air: bool = True,
     progress: Callable[[str], None] | None = None,
     workers: int | None = None,
+    policy: RefitPolicy | None = None,
 ) -> LoopResult:
     """Run the loop on measured traces (air and/or vacuum, any controller).
 
@@ -812,11 +795,17 @@ def close_loop(
       `"round k: refit <candidate>"` lines come as the loop takes each refit's result
       (with several workers it may have started earlier), so they name exactly the
       refits the rounds report.
+    - `policy`: which significant candidates a round refits and which it passes over,
+      and how long a second start may walk, a `fitting.loop.RefitPolicy` (its fields
+      say the principle each states); default `RefitPolicy()`.
 
     **Raises:** `InvalidInput` for an argument that breaks its rule (before any work);
     `FitError` where the baseline fit does not converge; `jslew.SolveError` where the
     current model's simulation fails in a round's score tests.
     """
+    # ---------------------------------------------------------------------------------
+    # Error checking: every option refused before any work
+    # ---------------------------------------------------------------------------------
     say = progress if progress is not None else _silent
     fit = fit_options(  # every fit of the loop runs with these: refused before any work
         "close_loop",
@@ -843,7 +832,15 @@ def close_loop(
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise InvalidInput(f"close_loop: workers must be at least 1, not {workers}")
-    timings = {}
+    if policy is None:
+        policy = DEFAULT_POLICY
+    elif not isinstance(policy, RefitPolicy):
+        raise InvalidInput(f"close_loop: policy must be a RefitPolicy, not {policy!r}")
+
+    # ---------------------------------------------------------------------------------
+    # Initial set-up: the baseline fit
+    # ---------------------------------------------------------------------------------
+    timings: dict[str, float] = {}
     t_all = time.perf_counter()
     base = Problem(
         list(traces),
@@ -854,408 +851,38 @@ def close_loop(
         options=solve,
     )
     specs = candidate_specs(base.channels, drag, base)
-    comp = _composite_model(base, specs, base.free)
-    t0 = time.perf_counter()
-    say(f"baseline fit ({', '.join(base.names)} free; {fit.starts} start(s))")
-    current = comp.fit(base.free, options=fit, throw=False)
-    loop_warnings = []
-    signed = _signed_baseline(base.free) if not current.converged else None
-    if signed is not None:
-        # A log coordinate has no minimum where the data want the parameter at or below
-        # 0 (C1 with the drag held elsewhere: a tip mass under torque shaping, as the
-        # reduced drag model on an output-feedback slew); a signed one has, and the
-        # score tests need the baseline at a stationary point.
-        free, names = signed
-        ran = ", ".join(f"{n} = {current.values[n]:.3g}" for n in names)
-        say(f"baseline fit again ({', '.join(names)} signed; {fit.starts} start(s))")
-        base = base.replace(free=free)
-        comp = _composite_model(base, specs, base.free)
-        again = comp.fit(base.free, options=fit, throw=False)
-        if again.converged:
-            values = ", ".join(
-                f"{n} = {again.values[n]:.4g} +- {again.stderr.get(n, math.nan):.2g}" for n in names
-            )
-            loop_warnings.append(
-                f"the baseline fit with {', '.join(names)} positive (log coordinate) did "
-                f"not converge ({current.status}: {ran} after {fit.max_steps} steps, running "
-                f"towards 0); refitted with {', '.join(names)} signed: {values}; every "
-                "later fit keeps the signed coordinate"
-                + (
-                    ". A negative drag coefficient is not physical: the baseline holds the "
-                    "drag where a missing departure is"
-                    if any(again.values[n] < 0 for n in names)
-                    else ""
-                )
-            )
-        current = again
-    timings["baseline fit"] = time.perf_counter() - t0
-    if not current.converged:
-        raise FitError(f"the baseline fit did not converge ({current.status}): no loop")
-    baseline = current
-    selected: list[str] = []
-    selected_values: dict[str, dict[str, float]] = {}
-    rounds = []
-    by_name = {s.name: s for s in specs}
+    by_name = _by_name(specs)
     by_name[MODEL_ORDER.name] = MODEL_ORDER  # a pick with no parameters of its own
-    if "gear_compliance" in by_name:
-        by_name["backlash"] = BACKLASH
-    # (chosen, alternative, the alternative's refit, BIC difference, the fit it was
-    # measured against) for every alias a round found.
-    found: list[tuple[str, str, FitResult, float, FitResult]] = []
-    elimination: list[str] = []
-    n_cand = 1
-    counted = 0  # the rounds that grew the selection (or stopped the loop)
-    for index in range(2 * max_rounds):
-        if counted >= max_rounds:
-            break
-        counted += 1
-        t0 = time.perf_counter()
-        say(f"round {index + 1}: diagnostics")
-        diagnostics = _diagnostics(current, current.context.problem)
-        timings[f"round {index + 1} diagnostics"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        say(f"round {index + 1}: score tests")
-        scores, untestable = _score_all(current, base, selected, selected_values, specs)
-        timings[f"round {index + 1} score tests"] = time.perf_counter() - t0
-        n_cand = len(scores) + len(untestable)
-        alpha_c = alpha / max(1, n_cand)
-        ranked = sorted(scores.items(), key=lambda kv: (kv[1][1].p_value, -kv[1][1].statistic))
-        e0 = current.error
-        reports, reasons = [], []
-        kept = []
-        t0 = time.perf_counter()
-        will_refit = {
-            name
-            for rank, (name, (_, sc)) in enumerate(ranked)
-            if (refit_top is None or rank < refit_top) and sc.p_value < alpha_c and sc.identifiable
-        }
-        # The score statistic is on the prewhitened residuals: its drop of the plain
-        # sum of squares is the statistic times the plain residual variance.
-        s2_plain = e0**2 / max(1, current.n_obs - len(current.names))
-        predicted = {
-            name: math.sqrt(max(e0**2 - sc.statistic * s2_plain, 0.0)) for name, (_, sc) in ranked
-        }
-        # Refit the most promising first (by the score's predicted error), so that once
-        # a kept refit leaves only noise the rest can be passed over: the refits of
-        # wrong candidates are the costly ones (their parameters wander or run off to
-        # the null).
-        # A refinement of a selected effect (backlash once gear compliance is in) goes
-        # first: it changes least of a model already shown to need that mechanism.
-        order = sorted(
-            range(len(ranked)),
-            key=lambda i: (
-                ranked[i][0] not in will_refit,
-                SUBSUMES.get(ranked[i][0]) not in selected,
-                predicted[ranked[i][0]],
-                i,
-            ),
-        )
-        # The model order first: where a candidate is significant and the model with
-        # one mode more is kept (the current estimate simulated with it already passes
-        # the keep rule, or the spectrum asks for it), the round takes the mode and
-        # refits nothing else. A truncated model's residual is what every effect
-        # would be fitted to and imitate (with 3 of 5 modes nearly every departure is
-        # significant); each effect is tested again on the larger model next round.
-        significant = [name for name, _ in ranked if name in will_refit]
-        order_report = None
-        if significant:
-            order_report = _model_order(
-                current,
-                selected_values,
-                n_cand,
-                alpha,
-                refits,
-                say,
-                index,
-                significant[0],
-            )
-        order_first = order_report is not None and order_report[1] is not None
-        best_error, best_floor, best_drop, best_name = math.inf, 0.0, 0.0, None
-        # The refits that only the pass-over rule below can stop run ahead, in `order`,
-        # on `workers` threads (`fitting.loop._ahead`): the same decisions and results.
-        specs_of = {ranked[i][0]: ranked[i][1] for i in order}
+    search = _Search(
+        specs=specs,
+        by_name=by_name,
+        alpha=alpha,
+        refit_top=refit_top,
+        max_rounds=max_rounds,
+        refits=refits,
+        workers=workers,
+        policy=policy,
+        say=say,
+        timings=timings,
+    )
+    t0 = time.perf_counter()
+    base, comp, current, loop_warnings = _baseline_fit(base, specs, fit, say)
+    timings["baseline fit"] = time.perf_counter() - t0
+    baseline = current
 
-        def job(name, specs_of=specs_of, state=(comp, current, dict(selected_values))):
-            spec, sc = specs_of[name]
-            return _refit_candidate(*state[:2], spec, sc, state[2], refits)
-
-        ahead = RunAhead(
-            job,
-            [
-                ranked[i][0]
-                for i in order
-                if ranked[i][0] in will_refit
-                and not order_first
-                and SUBSUMES.get(ranked[i][0]) not in will_refit
-            ],
-            workers,
-        )
-        try:
-            for rank in order:
-                name, (spec, sc) = ranked[rank]
-                refit = None
-                error, method, decision = (
-                    predicted[name],
-                    "predicted from the score test's one-step estimate (no refit)",
-                    "",
-                )
-                t_c = time.perf_counter()
-                smaller = SUBSUMES.get(name)
-                drop_pred = e0**2 - predicted[name] ** 2
-                # What the best kept refit so far left above its noise floor, of what the
-                # round's model left there (inf before one is kept).
-                at_floor = best_error <= PASS_OVER * best_floor
-                left, gap = best_error**2 - best_floor**2, e0**2 - best_floor**2
-                near_floor = at_floor or left <= EXPLAINED_SHARE * gap
-                share = (
-                    f"{100 * drop_pred / best_drop:.4g} % of that refit's drop" if best_drop else ""
-                )
-                if name in will_refit and order_first:
-                    decision = (
-                        "not refitted: the model order comes first (the n_modes row: its refit "
-                        "is kept); the effects are tested again on the larger model in the "
-                        "next round"
-                    )
-                elif name in will_refit and smaller in will_refit:
-                    decision = (
-                        f"not refitted: {name} holds {smaller} (at its null); {smaller} is "
-                        f"refitted first, and {name}'s extra parameters are score-tested at "
-                        f"{smaller}'s estimate in the next round if it is kept"
-                    )
-                elif name in will_refit and near_floor and drop_pred < ALIAS_SHARE * best_drop:
-                    reached = (
-                        f"within {PASS_OVER:g}x its residual's noise floor {best_floor:.4g}"
-                        if at_floor
-                        else f"{best_error / best_floor:.2g}x its residual's noise floor "
-                        f"{best_floor:.4g}, leaving {100 * left / gap:.2g} % of the sum of "
-                        f"squares above that floor (at most {100 * EXPLAINED_SHARE:g} %)"
-                    )
-                    decision = (
-                        f"not refitted: a kept refit ({best_name}) already reached error "
-                        f"{best_error:.4g}, {reached}, and the score predicts this candidate "
-                        f"{share} (an alias would need {100 * ALIAS_SHARE:.0f} %, allowing "
-                        "for a one-step prediction's understatement)"
-                    )
-                    ahead.skip(name)
-                elif (
-                    name in will_refit and not spec.secant and drop_pred < SMOOTH_SHARE * best_drop
-                ):
-                    decision = (
-                        f"not refitted: a kept refit ({best_name}) already reached error "
-                        f"{best_error:.4g}, and the score predicts this candidate {share}; "
-                        "its law is smooth at its null, so its refit could be neither this "
-                        "round's pick nor an alias of it unless that one-step prediction "
-                        f"understated it {1 / SMOOTH_SHARE:.0f}-fold (smooth candidates are "
-                        f"passed over under {100 * SMOOTH_SHARE:.0f} %); it is score-tested "
-                        "again next round"
-                    )
-                    ahead.skip(name)
-                elif name in will_refit:
-                    say(f"round {index + 1}: refit {name}")
-                    (refit, starts_note), seconds = ahead.take(name)
-                    t_c = time.perf_counter() - seconds
-                    if refit.converged:
-                        error, method = refit.error, "refitted with its parameters free"
-                        if starts_note:
-                            method += f" ({starts_note})"
-                        n_eff = _n_eff(refit.n_obs, _lag1(refit))
-                        k_extra = len(refit.names) - len(current.names)
-                        dec = keep_effect(
-                            current.cost,
-                            refit.cost,
-                            n_eff,
-                            k_extra,
-                            len(current.names),
-                            n_candidates=n_cand,
-                            alpha=alpha,
-                            n_one_sided=_one_sided_count(spec, refit.names, current.names),
-                            name=name,
-                        )
-                        decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
-                        if dec.keep:
-                            kept.append((name, refit, spec, n_eff, k_extra))
-                            if refit.error < best_error:
-                                best_error, best_floor = refit.error, noise_floor(refit)
-                                best_drop, best_name = current.cost - refit.cost, name
-                    else:
-                        decision = f"refit did not converge ({refit.status}): not a result"
-                        error, method = None, "refit did not converge"
-                elif sc.p_value >= alpha_c:
-                    decision = f"not refitted: p = {sc.p_value:.2g} >= {alpha_c:.2g}"
-                elif not sc.identifiable:
-                    decision = "not refitted: not identifiable beside the baseline parameters"
-                else:
-                    decision = f"not refitted: ranked {rank + 1} (only the top {refit_top} are)"
-                reports.append(
-                    CandidateReport(
-                        effect=name,
-                        score=float(sc.statistic),
-                        p_value=float(sc.p_value),
-                        dof=int(sc.dof),
-                        direction={
-                            n: float(d)
-                            for n, d in zip(spec.tested, np.asarray(sc.direction), strict=False)
-                        },
-                        identifiable=bool(sc.identifiable),
-                        error_if_added=error,
-                        error_if_added_method=method,
-                        refit=refit,
-                        decision=decision,
-                        seconds=time.perf_counter() - t_c,
-                    )
-                )
-        finally:
-            ahead.close()
-        reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
-        if not significant:  # the spectrum's sign only
-            order_report = _model_order(
-                current, selected_values, n_cand, alpha, refits, say, index, None
-            )
-        if order_report is not None:
-            reports.append(order_report[0])
-            if order_report[1] is not None:
-                kept.append(order_report[1])
-        for name, why in untestable.items():
-            reports.append(
-                CandidateReport(
-                    effect=name,
-                    score=math.nan,
-                    p_value=math.nan,
-                    dof=0,
-                    direction={},
-                    identifiable=False,
-                    error_if_added=None,
-                    error_if_added_method="no score test",
-                    decision=f"not tested: {why}",
-                )
-            )
-        timings[f"round {index + 1} refits"] = time.perf_counter() - t0
-        top = ranked[0][0] if ranked else None
-        top_decision = reports[0].decision if ranked else ""
-        best = _best(kept, len(current.names))
-        if best is None:
-            if top is None:
-                reasons.append("no candidate could be tested: the loop stops")
-            elif ranked[0][1][1].p_value >= alpha_c:
-                reasons.append(
-                    "no candidate is significant: the loop stops (top score: "
-                    f"{top}, p = {ranked[0][1][1].p_value:.2g} >= {alpha_c:.2g})"
-                )
-            else:
-                reasons.append(
-                    f"no candidate is kept: the loop stops (top score: {top}, p = "
-                    f"{ranked[0][1][1].p_value:.2g}: {top_decision})"
-                )
-            rounds.append(
-                Round(index, current, tuple(selected), diagnostics, reports, None, reasons)
-            )
-            break
-        name, refit, spec, why, bics = best
-        lead = (
-            f"score test ranks {top} first; "
-            if top == name
-            else f"score test ranks {top} first, but {top} was not chosen ({top_decision}); "
-        )
-        reasons.append(
-            f"{lead}{name} refitted: error {current.error:.4g} -> {refit.error:.4g}; kept ({why})"
-        )
-        for alt, delta in aliases(bics, name).items():
-            alt_fit = next(k[1] for k in kept if k[0] == alt)
-            found.append((name, alt, alt_fit, delta, refit))
-            reasons.append(
-                f"{alt} is an alias of {name}: its refit's BIC is {delta:.1f} higher (below "
-                f"{ALIAS_BIC:g}: the data do not tell them apart)"
-            )
-        rounds.append(Round(index, current, tuple(selected), diagnostics, reports, name, reasons))
-        smaller = SUBSUMES.get(name)
-        if smaller in selected:  # the larger effect replaces the one it holds
-            selected.remove(smaller)
-            selected_values.pop(smaller)
-            reasons.append(f"{name} holds {smaller}: it replaces it")
-        if name not in selected:  # the model order can grow more than once
-            selected.append(name)
-        selected_values[name] = _effect_values(refit, spec.refit)
-        current = refit
-        if name == "n_modes":  # the model order grows: later rounds use its composite
-            base = base.replace(n_modes=refit.context.problem.n_modes)
-            comp = _composite_model(base, specs, base.free)
-        if len(selected) > 1:
-            earlier = ", ".join(n for n in selected if n != name)
-            say(f"round {index + 1}: re-test earlier picks ({earlier})")
-            removal = _removal(comp, by_name, n_cand, alpha, refits)
-            t0 = time.perf_counter()
-            survivors, (current, selected_values), said = backward_eliminate(
-                selected, [name], (current, dict(selected_values)), removal
-            )
-            timings[f"round {index + 1} re-tests"] = time.perf_counter() - t0
-            dropped = [n for n in selected if n not in survivors]
-            selected[:] = survivors
-            for n in selected:
-                if n != MODEL_ORDER.name:
-                    selected_values[n] = _effect_values(current, by_name[n].refit)
-            reasons.extend(said)
-            elimination.extend(said)
-            if dropped:
-                reasons.append(
-                    f"final set after the re-tests: {', '.join(selected)} (fitted jointly)"
-                )
-                counted -= 1
-                reasons.append(
-                    "this round exchanged a pick for another: it does not count against "
-                    f"max_rounds ({max_rounds})"
-                )
+    # ---------------------------------------------------------------------------------
+    # Main loop: rounds of score tests, refits and re-tests
+    # ---------------------------------------------------------------------------------
+    state = _init(base, comp, current)
+    while not _terminate(state, search):
+        state = _step(state, search)
     timings["loop"] = time.perf_counter() - t_all
 
-    # Aliases of the final set: each alternative a round found, swapped in for the pick
-    # it rivals, against the final joint fit; one that pays there replaces the pick.
-    def swap(changes, state, picks):
-        if any(MODEL_ORDER.name in (c, a) for c, a, _ in changes):  # a structure, not a slot
-            return None
-        t0 = time.perf_counter()
-        words = " and ".join(f"{a} in place of {c}" for c, a, _ in changes)
-        say(f"alias check: {words}")
-        values = {
-            n: _effect_values(state, by_name[n].refit) for n in picks if n != MODEL_ORDER.name
-        }
-        swapped = _swap(
-            comp,
-            state,
-            [(by_name[c], by_name[a], alt_fit) for c, a, alt_fit in changes],
-            values,
-            refits,
-        )
-        timings[f"alias check {words}"] = time.perf_counter() - t0
-        return swapped if swapped.converged else None
-
-    def delta_bic(other, state):
-        n_ref = _n_eff(state.n_obs, _lag1(state))
-        return _bic(other, n_ref) - _bic(state, n_ref)
-
-    # After an exchange every pick is re-tested beside the new one (the picks made to
-    # make up for the imitation it replaced may be redundant now), and the aliases are
-    # settled again where that removed one.
-    for _ in range(len(selected) + 1):
-        selected, current, settled, exchanged, found = exchange_aliases(
-            found, selected, current, swap, delta_bic
-        )
-        elimination.extend(exchanged)
-        if not exchanged or len(selected) < 2:
-            break
-        say(f"re-test every pick after the exchange ({', '.join(selected)})")
-        t0 = time.perf_counter()
-        values = {
-            n: _effect_values(current, by_name[n].refit) for n in selected if n != MODEL_ORDER.name
-        }
-        rule = _removal(comp, by_name, n_cand, alpha, refits, "after the exchange")
-        survivors, (current, _), said = backward_eliminate(selected, [], (current, values), rule)
-        timings["re-tests after the exchange"] = time.perf_counter() - t0
-        elimination.extend(said)
-        if survivors == selected:
-            break
-        selected = survivors
-    selected_values = {
-        n: _effect_values(current, by_name[n].refit) for n in selected if n != MODEL_ORDER.name
-    }
+    # ---------------------------------------------------------------------------------
+    # Finish up: the exchange of aliases, the verdict, vacuum from air
+    # ---------------------------------------------------------------------------------
+    selected, current, settled, elimination = _settle_aliases(state, search)
+    comp, base = state.comp, state.base
     alias_list = []
     for chosen, alt, alt_fit, delta in settled:
         alt_set = tuple(alt if n == chosen else n for n in selected)
@@ -1281,27 +908,9 @@ def close_loop(
     if vacuum_from_air and {"air", "vacuum"} <= {e.atmosphere for e in base.experiments}:
         t0 = time.perf_counter()
         say("vacuum from air (the air traces fitted alone, before and after)")
-
-        def air_only(result, effects):
-            # A vacuum record's own parameters stay at their estimates (pinned).
-            prob = result.context.problem
-            vacuum = {
-                k
-                for k, e in zip(prob.record_keys, prob.experiments, strict=True)
-                if e.atmosphere == "vacuum"
-            }
-            free = [
-                p.restarted(result.values[p.name])
-                for p in prob.free
-                if (record_parameter(p.name) or ("", ""))[1] not in vacuum
-            ]
-            return extrapolation(
-                comp.fit(free, effects, hold_out="vacuum", options=refits, throw=False),
-                preset=False,
-            )
-
-        before = air_only(baseline, {})
-        after = before if not selected else air_only(current, selected_values)
+        values = _values(current, selected, by_name)
+        before = _air_only(comp, baseline, {}, refits)
+        after = before if not selected else _air_only(comp, current, values, refits)
         vfa = {
             "error_before": before.error,
             "error_after": after.error,
@@ -1310,7 +919,7 @@ def close_loop(
         }
         timings["vacuum from air"] = time.perf_counter() - t0
     return LoopResult(
-        rounds=rounds,
+        rounds=list(state.rounds),
         selected=tuple(selected),
         final=current,
         baseline=baseline,
@@ -1336,8 +945,605 @@ def close_loop(
     )
 
 
-#: The model order as a candidate (no parameter: `fitting.loop._departures`).
-MODEL_ORDER = CandidateSpec("n_modes", (), {}, {})
+# ---------------------------------------------------------------------------------
+# The search's state and its fixed settings
+# ---------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class _Search:
+    """What the search holds fixed once set up: the library (`specs`, and `by_name`
+    with the carried candidates and the model order), `close_loop`'s options, the
+    refits' `FitOptions`, the `policy`, the progress callback `say`, and `timings`, the
+    record each stage's seconds are written into."""
+
+    specs: list[CandidateSpec]
+    by_name: dict[str, CandidateSpec]
+    alpha: float
+    refit_top: int | None
+    max_rounds: int
+    refits: FitOptions
+    workers: int
+    policy: RefitPolicy
+    say: Callable[[str], None]
+    timings: dict[str, float]
+
+
+@dataclasses.dataclass(frozen=True)
+class _LoopState:
+    """The search between rounds."""
+
+    # Updated where the model order grows: the problem and its composite model.
+    base: Problem
+    comp: Composite
+    # Updated every round that picks: the current model and its selection.
+    current: FitResult
+    selected: tuple[str, ...]
+    selected_values: dict[str, dict[str, float]]
+    # Appended every round: the rounds' records, the aliases they found `(chosen,
+    # alternative, the alternative's refit, BIC difference, the fit it was measured
+    # against)`, the re-tests' sentences; the last round's candidate count.
+    rounds: tuple[Round, ...]
+    found: tuple[tuple[str, str, FitResult, float, FitResult], ...]
+    elimination: tuple[str, ...]
+    n_cand: int
+    # Used for termination: the rounds run, those that grew the selection, the stop.
+    index: int
+    counted: int
+    stopped: bool
+
+
+def _baseline_fit(base: Problem, specs, fit: FitOptions, say):
+    """The baseline fit inside the composite model, refitted with the baseline's log
+    coordinates signed where it does not converge. Returns `(base, comp, fit,
+    warnings)`; raises `FitError` where neither converges."""
+    comp = _composite_model(base, specs, base.free)
+    say(f"baseline fit ({', '.join(base.names)} free; {fit.starts} start(s))")
+    current = comp.fit(base.free, options=fit, throw=False)
+    warnings = []
+    signed = _signed_baseline(base.free) if not current.converged else None
+    if signed is not None:
+        # A log coordinate has no minimum where the data want the parameter at or below
+        # 0 (C1 with the drag held elsewhere: a tip mass under torque shaping, as the
+        # reduced drag model on an output-feedback slew); a signed one has, and the
+        # score tests need the baseline at a stationary point.
+        free, names = signed
+        ran = ", ".join(f"{n} = {current.values[n]:.3g}" for n in names)
+        say(f"baseline fit again ({', '.join(names)} signed; {fit.starts} start(s))")
+        base = base.replace(free=free)
+        comp = _composite_model(base, specs, base.free)
+        again = comp.fit(base.free, options=fit, throw=False)
+        if again.converged:
+            values = ", ".join(
+                f"{n} = {again.values[n]:.4g} +- {again.stderr.get(n, math.nan):.2g}" for n in names
+            )
+            warnings.append(
+                f"the baseline fit with {', '.join(names)} positive (log coordinate) did "
+                f"not converge ({current.status}: {ran} after {fit.max_steps} steps, running "
+                f"towards 0); refitted with {', '.join(names)} signed: {values}; every "
+                "later fit keeps the signed coordinate"
+                + (
+                    ". A negative drag coefficient is not physical: the baseline holds the "
+                    "drag where a missing departure is"
+                    if any(again.values[n] < 0 for n in names)
+                    else ""
+                )
+            )
+        current = again
+    if not current.converged:
+        raise FitError(f"the baseline fit did not converge ({current.status}): no loop")
+    return base, comp, current, warnings
+
+
+def _init(base: Problem, comp: Composite, baseline: FitResult) -> _LoopState:
+    """The search before its first round: the baseline, nothing selected."""
+    return _LoopState(
+        base=base,
+        comp=comp,
+        current=baseline,
+        selected=(),
+        selected_values={},
+        rounds=(),
+        found=(),
+        elimination=(),
+        n_cand=1,
+        index=0,
+        counted=0,
+        stopped=False,
+    )
+
+
+def _terminate(state: _LoopState, search: _Search) -> bool:
+    """Whether the search stops: a round found nothing to keep, or `max_rounds` rounds
+    grew the selection (a round that exchanged a pick does not count), or twice that
+    many ran."""
+    return (
+        state.stopped or state.counted >= search.max_rounds or state.index >= 2 * search.max_rounds
+    )
+
+
+def _values(current: FitResult, selected, by_name) -> dict[str, dict[str, float]]:
+    """Each selected candidate's fitted parameters (the structural ones have none)."""
+    return {
+        n: _effect_values(current, by_name[n].refit)
+        for n in selected
+        if not by_name[n].structural()
+    }
+
+
+# ---------------------------------------------------------------------------------
+# One round: score tests, refits, the pick and the re-tests
+# ---------------------------------------------------------------------------------
+
+
+def _step(state: _LoopState, search: _Search) -> _LoopState:
+    """One round: diagnostics and score tests of the current model, the refits of the
+    significant candidates (`_round_refits`), the pick of the lowest BIC among the kept
+    ones with its aliases, and the re-tests of the earlier picks beside it."""
+    index, say, timings = state.index, search.say, search.timings
+    counted = state.counted + 1
+    current = state.current
+    t0 = time.perf_counter()
+    say(f"round {index + 1}: diagnostics")
+    diagnostics = _diagnostics(current, current.context.problem)
+    timings[f"round {index + 1} diagnostics"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    say(f"round {index + 1}: score tests")
+    scores, untestable = _score_all(
+        current, state.base, list(state.selected), state.selected_values, search.specs
+    )
+    timings[f"round {index + 1} score tests"] = time.perf_counter() - t0
+    n_cand = len(scores) + len(untestable)
+    alpha_c = search.alpha / max(1, n_cand)
+    ranked = sorted(scores.items(), key=lambda kv: (kv[1][1].p_value, -kv[1][1].statistic))
+    t0 = time.perf_counter()
+    reports, kept = _round_refits(state, search, ranked, n_cand, alpha_c)
+    reports += [_untested(name, why) for name, why in untestable.items()]
+    timings[f"round {index + 1} refits"] = time.perf_counter() - t0
+    top = ranked[0][0] if ranked else None
+    top_decision = reports[0].decision if ranked else ""
+    best = _best(kept, len(current.names))
+    reasons: list[str] = []
+    if best is None:
+        if top is None:
+            reasons.append("no candidate could be tested: the loop stops")
+        elif ranked[0][1][1].p_value >= alpha_c:
+            reasons.append(
+                "no candidate is significant: the loop stops (top score: "
+                f"{top}, p = {ranked[0][1][1].p_value:.2g} >= {alpha_c:.2g})"
+            )
+        else:
+            reasons.append(
+                f"no candidate is kept: the loop stops (top score: {top}, p = "
+                f"{ranked[0][1][1].p_value:.2g}: {top_decision})"
+            )
+        done = Round(index, current, state.selected, diagnostics, reports, None, reasons)
+        return dataclasses.replace(
+            state,
+            rounds=state.rounds + (done,),
+            n_cand=n_cand,
+            index=index + 1,
+            counted=counted,
+            stopped=True,
+        )
+    name, refit, spec, why, bics = best
+    lead = (
+        f"score test ranks {top} first; "
+        if top == name
+        else f"score test ranks {top} first, but {top} was not chosen ({top_decision}); "
+    )
+    reasons.append(
+        f"{lead}{name} refitted: error {current.error:.4g} -> {refit.error:.4g}; kept ({why})"
+    )
+    found = list(state.found)
+    for alt, delta in aliases(bics, name).items():
+        alt_fit = next(k[1] for k in kept if k[0] == alt)
+        found.append((name, alt, alt_fit, delta, refit))
+        reasons.append(
+            f"{alt} is an alias of {name}: its refit's BIC is {delta:.1f} higher (below "
+            f"{ALIAS_BIC:g}: the data do not tell them apart)"
+        )
+    rounds = state.rounds + (
+        Round(index, current, state.selected, diagnostics, reports, name, reasons),
+    )
+    selected = list(state.selected)
+    selected_values = dict(state.selected_values)
+    if spec.parent in selected:  # the larger law replaces the one it holds
+        selected.remove(spec.parent)
+        selected_values.pop(spec.parent)
+        reasons.append(f"{name} holds {spec.parent}: it replaces it")
+    if name not in selected:  # the model order can grow more than once
+        selected.append(name)
+    selected_values[name] = _effect_values(refit, spec.refit)
+    current = refit
+    base, comp = state.base, state.comp
+    if spec.structural():  # the model order grows: later rounds use its composite
+        base = base.replace(n_modes=refit.context.problem.n_modes)
+        comp = _composite_model(base, search.specs, base.free)
+    elimination = list(state.elimination)
+    if len(selected) > 1:
+        earlier = ", ".join(n for n in selected if n != name)
+        say(f"round {index + 1}: re-test earlier picks ({earlier})")
+        removal = _removal(comp, search.by_name, n_cand, search.alpha, search.refits)
+        t0 = time.perf_counter()
+        survivors, (current, selected_values), said = backward_eliminate(
+            selected, [name], (current, dict(selected_values)), removal
+        )
+        timings[f"round {index + 1} re-tests"] = time.perf_counter() - t0
+        dropped = [n for n in selected if n not in survivors]
+        selected = survivors
+        selected_values.update(_values(current, selected, search.by_name))
+        reasons.extend(said)
+        elimination.extend(said)
+        if dropped:
+            reasons.append(f"final set after the re-tests: {', '.join(selected)} (fitted jointly)")
+            counted -= 1
+            reasons.append(
+                "this round exchanged a pick for another: it does not count against "
+                f"max_rounds ({search.max_rounds})"
+            )
+    return _LoopState(
+        base=base,
+        comp=comp,
+        current=current,
+        selected=tuple(selected),
+        selected_values=selected_values,
+        rounds=rounds,
+        found=tuple(found),
+        elimination=tuple(elimination),
+        n_cand=n_cand,
+        index=index + 1,
+        counted=counted,
+        stopped=False,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class _RoundSetting:
+    """What one round's refit decisions read: the round's model and its error `e0`,
+    the candidates to refit (`will_refit`), each one's error predicted by its score,
+    whether the model order comes first, the Bonferroni count and level."""
+
+    label: str
+    current: FitResult
+    e0: float
+    will_refit: frozenset[str]
+    predicted: dict[str, float]
+    order_first: bool
+    n_cand: int
+    alpha: float
+    alpha_c: float
+
+
+@dataclasses.dataclass(frozen=True)
+class _BestSoFar:
+    """The round's best kept refit so far: its error, its residual's noise floor, its
+    drop of the sum of squares and its name (`inf` error before one is kept)."""
+
+    error: float = math.inf
+    floor: float = 0.0
+    drop: float = 0.0
+    name: str | None = None
+
+
+def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha_c: float):
+    """The refits of one round's significant candidates, most promising first, each
+    passed over where `search.policy` says a kept refit leaves no room for it; and
+    the model order, which comes first where it is kept. Returns `(reports, kept)`:
+    one `CandidateReport` per ranked candidate (in rank order; the model order's row
+    after them, where made) and the kept refits `(name, refit, spec, n_eff, k_extra)`."""
+    current = state.current
+    label = f"round {state.index + 1}"
+    e0 = current.error
+    will_refit = frozenset(
+        name
+        for rank, (name, (_, sc)) in enumerate(ranked)
+        if (search.refit_top is None or rank < search.refit_top)
+        and sc.p_value < alpha_c
+        and sc.identifiable
+    )
+    # The score statistic is on the prewhitened residuals: its drop of the plain
+    # sum of squares is the statistic times the plain residual variance.
+    s2_plain = e0**2 / max(1, current.n_obs - len(current.names))
+    predicted = {
+        name: math.sqrt(max(e0**2 - sc.statistic * s2_plain, 0.0)) for name, (_, sc) in ranked
+    }
+    # Refit the most promising first (by the score's predicted error), so that once a
+    # kept refit leaves only noise the rest can be passed over: the refits of wrong
+    # candidates are the costly ones (their parameters wander or run off to the null).
+    # A refinement of a selected law (backlash once gear compliance is in) goes first:
+    # it changes least of a model already shown to need that mechanism.
+    order = sorted(
+        range(len(ranked)),
+        key=lambda i: (
+            ranked[i][0] not in will_refit,
+            ranked[i][1][0].parent not in state.selected,
+            predicted[ranked[i][0]],
+            i,
+        ),
+    )
+    # The model order first: where a candidate is significant and the model with one
+    # mode more is kept (the current estimate simulated with it already passes the keep
+    # rule, or the spectrum asks for it), the round takes the mode and refits nothing
+    # else. A truncated model's residual is what every effect would be fitted to and
+    # imitate (with 3 of 5 modes nearly every departure is significant); each effect is
+    # tested again on the larger model next round.
+    significant = [name for name, _ in ranked if name in will_refit]
+    rival = significant[0] if significant else None
+    order_report = None
+    if significant:
+        order_report = _model_order(
+            current,
+            state.selected_values,
+            n_cand,
+            search.alpha,
+            search.refits,
+            search.say,
+            state.index,
+            rival,
+        )
+    order_first = order_report is not None and order_report[1] is not None
+    setting = _RoundSetting(
+        label, current, e0, will_refit, predicted, order_first, n_cand, search.alpha, alpha_c
+    )
+    # The refits that only the pass-over rule can stop run ahead, in `order`, on
+    # `workers` threads (`fitting.loop._ahead`): the same decisions and results.
+    specs_of = {ranked[i][0]: ranked[i][1] for i in order}
+
+    def job(name, specs_of=specs_of, at=(state.comp, current, dict(state.selected_values))):
+        spec, sc = specs_of[name]
+        return _refit_candidate(*at[:2], spec, sc, at[2], search.refits, search.policy)
+
+    ahead = RunAhead(
+        job,
+        [
+            ranked[i][0]
+            for i in order
+            if ranked[i][0] in will_refit
+            and not order_first
+            and ranked[i][1][0].parent not in will_refit
+        ],
+        search.workers,
+    )
+    reports, kept, best = [], [], _BestSoFar()
+    try:
+        for rank in order:
+            name, (spec, sc) = ranked[rank]
+            report, keep = _decide(name, spec, sc, rank, setting, best, ahead, search)
+            reports.append(report)
+            if keep is None:
+                continue
+            kept.append(keep)
+            refit = keep[1]
+            if refit.error < best.error:
+                best = _BestSoFar(refit.error, noise_floor(refit), current.cost - refit.cost, name)
+    finally:
+        ahead.close()
+    reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
+    if not significant:  # the spectrum's sign only
+        order_report = _model_order(
+            current,
+            state.selected_values,
+            n_cand,
+            search.alpha,
+            search.refits,
+            search.say,
+            state.index,
+            None,
+        )
+    if order_report is not None:
+        reports.append(order_report[0])
+        if order_report[1] is not None:
+            kept.append(order_report[1])
+    return reports, kept
+
+
+def _decide(name, spec, sc, rank, setting: _RoundSetting, best: _BestSoFar, ahead, search):
+    """One ranked candidate's row of the round: refitted (the result `ahead` ran) and
+    judged by the keep rule, or passed over with the reason. Returns `(report, kept
+    entry or None)`."""
+    policy = search.policy
+    refit, keep = None, None
+    error = setting.predicted[name]
+    method = "predicted from the score test's one-step estimate (no refit)"
+    t_c = time.perf_counter()
+    parent = spec.parent
+    refitted = name in setting.will_refit
+    e0 = setting.e0
+    drop_pred = e0**2 - setting.predicted[name] ** 2
+    # What the best kept refit so far left above its noise floor, of what the round's
+    # model left there (inf before one is kept).
+    at_floor = best.error <= policy.pass_over * best.floor
+    left, gap = best.error**2 - best.floor**2, e0**2 - best.floor**2
+    near_floor = at_floor or left <= policy.explained_share * gap
+    share = f"{100 * drop_pred / best.drop:.4g} % of that refit's drop" if best.drop else ""
+    if refitted and setting.order_first:
+        decision = (
+            "not refitted: the model order comes first (the n_modes row: its refit "
+            "is kept); the effects are tested again on the larger model in the "
+            "next round"
+        )
+    elif refitted and parent in setting.will_refit:
+        decision = (
+            f"not refitted: {name} holds {parent} (at its null); {parent} is "
+            f"refitted first, and {name}'s extra parameters are score-tested at "
+            f"{parent}'s estimate in the next round if it is kept"
+        )
+    elif refitted and near_floor and drop_pred < policy.alias_share * best.drop:
+        reached = (
+            f"within {policy.pass_over:g}x its residual's noise floor {best.floor:.4g}"
+            if at_floor
+            else f"{best.error / best.floor:.2g}x its residual's noise floor "
+            f"{best.floor:.4g}, leaving {100 * left / gap:.2g} % of the sum of "
+            f"squares above that floor (at most {100 * policy.explained_share:g} %)"
+        )
+        decision = (
+            f"not refitted: a kept refit ({best.name}) already reached error "
+            f"{best.error:.4g}, {reached}, and the score predicts this candidate "
+            f"{share} (an alias would need {100 * policy.alias_share:.0f} %, allowing "
+            "for a one-step prediction's understatement)"
+        )
+        ahead.skip(name)
+    elif refitted and not spec.secant and drop_pred < policy.smooth_share * best.drop:
+        decision = (
+            f"not refitted: a kept refit ({best.name}) already reached error "
+            f"{best.error:.4g}, and the score predicts this candidate {share}; "
+            "its law is smooth at its null, so its refit could be neither this "
+            "round's pick nor an alias of it unless that one-step prediction "
+            f"understated it {1 / policy.smooth_share:.0f}-fold (smooth candidates are "
+            f"passed over under {100 * policy.smooth_share:.0f} %); it is score-tested "
+            "again next round"
+        )
+        ahead.skip(name)
+    elif refitted:
+        search.say(f"{setting.label}: refit {name}")
+        (refit, starts_note), seconds = ahead.take(name)
+        t_c = time.perf_counter() - seconds
+        error, method, decision, keep = _judge_refit(name, spec, refit, starts_note, setting)
+    elif sc.p_value >= setting.alpha_c:
+        decision = f"not refitted: p = {sc.p_value:.2g} >= {setting.alpha_c:.2g}"
+    elif not sc.identifiable:
+        decision = "not refitted: not identifiable beside the baseline parameters"
+    else:
+        decision = f"not refitted: ranked {rank + 1} (only the top {search.refit_top} are)"
+    report = CandidateReport(
+        effect=name,
+        score=float(sc.statistic),
+        p_value=float(sc.p_value),
+        dof=int(sc.dof),
+        direction={
+            n: float(d) for n, d in zip(spec.tested, np.asarray(sc.direction), strict=False)
+        },
+        identifiable=bool(sc.identifiable),
+        error_if_added=error,
+        error_if_added_method=method,
+        refit=refit,
+        decision=decision,
+        seconds=time.perf_counter() - t_c,
+    )
+    return report, keep
+
+
+def _judge_refit(name, spec, refit: FitResult, starts_note: str, setting: _RoundSetting):
+    """A refit's error, method and decision for the report, and its kept entry `(name,
+    refit, spec, n_eff, k_extra)` where the keep rule keeps it (else `None`)."""
+    current = setting.current
+    if not refit.converged:
+        decision = f"refit did not converge ({refit.status}): not a result"
+        return None, "refit did not converge", decision, None
+    method = "refitted with its parameters free"
+    if starts_note:
+        method += f" ({starts_note})"
+    n_eff = _n_eff(refit.n_obs, _lag1(refit))
+    k_extra = len(refit.names) - len(current.names)
+    dec = keep_effect(
+        current.cost,
+        refit.cost,
+        n_eff,
+        k_extra,
+        len(current.names),
+        n_candidates=setting.n_cand,
+        alpha=setting.alpha,
+        n_one_sided=_one_sided_count(spec, refit.names, current.names),
+        name=name,
+    )
+    decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
+    keep = (name, refit, spec, n_eff, k_extra) if dec.keep else None
+    return refit.error, method, decision, keep
+
+
+def _untested(name: str, why: str) -> CandidateReport:
+    """The row of a candidate whose score test could not be made."""
+    return CandidateReport(
+        effect=name,
+        score=math.nan,
+        p_value=math.nan,
+        dof=0,
+        direction={},
+        identifiable=False,
+        error_if_added=None,
+        error_if_added_method="no score test",
+        decision=f"not tested: {why}",
+    )
+
+
+# ---------------------------------------------------------------------------------
+# After the rounds: the aliases settled against the final fit
+# ---------------------------------------------------------------------------------
+
+
+def _settle_aliases(state: _LoopState, search: _Search):
+    """Each alias a round found, swapped in for the pick it rivals against the final
+    joint fit (`exchange_aliases`); one that pays replaces the pick, and every pick is
+    then re-tested beside the new one (the picks made to make up for the imitation it
+    replaced may be redundant now), the aliases settled again where that removed one.
+    Returns `(selected, final fit, settled aliases, elimination sentences)`."""
+    comp, by_name, say, timings = state.comp, search.by_name, search.say, search.timings
+    refits, n_cand = search.refits, state.n_cand
+
+    def swap(changes, at, picks):
+        if any(by_name[c].structural() or by_name[a].structural() for c, a, _ in changes):
+            return None  # a structure, not a slot
+        t0 = time.perf_counter()
+        words = " and ".join(f"{a} in place of {c}" for c, a, _ in changes)
+        say(f"alias check: {words}")
+        swapped = _swap(
+            comp,
+            at,
+            [(by_name[c], by_name[a], alt_fit) for c, a, alt_fit in changes],
+            _values(at, picks, by_name),
+            refits,
+        )
+        timings[f"alias check {words}"] = time.perf_counter() - t0
+        return swapped if swapped.converged else None
+
+    def delta_bic(other, at):
+        n_ref = _n_eff(at.n_obs, _lag1(at))
+        return _bic(other, n_ref) - _bic(at, n_ref)
+
+    selected, current, found = list(state.selected), state.current, list(state.found)
+    elimination = list(state.elimination)
+    settled = []
+    for _ in range(len(selected) + 1):
+        selected, current, settled, exchanged, found = exchange_aliases(
+            found, selected, current, swap, delta_bic
+        )
+        elimination.extend(exchanged)
+        if not exchanged or len(selected) < 2:
+            break
+        say(f"re-test every pick after the exchange ({', '.join(selected)})")
+        t0 = time.perf_counter()
+        rule = _removal(comp, by_name, n_cand, search.alpha, refits, "after the exchange")
+        survivors, (current, _), said = backward_eliminate(
+            selected, [], (current, _values(current, selected, by_name)), rule
+        )
+        timings["re-tests after the exchange"] = time.perf_counter() - t0
+        elimination.extend(said)
+        if survivors == selected:
+            break
+        selected = survivors
+    return selected, current, settled, elimination
+
+
+def _air_only(comp: Composite, result: FitResult, effects, options: FitOptions):
+    """`result`'s air traces fitted alone (`effects` switched on), the vacuum predicted
+    (`fitting.loop._extrapolate.extrapolation`). A vacuum record's own parameters stay
+    at their estimates (pinned)."""
+    prob = result.context.problem
+    vacuum = {
+        k
+        for k, e in zip(prob.record_keys, prob.experiments, strict=True)
+        if e.atmosphere == "vacuum"
+    }
+    free = [
+        p.restarted(result.values[p.name])
+        for p in prob.free
+        if (record_parameter(p.name) or ("", ""))[1] not in vacuum
+    ]
+    return extrapolation(
+        comp.fit(free, effects, hold_out="vacuum", options=options, throw=False),
+        preset=False,
+    )
 
 
 def _model_order(current, selected_values, n_cand, alpha, options, say, index, rival):
@@ -1371,7 +1577,7 @@ def _model_order(current, selected_values, n_cand, alpha, options, say, index, r
 
     def report(error, method, decision, refit=None):
         return CandidateReport(
-            effect="n_modes",
+            effect=MODEL_ORDER.name,
             score=math.nan,
             p_value=math.nan,
             dof=1,
@@ -1411,7 +1617,7 @@ def _model_order(current, selected_values, n_cand, alpha, options, say, index, r
         dec = rule(refit.cost, n_eff)
         decision = f"{why}: refitted with {n + 1} modes; {dec.reason}"
         if dec.keep:
-            keep = ("n_modes", refit, MODEL_ORDER, n_eff, 1)
+            keep = (MODEL_ORDER.name, refit, MODEL_ORDER, n_eff, 1)
         error, method = refit.error, f"refitted with {n + 1} modes"
     else:
         decision = f"{why}: the refit with {n + 1} modes did not converge ({refit.status})"
@@ -1426,7 +1632,7 @@ def _removal(comp, by_name, n_cand, alpha, options, beside="beside the later pic
 
     def removal(n, state):
         fit_, values_ = state
-        if n == MODEL_ORDER.name:
+        if by_name[n].structural():
             return Removal(False, math.inf, f"{n} stays: the model order is not re-tested")
         reduced = _without(comp, fit_, by_name[n], values_, options)
         if not reduced.converged:
