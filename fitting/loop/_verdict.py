@@ -233,7 +233,7 @@ def more_modes_blocks(result, extra: int = MORE_MODES) -> list[Block] | None:
         for c, y in ef.measured.channels.items():
             y = np.asarray(y, float)
             r = np.asarray(outputs[c], float)[e.window] - y
-            out.append(Block(k, e.label, e.atmosphere, c, t, y, r, estimate_noise(r, dt)))
+            out.append(Block(k, e.label, e.atmosphere, c, t, y, r, estimate_noise(r, dt, y=y)))
     return out
 
 
