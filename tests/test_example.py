@@ -33,7 +33,13 @@ from tests.helpers import EXAMPLES
 GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "example_closeloop.json"
 
 
+# The suite's longest test (a few minutes: the whole loop, every candidate compiled):
+# the second command's (`python -m pytest -q -m family`, which CI runs too), so that
+# the first stays within its time (issue 35). The loop's behaviours are the first's
+# (tests/test_loop.py and its neighbours), the command's plumbing too
+# (tests/test_loop_progress.py, tests/test_outputs.py).
 @pytest.mark.slow
+@pytest.mark.family
 def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
     from jslew.cli import main
 
