@@ -19,10 +19,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax.numpy as jnp
 import numpy as np
 
 import jslew
 from jslew import InvalidInput
+from jslew.internal import filter_jit
 
 from ..optimisation._fit import experiment_rows, fit
 from ..optimisation._result import FitResult, _clean
@@ -143,20 +145,26 @@ def _preset_error(problem: Problem, ks) -> float:
         e = problem.experiments[k]
         model = problem.models[k]
         t = np.asarray(e.trace.t, float)[e.window]
-        sim = jslew.simulate(
-            model,
-            t,
-            slew_deg=e.slew_deg,
-            rtol=problem.rtol,
-            atol=problem.atol,
-            solver=problem.solver,
-            throw=False,
+        outputs, status = _preset_outputs(
+            model, t, jnp.asarray(e.slew_deg, float), problem.rtol, problem.atol, problem.solver
         )
-        if int(sim.status) != 0:
+        if int(status) != 0:
             return math.nan
         chans = problem.channels
         measured.append(
             jslew.Trace(t=t, channels={c: np.asarray(e.trace.channels[c])[e.window] for c in chans})
         )
-        models.append(jslew.Trace(t=t, channels={c: np.asarray(sim.outputs[c]) for c in chans}))
+        models.append(jslew.Trace(t=t, channels={c: np.asarray(outputs[c]) for c in chans}))
     return float(jslew.error_figure(measured, models))
+
+
+@filter_jit
+def _preset_outputs(model, ts, slew_deg, rtol, atol, solver):
+    """The preset's outputs at `ts` and the solve's status: one host-called program,
+    which the CLI's program cache holds (`jslew.internal.filter_jit`), so that a warm
+    `jslew fit` loads it instead of tracing the solve again (about 3 s of its process,
+    `benchmarks/README.md` "startup")."""
+    sim = jslew.simulate(
+        model, ts, slew_deg=slew_deg, rtol=rtol, atol=atol, solver=solver, throw=False
+    )
+    return sim.outputs, sim.status
