@@ -19,7 +19,7 @@ phase, the quantised channel and its step (2 to 12 noise standard deviations):
 | --- | --- | --- |
 | `white` | 50 Hz | white |
 | `ar1_0.5`, `ar1_0.8`, `ar1_0.95` | 50 Hz | AR(1), lag-one correlation 0.5 / 0.8 / 0.95 |
-| `hum50_100`, `hum60_100` | 100 Hz | white + 50 Hz hum (a line at Nyquist) / 60 Hz (aliased to 40 Hz) |
+| `hum50_100`, `hum60_100` | 100 Hz | white + 50 Hz hum (at Nyquist) / 60 Hz (at 40 Hz) |
 | `hum50_200`, `hum60_200` | 200 Hz | white + 50 / 60 Hz hum |
 | `quant` | 50 Hz | white, one channel on an ADC grid (step 2 to 12 sigma) |
 | `ar_hum` | 100 Hz | AR(1) 0.8 + 50 or 60 Hz hum |

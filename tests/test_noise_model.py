@@ -80,7 +80,9 @@ def test_hum_is_found_at_its_alias_and_counted_as_noise(mains, rate, n, apparent
         hum = 0.8 * np.sin(2 * np.pi * mains * t + rng.uniform(0, 2 * np.pi))
         x = rng.standard_normal(n) + hum
         nm = estimate_noise(x, 1 / rate)
-        assert any(abs(f - apparent) < 0.1 for f in nm.hum_hz), (nm.hum_hz, apparent)
+        # At Nyquist the line is (-1)^t 0.8 sin(phase): found where it has power.
+        if np.mean(hum**2) > 0.05:
+            assert any(abs(f - apparent) < 0.1 for f in nm.hum_hz), (nm.hum_hz, apparent)
         truth = np.mean((x - x.mean()) ** 2)
         assert abs(nm.variance / truth - 1) < 0.15, (nm.variance, truth)
         assert innovations_p(x, nm) > 1e-3
@@ -105,8 +107,9 @@ def test_no_hum_is_found_in_white_noise_and_a_mode_is_not_hum():
 
 def test_quantisation_grid_floor_and_whiteness():
     """A channel on a coarse ADC grid (step 2 to 12 noise sigmas): the grid is found,
-    the floor is sigma^2 + q^2/12 on average and the residual's noise per record, and the innovations pass where the plain residual,
-    whose rounding error follows the signal, fails."""
+    the floor is sigma^2 + q^2/12 on average and the residual's noise per record, and
+    the innovations pass where the plain residual, whose rounding error follows the
+    signal, fails."""
     rng = np.random.default_rng(13)
     t = np.arange(401) * 0.02
     sig = slew(t, 50.0)
@@ -142,10 +145,9 @@ def test_floor_is_not_inflated_by_a_misfit_where_the_panel_responds():
     ratios, whole, p = [], [], []
     for k in range(20):
         noise = rng.standard_normal(t.size)
-        misfit = (
-            6 * np.exp(-0.5 * t) * np.sin(2 * np.pi * 0.35 * t + k)
-            + 4 * np.exp(-0.3 * t) * np.sin(2 * np.pi * 3.3 * t)
-        )
+        misfit = 6 * np.exp(-0.5 * t) * np.sin(2 * np.pi * 0.35 * t + k) + 4 * np.exp(
+            -0.3 * t
+        ) * np.sin(2 * np.pi * 3.3 * t)
         r = misfit - noise  # model - data, the data slew + noise
         nm = estimate_noise(r, 0.02, y=slew(t) + noise)
         ratios.append(nm.variance / np.mean(noise**2))

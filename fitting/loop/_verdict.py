@@ -1,13 +1,25 @@
 r"""The close-the-loop verdict: is what is left of the residual noise, and if not, what
 does it look like?
 
-**Explained** only where both hold for the final fit:
+**Explained** exactly where the final residual is consistent with its fitted noise
+model (`fitting.statistics._noise`: per channel an AR($p$) part, $p$ by BIC, mains hum
+lines at their aliases, Nyquist included, and a quantisation grid's rounding bias),
+that is where both hold for the final fit:
 
 1. its error is within `FLOOR_FACTOR` (1.5) times the noise floor
-   (`fitting.statistics._noise.noise_floor`: coloured noise and hum counted), and
-2. every fitted channel's residual, prewhitened by its own noise model, passes the
-   Ljung-Box test (`fitting.statistics._noise.whiteness`, 1 % Bonferroni-corrected over the
-   channels).
+   (`fitting.statistics._noise.noise_floor`: the noise model's variance, with
+   coloured noise, hum and quantisation counted, and its colour kept only where the
+   noise band, the bins where the data are mostly noise, agrees: a misfit where the
+   panel responds is not counted as noise), and
+2. every fitted channel's innovations under its noise model (the residual less the
+   hum lines and rounding bias, filtered by the AR polynomial) pass the Ljung-Box
+   test with $h - p$ degrees of freedom (`fitting.statistics._noise.whiteness`, 1 %
+   Bonferroni-corrected over the channels).
+
+Calibration (`benchmarks/verdict_controls.py`, benchmarks/README.md "The verdict on
+no-effect controls"): the truth's own model fitted to its noisy traces is called
+unexplained at about the tests' level under white, AR(1) up to 0.95, 50/60 Hz hum
+sampled at 100 and 200 Hz, quantisation and AR(1) with hum.
 
 Where (1) holds and (2) fails, the **model order** is checked: the same estimate
 simulated with `MORE_MODES` more panel modes. If that residual passes (1) and (2), what
@@ -250,7 +262,7 @@ def judge(final, baseline, selected: Sequence[str], *, model_order: bool = True)
     """The verdict on `final` (the loop's final fit; `baseline` its first, `selected`
     the effects in it); `model_order`: make the model-order check where it applies."""
     bs = blocks(final)
-    floor = noise_floor(final)
+    floor = _floor(bs) if bs else noise_floor(final)
     error = final.error
     at_floor = error <= FLOOR_FACTOR * floor
     white = whiteness(bs)

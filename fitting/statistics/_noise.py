@@ -26,9 +26,9 @@ fitted in three steps, each stated with its reason:
    frequency's harmonics (folded into $[0, f_s/2]$, Nyquist included; a harmonic that
    folds below two bins is an offset, not hum), within `hum_search_hz` times the
    harmonic (mains drifts by a fraction of its frequency), the largest periodogram
-   bin is a line where it exceeds the local level (running median of the periodogram
-   over `smooth_bins` bins either side, over $\ln 2$) by more than chance over the
-   bins searched allows ($P/S > -\ln(\alpha/M)$, $\alpha$ = `hum_alarm`). A line is
+   bin is a line where it exceeds the local level (running median of the Hann-tapered
+   periodogram over `smooth_bins` bins either side, over $\ln 2$) by more than chance
+   over the bins searched allows (`_hum`: $\alpha$ = `hum_alarm`). A line is
    a sinusoid fitted by least squares at the frequency that maximises its
    projection (within one bin of the peak; at exactly Nyquist it is
    $c\,(-1)^t$), and subtracted; its power (the mean square of its samples) is
@@ -43,16 +43,18 @@ fitted in three steps, each stated with its reason:
    band allows, `hum_alarm`, and their neighbours: a mode the model lacks is a line,
    not noise). A model of the panel misfits broadly only where the panel responds
    (a misfit is the difference of two responses to one slew), so a broad
-   low-frequency misfit on white noise cannot pass for coloured noise. The AR($p$)
-   is fitted by Burg's method to the whole cleaned residual, $p$ by BIC (a strongly
-   coloured noise, AR(1) 0.95, holds 87 % of its variance below 2 Hz at 50 Hz
-   sampling: it can only be measured where it lives), and kept where it describes
-   the noise band: its Whittle likelihood there (every other bin, nearly
-   independent under the taper) within the $\chi^2_{p_B + 1}$ `colour_fit_alpha`
-   point of the band's own AR($p_B$) fit (order by BIC, level included). Otherwise
-   its colour is a misfit's, and the noise band's own model is the noise model (a
-   white band: white at the band's level, so the floor is not inflated by the
-   misfit). Without $y$, or with a noise band under `min_band_bins` bins, the whole
+   low-frequency misfit on white noise cannot pass for coloured noise. The noise
+   band's own AR($p_B$) is fitted by Whittle's likelihood over its every other bin
+   (nearly independent under the taper), $p_B$ by BIC. A white band ($p_B = 0$) means
+   white noise at the band's level: a colour seen only where the panel responds is a
+   misfit's spectrum as much as a noise's, and is not counted. A coloured band means
+   coloured noise, which is fitted by Burg's method to the whole cleaned residual,
+   $p$ by BIC (a strongly coloured noise, AR(1) 0.95, holds 87 % of its variance
+   below 2 Hz at 50 Hz sampling: it can only be measured where it lives), and kept
+   where it describes the noise band: its Whittle likelihood there within the
+   $\chi^2_{p_B + 1}$ `colour_fit_alpha` point of the band's own fit (level
+   included); otherwise its shape is a misfit's and the band's own model is the
+   noise model. Without $y$, or with a noise band under `min_band_bins` bins, the whole
    residual's model is kept.
 
 The block's noise variance (`BlockNoise.variance`) is the AR part's $s^2 / \prod_j (1
@@ -89,6 +91,7 @@ import numpy as np
 import scipy.ndimage
 import scipy.optimize
 import scipy.signal
+import scipy.special
 import scipy.stats
 
 from ._whiteness import whiteness_test
@@ -240,29 +243,44 @@ def _whittle_nll(p: np.ndarray, omega: np.ndarray, a: np.ndarray, s2: float) -> 
     return float(np.sum(np.log(spec) + p / spec))
 
 
-def _whittle_fit(
-    p: np.ndarray, omega: np.ndarray, p_max: int, start: np.ndarray
-) -> tuple[np.ndarray, float]:
+def _minimum_phase(a: np.ndarray) -> np.ndarray:
+    """The stationary AR polynomial with the same $|A(e^{i\\omega})|$ shape: roots
+    outside the unit circle mirrored inside ($z \\to 1/\\bar z$, which scales
+    $|A|^2$ by a constant), and kept within 0.999 of it."""
+    if a.size == 0:
+        return a
+    roots = np.roots(np.concatenate([[1.0], -a]))
+    out = np.abs(roots) > 1
+    roots[out] = 1 / np.conj(roots[out])
+    roots = roots * np.minimum(1.0, 0.999 / np.maximum(np.abs(roots), 1e-300))
+    return -np.real(np.poly(roots))[1:]
+
+
+def _whittle_fit(p: np.ndarray, omega: np.ndarray, p_max: int) -> tuple[np.ndarray, float]:
     """The AR model, order by BIC, of Whittle's likelihood over ordinates `p` at
-    `omega`: the level profiled out, the coefficients through reflection coefficients
-    (stationary), started from `start` (Burg's). Returns `(a, s2)`."""
+    `omega`, the level profiled out: BFGS on the coefficients with the analytic
+    gradient, from white, then made stationary (`_minimum_phase`: over a part of the
+    band the likelihood cannot tell a root from its mirror image). Returns
+    `(a, s2)`."""
     m = p.size
 
-    def profiled(u, order):
-        a = _step_up(0.999 * np.tanh(u[:order]))
-        g = _ar_response(a, omega)
-        return m * math.log(max(float(np.mean(p * g)), 1e-300)) - float(np.sum(np.log(g)))
+    def profiled(a):
+        z = np.exp(-1j * np.outer(omega, np.arange(1, a.size + 1)))
+        big_a = 1 - z @ a
+        g = np.abs(big_a) ** 2
+        level = max(float(np.mean(p * g)), 1e-300)
+        dg = -2 * np.real(np.conj(big_a)[:, None] * z)  # d g / d a_j
+        value = m * math.log(level) - float(np.sum(np.log(g)))
+        grad = m * (p @ dg) / (m * level) - np.sum(dg / g[:, None], axis=0)
+        return value, grad
 
-    kappa0 = list(reversed(_reflection(start) or []))  # kappa_1 first
-    best = (2 * profiled(np.zeros(0), 0), np.zeros(0))
+    best = (2 * profiled(np.zeros(0))[0], np.zeros(0))
     for order in range(1, p_max + 1):
-        u0 = np.zeros(order)
-        k0 = np.clip(np.asarray(kappa0[:order], float), -0.99, 0.99)
-        u0[: k0.size] = np.arctanh(k0 / 0.999)
-        res = scipy.optimize.minimize(profiled, u0, args=(order,), method="BFGS")
-        bic = 2 * float(res.fun) + order * math.log(m)
+        res = scipy.optimize.minimize(profiled, np.zeros(order), jac=True, method="BFGS")
+        a = _minimum_phase(np.asarray(res.x, float))
+        bic = 2 * profiled(a)[0] + order * math.log(m)
         if bic < best[0]:
-            best = (bic, _step_up(0.999 * np.tanh(res.x)))
+            best = (bic, a)
     a = best[1]
     return a, float(np.mean(p * _ar_response(a, omega)))
 
@@ -329,6 +347,21 @@ def _line_fit(x: np.ndarray, nu: float) -> tuple[np.ndarray, int]:
     return z @ coef, z.shape[1]
 
 
+def _explained(x: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """The sum of squares a least-squares sinusoid explains at each frequency `nu`
+    (cycles per sample): the 2 x 2 normal equations, vectorised (1 x 1 at Nyquist)."""
+    ph = 2 * math.pi * np.outer(nu, np.arange(x.size))
+    c, s = np.cos(ph), np.sin(ph)
+    xc, xs = c @ x, s @ x
+    cc, ss, cs = np.sum(c * c, 1), np.sum(s * s, 1), np.sum(c * s, 1)
+    det = cc * ss - cs**2
+    # At Nyquist the sine is rounding noise: one regressor.
+    two = (np.abs(nu - 0.5) > 1e-12) & (ss > 1e-9 * cc) & (det > 1e-9 * cc * ss)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        full = (ss * xc**2 - 2 * cs * xc * xs + cc * xs**2) / det
+    return np.where(two, full, xc**2 / cc)
+
+
 def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
     r"""The hum lines of `x` (module docstring, step 2): their sum (samples), bins,
     apparent frequencies (Hz).
@@ -343,8 +376,10 @@ def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
     last bin."""
     n = x.size
     k_max = n // 2
-    pk = np.abs(np.fft.rfft(x)) ** 2 / n
-    level = _running_median(pk, policy.smooth_bins) / math.log(2)
+    # The local level from the Hann-tapered periodogram: a line's leakage stays
+    # within its main lobe (the plain periodogram's decays as 1/k^2 and lifts the
+    # median near a strong line, most at the record's ends: a line at Nyquist).
+    level = _running_median(_tapered(x), policy.smooth_bins) / math.log(2)
     fs, df = 1.0 / dt, 1.0 / (n * dt)
     windows = []
     for f0 in policy.mains_hz:
@@ -367,17 +402,21 @@ def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
         if hi >= n / 2 - 1e-9:
             grid = np.append(grid[grid < n / 2], n / 2)
         resid = x - total
-        best = (1.0, None, None)
-        for k in grid:
-            fitted, dof = _line_fit(resid, k / n)
-            s = float(level[min(k_max, int(round(k)))])
-            stat = float(fitted @ fitted) / max(s, 1e-300)
-            tail = math.exp(-stat / 2) if dof == 2 else math.erfc(math.sqrt(stat / 2))
-            if tail < best[0]:
-                best = (tail, k, fitted)
-        tail, k, fitted = best
-        if k is None or tail * tests >= policy.hum_alarm:
+        # One level for the window (the local level at its centre): the frequency is
+        # the one whose line explains most, not the one beside the lowest level.
+        s = max(float(level[min(k_max, int(round((lo + hi) / 2)))]), 1e-300)
+        ss = _explained(resid, grid / n)
+        nyquist = np.abs(grid - n / 2) < 1e-9
+        stat = ss / s
+        # Log tail probabilities (a strong line's underflow to 0 would tie).
+        log_tails = np.where(
+            nyquist, math.log(2) + scipy.special.log_ndtr(-np.sqrt(stat)), -stat / 2
+        )
+        pick = int(np.argmin(log_tails))
+        if log_tails[pick] + math.log(tests) >= math.log(policy.hum_alarm):
             continue
+        k = float(grid[pick])
+        fitted, _ = _line_fit(resid, k / n)
         peak = min(k_max, int(round(k)))
         if peak in bins:
             continue
@@ -513,11 +552,14 @@ def estimate_noise(
             # Every other bin: nearly independent under the taper.
             every = ks[::2]
             pb, omega = pr[every], 2 * math.pi * every / n
-            a_band, s2_band = _whittle_fit(pb, omega, policy.max_ar_order, a)
+            a_band, s2_band = _whittle_fit(pb, omega, policy.max_ar_order)
             lr = 2 * (_whittle_nll(pb, omega, a, s2) - _whittle_nll(pb, omega, a_band, s2_band))
-            if lr > scipy.stats.chi2.isf(policy.colour_fit_alpha, a_band.size + 1):
-                # The whole residual's model does not describe the noise band: its
-                # colour is a misfit's. The noise band's own model is the noise.
+            if a_band.size == 0 or lr > scipy.stats.chi2.isf(
+                policy.colour_fit_alpha, a_band.size + 1
+            ):
+                # A white noise band (colour only where the panel responds, where a
+                # misfit has the same spectrum), or a whole-residual model that does
+                # not describe the band: the noise band's own model is the noise.
                 a, s2 = a_band, s2_band
     return BlockNoise(
         n=n,
