@@ -93,13 +93,26 @@ def test_loop_options_go_through_the_same_check():
             fitting.close_loop([], **kw)
 
 
-def test_fit_cli_refuses_max_steps_zero(tmp_path, capsys):
-    """Issue 33 item 14: `jslew fit --max-steps 0` printed 'error 0 (before 0)'."""
+@pytest.mark.parametrize(
+    "flag, value, rule",
+    [
+        ("--max-steps", "0", "must be an integer >= 1"),
+        ("--starts", "0", "must be an integer >= 1"),
+        ("--modes", "0", "must be an integer >= 1"),
+        ("--max-ode-steps", "0", "must be an integer >= 1"),
+        ("--rtol", "0", "must be > 0"),
+        ("--atol", "-1e-9", "must be > 0"),
+    ],
+)
+def test_fit_cli_refuses_a_bad_number_naming_its_flag(tmp_path, capsys, flag, value, rule):
+    """Issue 33 item 14: `jslew fit --max-steps 0` printed 'error 0 (before 0)'; the
+    refusal names the flag as typed (it once named `fit.max_steps`, the option it
+    becomes), before any work."""
     out = tmp_path / "fit.json"
     argv = ["fit", "--air", str(EXAMPLES / "air.csv"), "--vacuum", str(EXAMPLES / "vacuum.csv")]
-    assert main([*argv, "--max-steps", "0", "--json", str(out)]) == 2
+    assert main([*argv, f"{flag}={value}", "--json", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "max_steps = 0: must be an integer >= 1" in err[0], err
+    assert len(err) == 1 and f"{flag} = " in err[0] and err[0].endswith(rule), err
     assert not out.exists()
 
 

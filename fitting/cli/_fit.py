@@ -24,6 +24,8 @@ from jslew.internal import (
     read_record,
 )
 
+from ..optimisation._options import RULES
+
 DEFAULT_FREE = ("C1", "C2", "C_v")
 
 
@@ -102,6 +104,19 @@ def _names(text: str | None, option: str) -> list[str] | None:
     return names
 
 
+#: The numeric flags and their rules (the fit options' and the solver's,
+#: `fitting.optimisation._options.RULES`), checked before any work so that a refusal
+#: names the flag as the user typed it, not the option it becomes.
+_FLAGS = {
+    "--modes": ("modes", RULES["max_steps"]),
+    "--starts": ("starts", RULES["max_steps"]),
+    "--max-steps": ("max_steps", RULES["max_steps"]),
+    "--rtol": ("rtol", RULES["rtol"]),
+    "--atol": ("atol", RULES["atol"]),
+    "--max-ode-steps": ("max_ode_steps", RULES["max_steps"]),
+}
+
+
 def run(args: argparse.Namespace) -> int:
     import fitting
     import jslew
@@ -115,10 +130,10 @@ def run(args: argparse.Namespace) -> int:
     for name in args.profile:
         outputs[f"--plot (profile of {name})"] = _profile_plot(args.plot, name)
     check_outputs(outputs, inputs={"--air": args.air, "--vacuum": args.vacuum})
-    if args.modes < 1:
-        raise InvalidInput(f"--modes = {args.modes}: must be >= 1")
-    if args.starts < 1:
-        raise InvalidInput(f"--starts = {args.starts}: must be >= 1")
+    for flag, (field, rule) in _FLAGS.items():
+        broken = rule(getattr(args, field))
+        if broken:
+            raise InvalidInput(f"{flag} = {getattr(args, field)!r}: {broken}")
     notes: list[str] = []
     experiments = []
     controllers = {}
