@@ -42,6 +42,7 @@ args = argparse.Namespace(no_cache=False, command="check", func=work)
 assert "equinox" not in sys.modules
 code = _main._run(args)
 print("env after:", os.environ.get("EQX_ON_ERROR", "unset"))
+print("mode after:", _host_checks.check_mode())
 sys.exit(code)
 """
 
@@ -56,6 +57,9 @@ def test_the_command_sets_equinoxs_variable_before_equinox_loads(tmp_path, user)
     assert p.returncode == 0, p.stderr
     # The user's environment as it was, for any process started after the command.
     assert f"env after: {user or 'unset'}" in p.stdout
+    # equinox, imported inside the command, raises again after it (a program calling
+    # `jslew.cli.main` before its own JAX work once got NaN for its failed checks).
+    assert f"mode after: {user or 'raise'}" in p.stdout
 
 
 def test_a_process_with_equinox_loaded_switches_for_the_block_only():

@@ -9,7 +9,9 @@ mode: a failed check gives NaN (and so a failed status), without a callback.
 equinox's documented switch is the environment variable `EQX_ON_ERROR`, read once, when
 equinox is imported. The `jslew` command imports no equinox before its command runs
 (`jslew.cli._main`; tests/test_startup.py), so there `host_checks` sets the variable
-and equinox, imported in the block, reads it. A process that imported equinox before
+and equinox, imported in the block, reads it (after the block its mode is set back to
+what the environment gives, so that a program calling `jslew.cli.main` keeps
+equinox's errors for its own work). A process that imported equinox before
 (the test suite, a benchmark, a program that calls `jslew.cli.main` after its own JAX
 work) has its mode fixed already: for it alone, the block sets equinox's module copy of
 the mode (`equinox._errors.EQX_ON_ERROR`, which `error_if` reads at trace time; equinox
@@ -41,8 +43,8 @@ def host_checks():
 
     - equinox not imported yet (the `jslew` command): `EQX_ON_ERROR=nan` in the
       environment for the block, restored after; equinox imported in the block keeps
-      the mode for the rest of the process (it reads the variable once), which for the
-      command is its end.
+      the mode it read only for the block: after it, its module copy is set back to
+      what the environment gives (the one fallback, as below).
     - equinox imported already: its module copy of the mode is set for the block and
       restored after (module docstring). JAX's in-memory tracing cache does not know
       the mode: a program (or a check) traced before the block with the same shapes
@@ -67,6 +69,13 @@ def _environment():
             os.environ.pop(VARIABLE, None)
         else:
             os.environ[VARIABLE] = before
+        # An equinox imported in the block read the CLI's mode, and would keep it for
+        # the rest of the process: a program that calls `jslew.cli.main` and then does
+        # its own JAX work would get NaN where equinox raises. Its mode goes back to
+        # what the process's environment gives (equinox's default "raise" where unset).
+        errors = _equinox_errors() if "equinox" in sys.modules else None
+        if errors is not None:
+            errors.EQX_ON_ERROR = before if before is not None else "raise"
 
 
 @contextlib.contextmanager
