@@ -306,6 +306,24 @@ def test_t_zero_auto_finds_the_start_as_import_does():
         align_start(_trace(t), 99)
 
 
+def test_an_experiment_on_another_clock_is_refused_from_python_too():
+    """The library applies the command's clock rule: a `fitting.Experiment` of a record
+    starting at t = 100 s (fitted as it is, C1 = 9.5 +- 4e7) is refused, one line; one
+    whose clock `jslew.align_start` set, or given `t_min`, is taken."""
+    late = _trace(100 + np.arange(50) * 0.1)
+    with pytest.raises(jslew.InvalidInput, match=r"first time is t = 100 s.*align_start"):
+        fitting.Experiment(late)
+    shifted, _ = jslew.align_start(late, "first")
+    assert fitting.Experiment(shifted).trace.t[0] == 0
+    # On the model's clock, beginning after the slew: t_zero = 0 declares it, or t_min.
+    after = _trace(2 + np.arange(50) * 0.1)
+    with pytest.raises(jslew.InvalidInput, match="first time is t = 2 s"):
+        fitting.Experiment(after)
+    declared, shift = jslew.align_start(after, 0.0)
+    assert shift.shift_s == 0 and fitting.Experiment(declared).trace.t[0] == 2
+    assert fitting.Experiment(after, t_min=2.0).t_min == 2.0
+
+
 def _canned_report() -> dict:
     return {
         "error_before": 0.5,

@@ -35,11 +35,15 @@ import numpy as np
 from .._exceptions import InvalidInput
 from ._traces import Trace
 
-__all__ = ["START_TOLERANCE_STEPS", "T_ZERO_RULES", "ClockShift", "align_start"]
+__all__ = ["CLOCK_KEY", "START_TOLERANCE_STEPS", "T_ZERO_RULES", "ClockShift", "align_start"]
 
 START_TOLERANCE_STEPS = 2
 """How many of its sample intervals after $t = 0$ a record may start without a
 `t_zero` (module docstring)."""
+
+CLOCK_KEY = "t_zero"
+"""The metadata key of a record whose clock [`align_start`][] set (its value the shift,
+s): a fit's experiment (`fitting.Experiment`) checks the clock of a record without it."""
 
 T_ZERO_RULES = ("auto", "first")
 """The named values of `t_zero`; any other is a time, s."""
@@ -142,6 +146,9 @@ def align_start(trace: Trace, t_zero: str | float | None = None) -> tuple[Trace,
         trace,
         t=t[keep] - t0,
         channels={c: np.asarray(y)[keep] for c, y in trace.channels.items()},
+        # The clock is now declared the model's (`CLOCK_KEY`): a fit takes the record
+        # as it is even where it begins after the slew (`t_zero=0`).
+        meta={**trace.meta, CLOCK_KEY: f"{t0:g}"},
     )
     rule = f"{how}: the clock shifted by {-t0:+g} s" + (
         f", the {dropped} sample(s) before the start left out" if dropped else ""
