@@ -39,7 +39,7 @@ from fitting.statistics._noise import BlockNoise  # noqa: E402
 
 def white_noise_model(r, dt, mains=None):
     """The plain tests: every block taken as white noise (an orthogonal transform)."""
-    return BlockNoise(n=np.asarray(r).size, dt=float(dt), phi=0.0, innovation=1.0)
+    return BlockNoise(n=np.asarray(r).size, dt=float(dt), innovation=1.0)
 
 
 def main():

@@ -29,9 +29,9 @@ phase, the quantised channel and its step (2 to 12 noise standard deviations):
 heavier, `rho`, with Coulomb friction 0.05 N m, fitted by the baseline without
 them). Printed: the loop's floor (`fitting.statistics._noise.noise_floor`) over the
 true one, $\\sqrt{\\mathrm{mean}_c\\,\\sigma_c^2/\\mathrm{var}(y_c)}$ with
-$\\sigma_c^2$ the variance of the noise this script added (Gaussian part, hum
-$h^2/2$, quantisation $q^2/12$), and the error over the true floor (how bad the fit
-is).
+$\\sigma_c^2$ the mean square of the noise this script added to channel $c$ of that
+record (Gaussian part, hum, rounding: the record's own noise, which a perfect model
+leaves), and the error over the true floor (how bad the fit is).
 
 The compiled fit is shared by every seed of one record shape (the same options and
 shapes: one compile per sample rate and model order).
@@ -102,7 +102,9 @@ def clean_traces(rate: float, truth_name: str):
 
 
 def add_noise(traces: dict, kind: str, seed: int):
-    """The traces with one seed's draw of `kind`'s noise, and the true floor."""
+    """The traces with one seed's draw of `kind`'s noise, and the true floor: of the
+    noise this record holds (its mean square per channel), and expected (the noise
+    kind's variance; an AR(1) 0.95 record's own spreads by about 30 % about it)."""
     rate, phi, mains, quant = KINDS[kind]
     rng = np.random.default_rng([seed, 32])
     rel = rng.uniform(0.002, 0.01)
@@ -138,9 +140,11 @@ def add_noise(traces: dict, kind: str, seed: int):
                 noisy = q * np.round(noisy / q)
                 var += q**2 / 12
             channels[c] = noisy
-            ratios.append(var / float(np.var(noisy)))
+            realised = float(np.mean((noisy - y) ** 2))
+            ratios.append((var / float(np.var(noisy)), realised / float(np.var(noisy))))
         out.append(dataclasses.replace(tr, channels=channels))
-    return out, math.sqrt(float(np.mean(ratios)))
+    expected, realised = np.sqrt(np.mean(ratios, axis=0))
+    return out, float(realised), float(expected)
 
 
 def fit(traces, n_modes: int):
@@ -158,7 +162,7 @@ def controls(kinds, seeds, first):
         n_un = n_grey = n_floor = 0
         ratios, errs = [], []
         for seed in range(first, first + seeds):
-            traces, true_floor = add_noise(clean, kind, seed)
+            traces, true_floor, _ = add_noise(clean, kind, seed)
             res = fit(traces, 3)
             if not res.converged:
                 print(f"  {kind} seed {seed}: fit did not converge", flush=True)
@@ -198,7 +202,7 @@ def bad_fits(kinds, seeds, first):
             t0 = time.perf_counter()
             ratios, bad, explained = [], [], 0
             for seed in range(first, first + seeds):
-                traces, true_floor = add_noise(clean, kind, seed)
+                traces, true_floor, _ = add_noise(clean, kind, seed)
                 res = fit(traces, n_modes)
                 ratios.append(noise_floor(res) / true_floor)
                 bad.append(res.error / true_floor)

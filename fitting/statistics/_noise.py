@@ -243,6 +243,33 @@ def _whittle_nll(p: np.ndarray, omega: np.ndarray, a: np.ndarray, s2: float) -> 
     return float(np.sum(np.log(spec) + p / spec))
 
 
+def _extend_band(
+    pr: np.ndarray, band: np.ndarray, n: int, a: np.ndarray, s2: float, policy: NoisePolicy
+) -> tuple[np.ndarray, float]:
+    """A coloured noise band's AR model (`pr` the tapered periodogram of `n` samples)
+    extended to the bins outside it that it
+    describes: each round adds the out-of-band bins whose tapered periodogram lies
+    within chance of the current model ($P/S$ below $-\\ln(\\alpha/M)$, $M$ the
+    out-of-band bins, $\\alpha$ = `hum_alarm`) and refits Whittle's likelihood over
+    every other bin of the union, until the set stops changing (at most
+    `max_ar_order` + 1 rounds). A noise whose colour lives where the panel responds
+    (AR(1) 0.95) is measured there; a misfit's excess power there is left out."""
+    omega_all = 2 * math.pi * np.arange(pr.size) / n
+    outside = ~band
+    outside[0] = False
+    threshold = -math.log(policy.hum_alarm / max(1, int(outside.sum())))
+    use = band.copy()
+    for _ in range(policy.max_ar_order + 1):
+        spec = s2 / _ar_response(a, omega_all)
+        new = band | (outside & (pr < threshold * spec))
+        if np.array_equal(new, use):
+            break
+        use = new
+        every = np.flatnonzero(use)[::2]
+        a, s2 = _whittle_fit(pr[every], omega_all[every], policy.max_ar_order)
+    return a, s2
+
+
 def _minimum_phase(a: np.ndarray) -> np.ndarray:
     """The stationary AR polynomial with the same $|A(e^{i\\omega})|$ shape: roots
     outside the unit circle mirrored inside ($z \\to 1/\\bar z$, which scales
@@ -553,14 +580,9 @@ def estimate_noise(
             every = ks[::2]
             pb, omega = pr[every], 2 * math.pi * every / n
             a_band, s2_band = _whittle_fit(pb, omega, policy.max_ar_order)
-            lr = 2 * (_whittle_nll(pb, omega, a, s2) - _whittle_nll(pb, omega, a_band, s2_band))
-            if a_band.size == 0 or lr > scipy.stats.chi2.isf(
-                policy.colour_fit_alpha, a_band.size + 1
-            ):
-                # A white noise band (colour only where the panel responds, where a
-                # misfit has the same spectrum), or a whole-residual model that does
-                # not describe the band: the noise band's own model is the noise.
-                a, s2 = a_band, s2_band
+            a, s2 = a_band, s2_band
+            if a_band.size > 0:
+                a, s2 = _extend_band(pr, band, n, a_band, s2_band, policy)
     return BlockNoise(
         n=n,
         dt=float(dt),
