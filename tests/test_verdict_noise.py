@@ -93,18 +93,33 @@ def fake_fit(kind: str, seed: int, misfit=None):
 KINDS = ["white", "ar95", "hum_nyquist", "hum_alias", "quant", "ar_hum"]
 
 
-@pytest.mark.parametrize("kind", KINDS)
-def test_the_truth_is_explained_under_each_noise_kind(kind):
-    """Eight draws each: at most one "unexplained" (the tests' own level is 1 %), and
-    the floor within 15 % of the noise's own."""
+def explained_and_floor(kind: str, seeds: range):
     unexplained, ratios = 0, []
-    for seed in range(8):
+    for seed in seeds:
         res, truth = fake_fit(kind, seed)
         v = judge(res, res, (), model_order=False)
         unexplained += not v.explained
         ratios.append(noise_floor(res) / truth)
+    return unexplained, np.array(ratios)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_truth_is_explained_under_each_noise_kind(kind):
+    """Three draws each: none "unexplained" (the tests' own level is 1 %; before
+    issue 32 an AR(1) 0.95 residual was unexplained 18 times in 20), and the floor
+    within 15 % of the noise's own."""
+    unexplained, ratios = explained_and_floor(kind, range(3))
+    assert unexplained == 0, (kind, unexplained)
+    assert max(abs(ratios - 1)) < 0.15, ratios
+
+
+@pytest.mark.family
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_truth_is_explained_under_each_noise_kind_many_draws(kind):
+    """Twenty draws each: at most one "unexplained", the floor within 15 %."""
+    unexplained, ratios = explained_and_floor(kind, range(100, 120))
     assert unexplained <= 1, (kind, unexplained)
-    assert max(abs(np.array(ratios) - 1)) < 0.15, ratios
+    assert max(abs(ratios - 1)) < 0.15, ratios
 
 
 def ring(c):

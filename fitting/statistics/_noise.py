@@ -251,9 +251,10 @@ def _extend_band(
     describes: each round adds the out-of-band bins whose tapered periodogram lies
     within chance of the current model ($P/S$ below $-\\ln(\\alpha/M)$, $M$ the
     out-of-band bins, $\\alpha$ = `hum_alarm`) and refits Whittle's likelihood over
-    every other bin of the union, until the set stops changing (at most
-    `max_ar_order` + 1 rounds). A noise whose colour lives where the panel responds
-    (AR(1) 0.95) is measured there; a misfit's excess power there is left out."""
+    every other bin of the union (the band's order, from the current model), until
+    the set stops changing (at most `max_ar_order` + 1 rounds). A noise whose colour
+    lives where the panel responds (AR(1) 0.95) is measured there; a misfit's excess
+    power there is left out."""
     omega_all = 2 * math.pi * np.arange(pr.size) / n
     outside = ~band
     outside[0] = False
@@ -266,7 +267,7 @@ def _extend_band(
             break
         use = new
         every = np.flatnonzero(use)[::2]
-        a, s2 = _whittle_fit(pr[every], omega_all[every], policy.max_ar_order)
+        a, s2 = _whittle_fit(pr[every], omega_all[every], policy.max_ar_order, start=a)
     return a, s2
 
 
@@ -283,12 +284,14 @@ def _minimum_phase(a: np.ndarray) -> np.ndarray:
     return -np.real(np.poly(roots))[1:]
 
 
-def _whittle_fit(p: np.ndarray, omega: np.ndarray, p_max: int) -> tuple[np.ndarray, float]:
+def _whittle_fit(
+    p: np.ndarray, omega: np.ndarray, p_max: int, start: np.ndarray | None = None
+) -> tuple[np.ndarray, float]:
     """The AR model, order by BIC, of Whittle's likelihood over ordinates `p` at
     `omega`, the level profiled out: BFGS on the coefficients with the analytic
     gradient, from white, then made stationary (`_minimum_phase`: over a part of the
-    band the likelihood cannot tell a root from its mirror image). Returns
-    `(a, s2)`."""
+    band the likelihood cannot tell a root from its mirror image). With `start`, only
+    its order is fitted, from it. Returns `(a, s2)`."""
     m = p.size
 
     def profiled(a):
@@ -301,6 +304,10 @@ def _whittle_fit(p: np.ndarray, omega: np.ndarray, p_max: int) -> tuple[np.ndarr
         grad = m * (p @ dg) / (m * level) - np.sum(dg / g[:, None], axis=0)
         return value, grad
 
+    if start is not None:
+        res = scipy.optimize.minimize(profiled, start, jac=True, method="BFGS")
+        a = _minimum_phase(np.asarray(res.x, float))
+        return a, float(np.mean(p * _ar_response(a, omega)))
     best = (2 * profiled(np.zeros(0))[0], np.zeros(0))
     for order in range(1, p_max + 1):
         res = scipy.optimize.minimize(profiled, np.zeros(order), jac=True, method="BFGS")
