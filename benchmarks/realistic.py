@@ -9,9 +9,9 @@ controls with white and with coloured noise.
 Every case: the virtual lab (`jslew.lab_traces`), air and vacuum records of one
 controller, 8 s at 50 Hz unless the case says otherwise, channels `e_p, e_o1, e_o2,
 e_a`, a 3-mode truth (C_v = 2e-5, `full` drag) and a 3-mode fit, 0.5 % noise; the
-loop with its defaults except one start, `max_rounds` one more than the departures
-present, and no vacuum-from-air check. Cases of one shape share their compiled
-programs (one process).
+loop with its defaults except one start and no vacuum-from-air check (no
+`max_rounds`: the benchmark does not tell the loop how many departures there are).
+Cases of one shape share their compiled programs (one process).
 
 Per case it prints what is there, what the loop selected (and its alias groups),
 whether every departure present is named (selected, or in an alias group with a
@@ -173,13 +173,12 @@ CASES = {
 
 
 def loop(case: Case, traces, progress=None, **options):
-    """The loop as every case runs it: `close_loop`'s defaults but one start,
-    `max_rounds` one more than the departures present and no vacuum-from-air check
-    (`options`: other `close_loop` arguments, e.g. the solver's `rtol`, `atol`)."""
+    """The loop as every case runs it: `close_loop`'s defaults but one start and no
+    vacuum-from-air check; nothing the truth knows (no `max_rounds`) (`options`: other
+    `close_loop` arguments, e.g. the solver's `rtol`, `atol`)."""
     return close_loop(
         traces,
         n_modes=case.fit_modes,
-        max_rounds=len(case.present) + 1,
         starts=1,
         vacuum_from_air=False,
         progress=progress,

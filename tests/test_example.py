@@ -69,7 +69,8 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
             for c in rd["candidates"]
             if c["error_if_added_method"].startswith(("refitted", "refit did not converge"))
         )
-        assert said == refitted and said, (rd["round"], said, refitted)
+        # (A round that picks refitted something; the last may find nothing to refit.)
+        assert said == refitted and (said or rd["chosen"] is None), (rd["round"], said, refitted)
     for key in (
         "error_before",
         "error_after",
@@ -100,7 +101,7 @@ def test_the_bundled_example_closes_the_loop_as_before(tmp_path, capsys):
                 assert value == rep["params_after"][name], (effect["name"], name)
     # Round 1's gear compliance refit leaves ~0.005 % of the sum of squares above its
     # floor (the missing modes, 1.3x it): the candidates the score predicts under a
-    # quarter of its drop are passed over (`fitting.loop._loop.EXPLAINED_SHARE`), the
+    # quarter of its drop are passed over (`fitting.loop.RefitPolicy.explained_share`), the
     # others refitted.
     first = rep["rounds"][0]["candidates"]
     passed = [c for c in first if "of the sum of squares above that floor" in c["decision"]]

@@ -55,9 +55,12 @@ def register(sub) -> None:
     p.add_argument(
         "--max-rounds",
         type=int,
-        default=3,
-        help="rounds that grow the selection (a round whose re-tests remove an earlier "
-        "pick is not counted; at most twice this many in all)",
+        default=None,
+        help="a safety limit on the rounds that grow the selection (a round that grows "
+        "the model order or whose re-tests remove an earlier pick is not counted; at most "
+        "twice this many in all); default: the search runs until no move improves it, "
+        "within fitting.loop.RefitPolicy's search_limit (30), named in the report where "
+        "reached",
     )
     p.add_argument("--starts", type=int, default=2, help="multistart count per fit")
     p.add_argument(

@@ -166,13 +166,43 @@ PEAK_PROMINENCE = 30.0
 NEAR_TOP = 0.8
 
 
-def model_order_indicated(result: FitResult, problem: Problem) -> tuple[bool, str]:
+#: The clamped-free beam's first roots of cos(x) cosh(x) = -1, beta_k l; later ones are
+#: (2k - 1) pi / 2 to 1e-7.
+CANTILEVER_ROOTS = (1.8751041, 4.6940911, 7.8547574, 10.9955407)
+
+
+def next_mode_hz(problem: Problem) -> float:
+    """The frequency the next mode (`n + 1`) of `problem`'s panel has as a clamped-free
+    beam, Hz: (beta_k l)^2 / (2 pi l^2) sqrt(EI / rho) at the first model's
+    `EI`, `rho`, `l` (within 1 % of `jslew.modal_table`'s modes for Table 1's panel;
+    the mesh's and the motor's own modes are not the panel's)."""
+    k = problem.n_modes + 1
+    root = CANTILEVER_ROOTS[k - 1] if k <= len(CANTILEVER_ROOTS) else (2 * k - 1) * math.pi / 2
+    model = problem.models[0]
+    ei, rho, length = (float(jslew.get_parameter(model, n)) for n in ("EI", "rho", "l"))
+    return root**2 / (2 * math.pi * length**2) * math.sqrt(ei / rho)
+
+
+def nyquist_hz(result: FitResult) -> float:
+    """The lowest Nyquist frequency of `result`'s fitted records, Hz: above it no
+    record resolves a mode."""
+    rates = [
+        0.5 / float(np.median(np.diff(np.asarray(ef.measured.t, float))))
+        for ef in result.experiments
+        if ef.model is not None and not ef.held_out
+    ]
+    return min(rates) if rates else math.inf
+
+
+def model_order_indicated(
+    result: FitResult, problem: Problem, top: float | None = None
+) -> tuple[bool, str]:
     """Whether `n + 1` modes is a candidate for `result` (fitted on `problem`): its
     residual's strongest line above 1 Hz stands `PEAK_PROMINENCE` times above the
     spectrum's median level and lies at or above `NEAR_TOP` times the highest modelled
-    mode. Returns `(indicated, why)` in words."""
+    mode (`top`, else `highest_mode_hz`). Returns `(indicated, why)` in words."""
     f, prom = residual_peak_hz(result)
-    top = highest_mode_hz(problem)
+    top = highest_mode_hz(problem) if top is None else top
     if not math.isfinite(f):
         return False, "no residual spectrum above 1 Hz"
     why = (

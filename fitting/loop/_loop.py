@@ -18,38 +18,52 @@ One round:
    small probe value instead, stated in the report.
 4. **Refit** every significant candidate (one-sided $p$ below $\alpha$ / candidates)
    with its parameters free, from the score's one-step estimate, most promising first
-   (by the score's predicted error); once a kept refit is within 1.1x its residual's
-   noise floor, or has left at most 1 % of the sum of squares above it, a candidate
-   whose score predicts under a quarter of that refit's drop is passed over (it could
-   be no alias of it). Every fit runs inside one composite
-   model (`fitting.optimisation._composite`: all candidates present, the others pinned at their
-   nulls), so the refits share one compiled program. A nested candidate (backlash holds
-   gear compliance) is refitted once the smaller one is selected, its extra parameter
-   score-tested at that estimate; kept, it replaces the smaller one.
+   (by the score's predicted error); a candidate a kept refit leaves no room for is
+   passed over (`fitting.loop.RefitPolicy`: `pass_over`, `alias_share`,
+   `explained_share`, `smooth_share`). Every fit runs inside one composite model
+   (`fitting.optimisation._composite`: all candidates present, the others pinned at
+   their nulls), so the refits share one compiled program. **No dead ends**: a refit
+   that does not converge (one that ends at a bound does not) is retried from the
+   starts every candidate has (a small law, the score test's probe, the current
+   estimate: `_generic_starts`), one rule for all; a nested candidate (backlash holds
+   gear compliance, `CandidateSpec.parent`) is refitted once its parent is selected,
+   and jointly with it (every parameter of the larger law free) where the parent's
+   refit alone does not converge.
 5. **Keep** a refit only if significant: likelihood ratio below the
-   Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls. Of the
-   kept refits the one with the lowest BIC (on one effective sample size) is added;
-   every other kept refit within BIC 10 of it is an **alias** (`fitting.loop._selection`).
-6. **Re-test** every earlier pick beside the new one (backward elimination,
-   `fitting.loop._selection.backward_eliminate`): refitted without it, a pick whose removal
-   costs less than the selection rule goes. The fit after the re-tests is the joint fit
-   of the survivors, every parameter free: the final model is the same whatever the
-   order in which its effects were found.
+   Bonferroni-corrected $\alpha$ on the effective sample size, and BIC falls; and only
+   if it matters (`RefitPolicy.negligible`: it removes a share of the sum of squares
+   above the noise floor, and of the floor's, that matters; below either it is
+   "significant but negligible", not a finding). Of the kept refits the one with the
+   lowest BIC (on one effective sample size) is added (the forward step); every other
+   kept refit within BIC 10 of it is an **alias** (`fitting.loop._selection`).
+6. **Re-test** every earlier pick beside the new one (the backward step,
+   `fitting.loop._selection.backward_eliminate`): refitted without it, a pick whose
+   removal costs less than the selection rule (or a negligible share) goes. The fit
+   after the re-tests is the joint fit of the survivors, every parameter free.
 
-**Model order** is a candidate of every round where the residual's spectrum asks for
-it (a line near or above the highest modelled mode) or where a candidate is
+**Model order** is its own dimension, examined every round where the records resolve
+one mode more (`next_mode_hz` below the Nyquist frequency) and the residual's spectrum
+asks for it (a line near or above the highest modelled mode) or a candidate is
 significant and the current estimate simulated with one mode more, not refitted,
 already passes the keep rule; its refit, where kept, is the round's pick before any
-effect is refitted (a truncated model's residual is what the effects would imitate),
-and it can grow again in a later round (`fitting.loop._departures`).
+effect is refitted (a truncated model's residual is what the effects would imitate).
+It can grow again in any later round, and a round that grows it is not counted as a
+pick (`fitting.loop._departures`).
 
-Rounds repeat until nothing significant remains. Each alias of a pick still in the
-final set is then swapped into the final joint fit and its BIC difference measured
-there (`fitting.loop._selection.exchange_aliases`): one lower by 2 or more replaces the
-pick (the exchange step: an early pick can imitate what the later ones leave); where no
-single swap pays, the aliases are swapped together (two imitations can each hide the
-other's alternative); those within 10 are reported with what measurement would
-separate them.
+The forward and backward steps repeat until no candidate is kept (`max_rounds`, default
+`RefitPolicy.search_limit`, is a safety limit the report names where reached). Each
+alias of a pick still in the final set is then swapped into the final joint fit and
+its BIC difference measured there (`fitting.loop._selection.exchange_aliases`, the
+exchange step): one lower by 2 or more replaces the pick (an early pick can imitate
+what the later ones leave); where no single swap pays, the aliases are swapped together
+(two imitations can each hide the other's alternative). Where an exchange changed the
+selection the forward steps go on from it, until no move improves the criterion; the
+aliases within 10 are reported with what measurement would separate them, and what
+the score test ranked first but no round established is reported with why
+(`LoopResult.unestablished`).
+
+The driver is a loop state (`_LoopState`, its fields grouped by when they change) and
+one step (`_step`), with `_init` and `_terminate`, as optimistix's solvers are.
 
 **Coloured noise.** The score tests run on residuals and Jacobians prewhitened per
 channel by a noise model of the residual (`fitting.statistics._noise`: an AR(1) spectrum
@@ -91,7 +105,13 @@ from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_t
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
 from ._ahead import RunAhead, default_workers
 from ._candidate import CandidateSpec, EffectCandidate, ModelOrderCandidate
-from ._departures import departure_specs, model_order_indicated, refit_model_order
+from ._departures import (
+    departure_specs,
+    model_order_indicated,
+    next_mode_hz,
+    nyquist_hz,
+    refit_model_order,
+)
 from ._extrapolate import extrapolation
 from ._policy import DEFAULT_POLICY, RefitPolicy
 from ._selection import (
@@ -288,8 +308,10 @@ class LoopResult:
     (where unexplained with effects selected), `model_order` (the check with more
     modes, where made), `whiteness` (per channel `(trace, channel, Q, p)`), `white`,
     `noise` (each channel's noise model), `effect_parameters` (each selected
-    effect's fitted parameters) and `warnings` (the loop's own cautions, in words: a
-    baseline refitted in signed coordinates)."""
+    effect's fitted parameters), `warnings` (the loop's own cautions, in words: a
+    baseline refitted in signed coordinates, a search stopped at its safety limit) and
+    `unestablished` (what the score test ranked first in some round but no round
+    established, with why)."""
 
     rounds: list[Round]
     selected: tuple[str, ...]
@@ -312,6 +334,7 @@ class LoopResult:
     noise: dict = dataclasses.field(default_factory=dict)
     effect_parameters: dict = dataclasses.field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    unestablished: tuple[str, ...] = ()
 
 
 def _effect_values(result: FitResult, names) -> dict[str, float]:
@@ -651,6 +674,24 @@ def _refit(
     return comp.fit(free, effects, starts=starts, throw=False, **shortcuts)
 
 
+def _generic_starts(spec: CandidateSpec, current: FitResult) -> list[tuple[str, dict]]:
+    """The starts every candidate has beside the score's one-step estimate, each
+    `(words, start)` over its refit parameters: a small law (`CandidateSpec.small`,
+    else the candidate's default starts), the probe state (its non-zero probe values)
+    and the current estimate (each parameter where the current model holds it: its
+    null, or the estimate of a parameter already free)."""
+    own = set(spec.refit)
+    small = dict(spec.small) if spec.small else dict(spec.refit)
+    probe = {n: v for n, v in spec.probe.items() if v != 0 and n in own}
+    here = {n: float(current.values.get(n, spec.null.get(n, 0.0))) for n in spec.refit}
+    here = {n: v for n, v in here.items() if v != 0 or n in spec.signed}
+    return [
+        ("a small law", small),
+        ("the score test's probe", {**here, **probe}),
+        ("the current estimate", here),
+    ]
+
+
 def _refit_candidate(
     comp: Composite,
     current: FitResult,
@@ -664,8 +705,11 @@ def _refit_candidate(
     another basin: a nested candidate whose parent is selected (from the score test's
     probe: the parent's estimate can be an imitation the larger law's refit does not
     leave), a law with a small start (`CandidateSpec.small`, given
-    `policy.small_start_steps` times the step limit). The converged one of lower cost,
-    with a note of the starts for the report ("" where there was one)."""
+    `policy.small_start_steps` times the step limit). Where neither converged (a
+    refit that ends at a bound is not converged), the generic starts every candidate
+    has follow (`_generic_starts`), one rule for all, until one converges. The
+    converged one of lower cost, with a note of the starts for the report ("" where
+    there was one)."""
 
     def again(start_at=None):
         args = (comp, current, spec, score, selected_values, options.starts, start_at)
@@ -682,7 +726,7 @@ def _refit_candidate(
         first, second = "the score's one-step estimate", "a small law"
         steps = policy.small_start_steps
     else:
-        return refit, ""
+        return _retry(again, refit, spec, current, "the score's one-step estimate", [])
     other = again(at)
     for _ in range(steps - 1):
         # From a small law the walk is longer (the baseline's imitation unwinds): it
@@ -701,7 +745,32 @@ def _refit_candidate(
             f"from {first}; the start at {second} ({where}) "
             + ("reached the same or a higher cost" if other.converged else "did not converge")
         )
-    return refit, ""
+    return _retry(again, refit, spec, current, f"{first} and {second} ({where})", [at])
+
+
+def _retry(again, refit: FitResult, spec, current, tried: str, done: list[dict]):
+    """No dead ends: where `refit` did not converge, the generic starts not yet tried
+    (`_generic_starts`; `done`: those already run), in order, until one converges.
+    Returns `(fit, note)`: the first converged one, else `refit`."""
+    if refit.converged:
+        return refit, ""
+    done = [{}, *done]  # the one-step estimate's start
+    notes = []
+    for words, at in _generic_starts(spec, current):
+        if not at or any(at == d for d in done):
+            continue
+        done.append(at)
+        other = again(at)
+        where = ", ".join(f"{n} {v:g}" for n, v in at.items())
+        if other.converged:
+            return other, (
+                f"from {words} ({where}); the start at {tried} did not converge"
+                + (f", nor {'; '.join(notes)}" if notes else "")
+            )
+        notes.append(f"from {words} ({where})")
+    return refit, (
+        f"no start converged: {tried}" + (f", {', '.join(notes)}" if notes else "") if notes else ""
+    )
 
 
 def close_loop(
@@ -711,7 +780,7 @@ def close_loop(
     drag: str = "full",
     channels: Sequence[str] | None = None,
     alpha: float = 0.01,
-    max_rounds: int = 3,
+    max_rounds: int | None = None,
     refit_top: int | None = None,
     starts: int = UNSET,
     refit_starts: int = 1,
@@ -749,11 +818,12 @@ def close_loop(
       two values is refused. Its `starts` are the baseline fit's; the refits and the
       air-only fits take `refit_starts`.
     - `alpha`: significance level, Bonferroni-corrected over each round's candidates.
-    - `max_rounds`: at most this many rounds that grow the selection (each adds at
-      most one pick). A round whose re-tests remove an earlier pick (the new pick made
-      it redundant: it was an imitation) exchanges one pick for another and is not
-      counted, so an imitation found early does not cost the loop the round in which
-      the last departure would be found; at most `2 * max_rounds` rounds in all.
+    - `max_rounds`: a safety limit: at most this many rounds that grow the selection
+      (each adds at most one pick). A round that grows the model order (its own
+      dimension) or whose re-tests remove an earlier pick (an exchange of one pick for
+      another) is not counted; at most `2 * max_rounds` rounds in all. Default `None`:
+      `policy.search_limit` (30), which a normal search does not reach; the report's
+      warnings name the limit where it was reached.
     - `refit_top`: how many significant candidates (by score p-value) are refitted per
       round; default all of them (refits share one compiled program, so each costs its
       solver steps only).
@@ -836,6 +906,9 @@ def close_loop(
         policy = DEFAULT_POLICY
     elif not isinstance(policy, RefitPolicy):
         raise InvalidInput(f"close_loop: policy must be a RefitPolicy, not {policy!r}")
+    limit = policy.search_limit if max_rounds is None else max_rounds
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise InvalidInput(f"close_loop: max_rounds must be an integer >= 1, not {max_rounds!r}")
 
     # ---------------------------------------------------------------------------------
     # Initial set-up: the baseline fit
@@ -858,7 +931,8 @@ def close_loop(
         by_name=by_name,
         alpha=alpha,
         refit_top=refit_top,
-        max_rounds=max_rounds,
+        max_rounds=limit,
+        limit_name="max_rounds" if max_rounds is not None else "RefitPolicy.search_limit",
         refits=refits,
         workers=workers,
         policy=policy,
@@ -873,15 +947,36 @@ def close_loop(
     # ---------------------------------------------------------------------------------
     # Main loop: rounds of score tests, refits and re-tests
     # ---------------------------------------------------------------------------------
+    # Forward steps with backward steps after each (`_step`) until none is kept, then
+    # the exchanges (`_settle_aliases`); where an exchange changed the selection the
+    # forward steps go on from it, until no move improves the criterion.
     state = _init(base, comp, current)
-    while not _terminate(state, search):
-        state = _step(state, search)
+    seen: set[frozenset[str]] = set()
+    while True:
+        while not _terminate(state, search):
+            state = _step(state, search)
+        limited = not state.stopped
+        state, settled, exchanged = _settle_aliases(state, search)
+        resumed = dataclasses.replace(state, stopped=False)
+        if not exchanged or frozenset(state.selected) in seen:
+            break  # no move improves the criterion (or the exchanges came round again)
+        if _terminate(resumed, search):
+            limited = True
+            break
+        seen.add(frozenset(state.selected))
+        state = resumed
     timings["loop"] = time.perf_counter() - t_all
+    if limited:
+        loop_warnings.append(
+            f"the search stopped at its limit ({search.limit_name} = {search.max_rounds} "
+            f"rounds that grow the selection, {2 * search.max_rounds} in all), not because "
+            "no move improved it"
+        )
 
     # ---------------------------------------------------------------------------------
-    # Finish up: the exchange of aliases, the verdict, vacuum from air
+    # Finish up: the aliases, the verdict, vacuum from air
     # ---------------------------------------------------------------------------------
-    selected, current, settled, elimination = _settle_aliases(state, search)
+    selected, current, elimination = list(state.selected), state.current, state.elimination
     comp, base = state.comp, state.base
     alias_list = []
     for chosen, alt, alt_fit, delta in settled:
@@ -942,7 +1037,30 @@ def close_loop(
             n: [p for p in by_name[n].refit if p in current.names] for n in selected
         },
         warnings=tuple(loop_warnings),
+        unestablished=_unestablished(state.rounds, selected, alias_list),
     )
+
+
+def _unestablished(rounds: Sequence[Round], selected, alias_list) -> tuple[str, ...]:
+    """One sentence for each candidate the score test ranked first in some round that
+    no round chose and that is neither selected nor in an alias set: in which rounds it
+    ranked first, and why it was not established there (its last such round's
+    decision)."""
+    chosen = {r.chosen for r in rounds} | set(selected)
+    chosen |= {n for a in alias_list for n in a.alternative}
+    firsts: dict[str, list[Round]] = {}
+    for r in rounds:
+        top = r.candidates[0] if r.candidates else None
+        if top is not None and math.isfinite(top.score) and top.effect not in chosen:
+            firsts.setdefault(top.effect, []).append(r)
+    out = []
+    for name, rs in firsts.items():
+        which = ", ".join(str(r.index + 1) for r in rs)
+        out.append(
+            f"{name} ranked first by the score test in round {which} and was never "
+            f"established: {rs[-1].candidates[0].decision}"
+        )
+    return tuple(out)
 
 
 # ---------------------------------------------------------------------------------
@@ -962,6 +1080,7 @@ class _Search:
     alpha: float
     refit_top: int | None
     max_rounds: int
+    limit_name: str
     refits: FitOptions
     workers: int
     policy: RefitPolicy
@@ -1160,11 +1279,18 @@ def _step(state: _LoopState, search: _Search) -> _LoopState:
     if spec.structural():  # the model order grows: later rounds use its composite
         base = base.replace(n_modes=refit.context.problem.n_modes)
         comp = _composite_model(base, search.specs, base.free)
+        counted -= 1  # its own dimension, not a pick
+        reasons.append(
+            f"the model order is its own dimension (now {base.n_modes} modes): the round "
+            f"does not count against {search.limit_name} ({search.max_rounds})"
+        )
     elimination = list(state.elimination)
     if len(selected) > 1:
         earlier = ", ".join(n for n in selected if n != name)
         say(f"round {index + 1}: re-test earlier picks ({earlier})")
-        removal = _removal(comp, search.by_name, n_cand, search.alpha, search.refits)
+        removal = _removal(
+            comp, search.by_name, n_cand, search.alpha, search.refits, policy=search.policy
+        )
         t0 = time.perf_counter()
         survivors, (current, selected_values), said = backward_eliminate(
             selected, [name], (current, dict(selected_values)), removal
@@ -1180,7 +1306,7 @@ def _step(state: _LoopState, search: _Search) -> _LoopState:
             counted -= 1
             reasons.append(
                 "this round exchanged a pick for another: it does not count against "
-                f"max_rounds ({search.max_rounds})"
+                f"{search.limit_name} ({search.max_rounds})"
             )
     return _LoopState(
         base=base,
@@ -1213,6 +1339,7 @@ class _RoundSetting:
     n_cand: int
     alpha: float
     alpha_c: float
+    policy: RefitPolicy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1262,29 +1389,44 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
             i,
         ),
     )
+    # A nested candidate whose parent is refitted this round is decided after it: where
+    # the parent's refit alone does not converge, the two are refitted jointly.
+    for i in [i for i in order if ranked[i][1][0].parent in will_refit]:
+        parent = next(j for j in order if ranked[j][0] == ranked[i][1][0].parent)
+        order.remove(i)
+        order.insert(order.index(parent) + 1, i)
     # The model order first: where a candidate is significant and the model with one
     # mode more is kept (the current estimate simulated with it already passes the keep
     # rule, or the spectrum asks for it), the round takes the mode and refits nothing
     # else. A truncated model's residual is what every effect would be fitted to and
     # imitate (with 3 of 5 modes nearly every departure is significant); each effect is
     # tested again on the larger model next round.
+    # With nothing significant only the spectrum's sign is looked for (no refit of an
+    # effect follows, so the model order's row is the same made first or last).
     significant = [name for name, _ in ranked if name in will_refit]
-    rival = significant[0] if significant else None
-    order_report = None
-    if significant:
-        order_report = _model_order(
-            current,
-            state.selected_values,
-            n_cand,
-            search.alpha,
-            search.refits,
-            search.say,
-            state.index,
-            rival,
-        )
+    order_report = _model_order(
+        current,
+        state.selected_values,
+        n_cand,
+        search.alpha,
+        search.refits,
+        search.say,
+        state.index,
+        significant[0] if significant else None,
+        search.policy,
+    )
     order_first = order_report is not None and order_report[1] is not None
     setting = _RoundSetting(
-        label, current, e0, will_refit, predicted, order_first, n_cand, search.alpha, alpha_c
+        label,
+        current,
+        e0,
+        will_refit,
+        predicted,
+        order_first,
+        n_cand,
+        search.alpha,
+        alpha_c,
+        search.policy,
     )
     # The refits that only the pass-over rule can stop run ahead, in `order`, on
     # `workers` threads (`fitting.loop._ahead`): the same decisions and results.
@@ -1305,12 +1447,14 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
         ],
         search.workers,
     )
-    reports, kept, best = [], [], _BestSoFar()
+    reports, kept, best, failed = [], [], _BestSoFar(), set()
     try:
         for rank in order:
             name, (spec, sc) = ranked[rank]
-            report, keep = _decide(name, spec, sc, rank, setting, best, ahead, search)
+            report, keep = _decide(name, spec, sc, rank, setting, best, ahead, search, failed)
             reports.append(report)
+            if report.refit is not None and not report.refit.converged:
+                failed.add(name)
             if keep is None:
                 continue
             kept.append(keep)
@@ -1320,17 +1464,6 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
     finally:
         ahead.close()
     reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
-    if not significant:  # the spectrum's sign only
-        order_report = _model_order(
-            current,
-            state.selected_values,
-            n_cand,
-            search.alpha,
-            search.refits,
-            search.say,
-            state.index,
-            None,
-        )
     if order_report is not None:
         reports.append(order_report[0])
         if order_report[1] is not None:
@@ -1338,10 +1471,15 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
     return reports, kept
 
 
-def _decide(name, spec, sc, rank, setting: _RoundSetting, best: _BestSoFar, ahead, search):
+def _decide(
+    name, spec, sc, rank, setting: _RoundSetting, best: _BestSoFar, ahead, search, failed=()
+):
     """One ranked candidate's row of the round: refitted (the result `ahead` ran) and
-    judged by the keep rule, or passed over with the reason. Returns `(report, kept
-    entry or None)`."""
+    judged by the keep rule, or passed over with the reason. A nested candidate whose
+    parent is refitted this round waits for it, and is refitted jointly with it (every
+    parameter of the larger law free) where the parent's refit alone did not converge
+    (`failed`: the round's refits so far that did not). Returns `(report, kept entry or
+    None)`."""
     policy = search.policy
     refit, keep = None, None
     error = setting.predicted[name]
@@ -1363,6 +1501,13 @@ def _decide(name, spec, sc, rank, setting: _RoundSetting, best: _BestSoFar, ahea
             "is kept); the effects are tested again on the larger model in the "
             "next round"
         )
+    elif refitted and parent in setting.will_refit and parent in failed:
+        search.say(f"{setting.label}: refit {name}")
+        (refit, starts_note), seconds = ahead.take(name)
+        t_c = time.perf_counter() - seconds
+        joint = f"jointly with {parent}, whose refit alone did not converge"
+        starts_note = f"{joint}; {starts_note}" if starts_note else joint
+        error, method, decision, keep = _judge_refit(name, spec, refit, starts_note, setting)
     elif refitted and parent in setting.will_refit:
         decision = (
             f"not refitted: {name} holds {parent} (at its null); {parent} is "
@@ -1430,6 +1575,8 @@ def _judge_refit(name, spec, refit: FitResult, starts_note: str, setting: _Round
     current = setting.current
     if not refit.converged:
         decision = f"refit did not converge ({refit.status}): not a result"
+        if starts_note:
+            decision += f" ({starts_note})"
         return None, "refit did not converge", decision, None
     method = "refitted with its parameters free"
     if starts_note:
@@ -1449,6 +1596,9 @@ def _judge_refit(name, spec, refit: FitResult, starts_note: str, setting: _Round
     )
     decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
     keep = (name, refit, spec, n_eff, k_extra) if dec.keep else None
+    why = setting.policy.negligible(current.error, refit.error, noise_floor(refit))
+    if keep is not None and why is not None:
+        keep, decision = None, f"{why} ({decision})"
     return refit.error, method, decision, keep
 
 
@@ -1477,7 +1627,9 @@ def _settle_aliases(state: _LoopState, search: _Search):
     joint fit (`exchange_aliases`); one that pays replaces the pick, and every pick is
     then re-tested beside the new one (the picks made to make up for the imitation it
     replaced may be redundant now), the aliases settled again where that removed one.
-    Returns `(selected, final fit, settled aliases, elimination sentences)`."""
+    Returns `(state, settled aliases, exchanged)`: the state with the selection and
+    its fit after the exchanges, the aliases as `(chosen, alternative, its fit, BIC
+    difference)`, and whether an exchange changed the selection."""
     comp, by_name, say, timings = state.comp, search.by_name, search.say, search.timings
     refits, n_cand = search.refits, state.n_cand
 
@@ -1503,17 +1655,20 @@ def _settle_aliases(state: _LoopState, search: _Search):
 
     selected, current, found = list(state.selected), state.current, list(state.found)
     elimination = list(state.elimination)
-    settled = []
+    settled, changed = [], False
     for _ in range(len(selected) + 1):
         selected, current, settled, exchanged, found = exchange_aliases(
             found, selected, current, swap, delta_bic
         )
         elimination.extend(exchanged)
+        changed = changed or bool(exchanged)
         if not exchanged or len(selected) < 2:
             break
         say(f"re-test every pick after the exchange ({', '.join(selected)})")
         t0 = time.perf_counter()
-        rule = _removal(comp, by_name, n_cand, search.alpha, refits, "after the exchange")
+        rule = _removal(
+            comp, by_name, n_cand, search.alpha, refits, "after the exchange", search.policy
+        )
         survivors, (current, _), said = backward_eliminate(
             selected, [], (current, _values(current, selected, by_name)), rule
         )
@@ -1522,7 +1677,17 @@ def _settle_aliases(state: _LoopState, search: _Search):
         if survivors == selected:
             break
         selected = survivors
-    return selected, current, settled, elimination
+    values = {n: {} for n in selected if by_name[n].structural()}
+    values.update(_values(current, selected, by_name))
+    state = dataclasses.replace(
+        state,
+        current=current,
+        selected=tuple(selected),
+        selected_values=values,
+        found=tuple(found),
+        elimination=tuple(elimination),
+    )
+    return state, settled, changed
 
 
 def _air_only(comp: Composite, result: FitResult, effects, options: FitOptions):
@@ -1546,7 +1711,9 @@ def _air_only(comp: Composite, result: FitResult, effects, options: FitOptions):
     )
 
 
-def _model_order(current, selected_values, n_cand, alpha, options, say, index, rival):
+def _model_order(
+    current, selected_values, n_cand, alpha, options, say, index, rival, policy=DEFAULT_POLICY
+):
     """The model-order candidate of one round (`fitting.loop._departures`): the current
     model refitted with one mode more and judged by the same likelihood-ratio and BIC
     rule as an effect with one parameter, where either the residual's spectrum asks for
@@ -1590,7 +1757,15 @@ def _model_order(current, selected_values, n_cand, alpha, options, say, index, r
             seconds=time.perf_counter() - t_c,
         )
 
-    indicated, why = model_order_indicated(current, current.context.problem)
+    problem = current.context.problem
+    following, nyquist = next_mode_hz(problem), nyquist_hz(current)
+    if following >= nyquist:  # the model order grows only as far as the records resolve
+        decision = (
+            f"not refitted: mode {n + 1} would lie near {following:.3g} Hz, at or above the "
+            f"records' Nyquist frequency {nyquist:.3g} Hz (no record resolves it)"
+        )
+        return report(None, "no refit", decision), None
+    indicated, why = model_order_indicated(current, problem)
     if not indicated and rival is not None:
         more = more_modes_blocks(current, extra=1)
         if more is None:
@@ -1616,7 +1791,10 @@ def _model_order(current, selected_values, n_cand, alpha, options, say, index, r
         n_eff = _n_eff(refit.n_obs, _lag1(refit))
         dec = rule(refit.cost, n_eff)
         decision = f"{why}: refitted with {n + 1} modes; {dec.reason}"
-        if dec.keep:
+        small = policy.negligible(current.error, refit.error, noise_floor(refit))
+        if dec.keep and small is not None:
+            decision = f"{why}: refitted with {n + 1} modes; {small} ({dec.reason})"
+        elif dec.keep:
             keep = (MODEL_ORDER.name, refit, MODEL_ORDER, n_eff, 1)
         error, method = refit.error, f"refitted with {n + 1} modes"
     else:
@@ -1625,10 +1803,19 @@ def _model_order(current, selected_values, n_cand, alpha, options, say, index, r
     return report(error, method, decision, refit), keep
 
 
-def _removal(comp, by_name, n_cand, alpha, options, beside="beside the later picks"):
+def _removal(
+    comp,
+    by_name,
+    n_cand,
+    alpha,
+    options,
+    beside="beside the later picks",
+    policy: RefitPolicy = DEFAULT_POLICY,
+):
     """The re-test of a pick for `backward_eliminate`: the state `(fit, effect values)`
-    refitted without the pick, and the selection rule on the two (the model order is
-    decided by its own refit and stays)."""
+    refitted without the pick, and the selection rule on the two, practical
+    significance included (`RefitPolicy.negligible`: a pick whose removal costs a
+    negligible share goes); the model order is decided by its own refit and stays."""
 
     def removal(n, state):
         fit_, values_ = state
@@ -1650,10 +1837,12 @@ def _removal(comp, by_name, n_cand, alpha, options, beside="beside the later pic
             name=n,
         )
         rest = {m: v for m, v in values_.items() if m != n}
+        small = policy.negligible(reduced.error, fit_.error, noise_floor(fit_))
+        reason = dec.reason if small is None or not dec.keep else f"{small} ({dec.reason})"
         return Removal(
-            not dec.keep,
+            not dec.keep or small is not None,
             dec.lr.statistic,
-            f"re-test of {n} {beside}: {dec.reason}",
+            f"re-test of {n} {beside}: {reason}",
             (reduced, rest),
         )
 

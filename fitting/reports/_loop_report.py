@@ -43,6 +43,8 @@ METHOD = {
     "standard error and 95 % interval (transform-mapped) in physical units",
     "vacuum_from_air": "air traces fitted alone (vacuum held out), vacuum traces predicted "
     "and scored with the section 9 error; before: baseline model, after: selected effects",
+    "unestablished": "each candidate the score test ranked first in some round that no "
+    "round chose and no alias set holds, with why it was not established",
     "model": "the final fit's configuration: its model order (n_modes, grown by the loop "
     "where selected), the effects with their free parameters at the final estimates, and "
     "each free parameter's transform and starting value (free[].initial)",
@@ -97,6 +99,7 @@ def loop_report(res: LoopResult) -> dict:
             "model_order": res.model_order,
             "aliases": [a.to_dict() for a in res.aliases],
             "elimination": list(res.elimination),
+            "unestablished": list(res.unestablished),
             "noise": dict(res.noise),
             "selected_details": selected_details(res),
         }
@@ -248,6 +251,9 @@ def report_markdown(rep: dict) -> str:
     if rep.get("elimination"):
         lines += ["", "## Re-tests of earlier picks (backward elimination)", ""]
         lines += [f"- {x}" for x in rep["elimination"]]
+    if rep.get("unestablished"):
+        lines += ["", "## Ranked first, never established", ""]
+        lines += [f"- {x}" for x in rep["unestablished"]]
     vfa = rep.get("vacuum_from_air")
     if vfa:
         lines.append(
