@@ -53,8 +53,9 @@ fitted in three steps, each stated with its reason:
    below 2 Hz at 50 Hz sampling: it can only be measured where it lives), and kept
    where it describes the noise band: its Whittle likelihood there within the
    $\chi^2_{p_B + 1}$ `colour_fit_alpha` point of the band's own fit (level
-   included); otherwise its shape is a misfit's and the band's own model is the
-   noise model. Without $y$, or with a noise band under `min_band_bins` bins, the whole
+   included). Otherwise its shape is a misfit's, and the band's own model, extended
+   to the bins beneath the band that it describes (`_extend_band`), is the noise
+   model. Without $y$, or with a noise band under `min_band_bins` bins, the whole
    residual's model is kept.
 
 The block's noise variance (`BlockNoise.variance`) is the AR part's $s^2 / \prod_j (1
@@ -587,8 +588,11 @@ def estimate_noise(
             every = ks[::2]
             pb, omega = pr[every], 2 * math.pi * every / n
             a_band, s2_band = _whittle_fit(pb, omega, policy.max_ar_order)
-            a, s2 = a_band, s2_band
-            if a_band.size > 0:
+            lr = 2 * (_whittle_nll(pb, omega, a, s2) - _whittle_nll(pb, omega, a_band, s2_band))
+            consistent = lr <= scipy.stats.chi2.isf(policy.colour_fit_alpha, a_band.size + 1)
+            if a_band.size == 0:
+                a, s2 = a_band, s2_band
+            elif not (a.size > 0 and consistent):
                 a, s2 = _extend_band(pr, band, n, a_band, s2_band, policy)
     return BlockNoise(
         n=n,
