@@ -382,7 +382,12 @@ def test_an_estimate_at_a_bound_restarts_just_inside_it():
     assert fitting.FreeParameter("C1").restarted(0.0).initial == 0.0  # log: admits decides
 
 
+# The README's example records at the defaults (4 starts, 3 modes, 20 s): the second
+# command's (`-m family`, which CI runs), as the example's close-the-loop is; fits in
+# the signed coordinates are the first command's too (tests/test_composite.py,
+# tests/test_loop.py: a drag run to zero refitted signed).
 @pytest.mark.slow
+@pytest.mark.family
 def test_bundled_example_fits_with_default_options(tmp_path, capsys):
     """Issue 12 item 7: `jslew fit` on the README's example records exited 2, the air-only
     fit at its step limit (log C2 running off towards the truth 0). In the loop's signed
