@@ -25,15 +25,14 @@ fitted in three steps, each stated with its reason:
 2. **Mains hum**: at the alias $|((f + f_s/2) \bmod f_s) - f_s/2|$ of each mains
    frequency's harmonics (folded into $[0, f_s/2]$, Nyquist included; a harmonic that
    folds below two bins is an offset, not hum), within `hum_search_hz` times the
-   harmonic (mains drifts by a fraction of its frequency), the largest periodogram
-   bin is a line where it exceeds the local level (running median of the Hann-tapered
-   periodogram over `smooth_bins` bins either side, over $\ln 2$) by more than chance
-   over the bins searched allows (`_hum`: $\alpha$ = `hum_alarm`). A line is
-   a sinusoid fitted by least squares at the frequency that maximises its
-   projection (within one bin of the peak; at exactly Nyquist it is
-   $c\,(-1)^t$), and subtracted; its power (the mean square of its samples) is
-   noise. Only mains frequencies are searched: a line elsewhere is a mode, and a
-   misfit's modes must not pass for noise.
+   harmonic (mains drifts by a fraction of its frequency), the least-squares
+   sinusoid that explains most (frequencies a tenth of a bin apart; at exactly
+   Nyquist it is $c\,(-1)^t$) is a line where its explained sum of squares exceeds
+   the local level (running median of the Hann-tapered periodogram over
+   `smooth_bins` bins either side, over $\ln 2$) by more than chance over the bins
+   searched allows (`_hum`: $\alpha$ = `hum_alarm`). A line is subtracted; its power
+   (the mean square of its samples) is noise. Only mains frequencies are searched: a
+   line elsewhere is a mode, and a misfit's modes must not pass for noise.
 3. **Colour**: $x$ is AR($p$), $p \le$ `max_ar_order` by BIC. Where $y$ is given,
    colour is accepted only where the residual shows it **in the noise band**: the
    bins where the model's output (noiseless) has at most 1/`signal_ratio` of the
