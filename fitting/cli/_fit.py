@@ -244,14 +244,15 @@ def _profile_plot(plot: str | None, name: str) -> str | None:
 
 def _free_parameter(name: str, initial: float | None, drag: str):
     """`name` as the fit frees it: `C1`, `C2`, `C_v` in the close-the-loop baseline's
-    coordinates (`fitting.loop._loop.baseline_parameters`: signed `C2`, `C_v`, whose truth may
-    be 0, where a log coordinate runs off towards 0 and never converges: the bundled
-    example's air-only fit did), the others with the library's default transform."""
+    coordinates (`fitting.problem._baseline.baseline_parameters`: signed `C2`, `C_v`,
+    whose truth may be 0, where a log coordinate runs off towards 0 and never converges:
+    the bundled example's air-only fit did), the others with the library's default
+    transform."""
     import dataclasses
 
     import fitting
 
-    from ..loop._loop import baseline_parameters
+    from ..problem._baseline import baseline_parameters
 
     baseline = {p.name: p for p in baseline_parameters(drag)}
     if name in baseline:

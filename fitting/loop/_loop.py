@@ -99,6 +99,7 @@ from ..optimisation._layout import rows, score_residuals
 from ..optimisation._optimise import FitError, evaluate
 from ..optimisation._options import UNSET, FitOptions, check_fit_options, fit_options
 from ..optimisation._result import FitResult
+from ..problem._baseline import BASELINE, baseline_parameters
 from ..problem._problem import Experiment, FreeParameter, Problem, record_parameter
 from ..statistics import _diagnostics as diag
 from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_tests, whiten
@@ -136,13 +137,6 @@ SOLVE_OPTIONS = jslew.SolveOptions(rtol=1e-6, atol=1e-8)
 #: ratio units, so that a refit stops once the data cannot tell (`benchmarks/closeloop.py`).
 FIT_OPTIONS = FitOptions(starts=2, max_steps=60, rtol=1e-6, atol=1e-8, lr_tol=1e-3)
 
-#: Baseline free parameters (signed coordinates for those whose truth may be 0).
-BASELINE = (
-    FreeParameter("C1"),
-    FreeParameter("C2", transform="identity", initial=0.0),
-    FreeParameter("C_v", transform="identity", initial=1e-5),
-)
-
 
 def _signed_baseline(free) -> tuple[tuple[FreeParameter, ...], tuple[str, ...]] | None:
     """`free` with the baseline's parameters that are in a log coordinate made signed
@@ -155,16 +149,6 @@ def _signed_baseline(free) -> tuple[tuple[FreeParameter, ...], tuple[str, ...]] 
         tuple(dataclasses.replace(p, transform="identity") if p.name in logs else p for p in free),
         logs,
     )
-
-
-def baseline_parameters(drag: str) -> tuple[FreeParameter, ...]:
-    """`BASELINE`, with `C1` signed too for the `reduced` drag model: on an
-    output-feedback slew its best fit puts all the drag in `C2`, where a log
-    coordinate for `C1` runs off towards 0 and Levenberg-Marquardt does not converge
-    (MODEL-SPEC section 2 says why that model fails there)."""
-    if drag != "reduced":
-        return BASELINE
-    return (FreeParameter("C1", transform="identity", initial=2.78), *BASELINE[1:])
 
 
 # ---------------------------------------------------------------------------------
