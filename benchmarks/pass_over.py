@@ -1,10 +1,10 @@
-"""Benchmark: what passing over smooth candidates (`fitting.loop._loop.SMOOTH_SHARE`)
+"""Benchmark: what passing over smooth candidates (`fitting.loop.RefitPolicy.smooth_share`)
 skips, and whether a skipped refit could have mattered.
 
     python benchmarks/pass_over.py [--realistic NAME ...] [--seed 1]
         [--family NAME ...] [--controllers C ...] [--example] [--json out.jsonl]
 
-Each case is looped with the rule off (`SMOOTH_SHARE = 0`: every significant smooth
+Each case is looped with the rule off (`smooth_share = 0`: every significant smooth
 candidate refitted, as before the rule), one refit worker, and the rule is then
 applied to the rounds' reports: in each round the refits in the loop's order (by the
 score's predicted error), and a smooth candidate (no secant: not friction, the dead
@@ -21,6 +21,7 @@ family under each controller (`--family`, `--controllers`) and the bundled examp
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -110,10 +111,12 @@ def main():
     ap.add_argument("--family", nargs="*", default=[])
     ap.add_argument("--controllers", nargs="*", default=["output_feedback"])
     ap.add_argument("--example", action="store_true")
-    ap.add_argument("--share", type=float, default=loop_module.SMOOTH_SHARE)
+    ap.add_argument("--share", type=float, default=loop_module.DEFAULT_POLICY.smooth_share)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    loop_module.SMOOTH_SHARE = 0.0  # the rule off: every refit, to judge it
+    # The rule off: every refit, to judge it (`close_loop` reads the module's default
+    # policy where it is given none, as `tests.test_loop.loop` gives it).
+    loop_module.DEFAULT_POLICY = dataclasses.replace(loop_module.DEFAULT_POLICY, smooth_share=0.0)
     loop_module.default_workers = lambda: 1
     jobs = [("realistic", n) for n in args.realistic]
     jobs += [(c, n) for c in args.controllers for n in args.family]

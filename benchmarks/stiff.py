@@ -11,9 +11,9 @@ settings (Dopri8, rtol 1e-8, atol 1e-10) unless it says otherwise.
 
 1. **Stiffness** (`jslew.state_matrix`): the fastest eigenvalue of the fit model at the
    points the loop solves: the rigid baseline, the truth, the mesh probe of the score
-   tests (`fitting.loop._loop.TRANSMISSION_PROBE`) at its old damping (100 N m s/rad)
-   and its new one (10), and the gear-compliance refit's estimate on these data
-   (c_g ~ 44: the mesh damping stands in for the gap's losses).
+   tests (the transmission candidates' `probe`, `fitting.loop._loop.BACKLASH`) at its
+   old damping (100 N m s/rad) and its new one (10), and the gear-compliance refit's
+   estimate on these data (c_g ~ 44: the mesh damping stands in for the gap's losses).
 2. **Steps** (`jslew.simulate`, accepted steps of the air slew) at the same points,
    and with the gap open (the backlash truth; the gap's secant at the probe,
    b = 1e-4).
@@ -198,20 +198,22 @@ def loop_stage(repeats):
         f"{warm.iterations} LM steps, error {warm.error:.5g}"
     )
     rows = {}
-    saved = loop.TRANSMISSION_PROBE
-    try:
-        for label, probe in (("c_g 100 (old)", OLD_PROBE), ("c_g 10 (new)", NEW_PROBE)):
-            loop.TRANSMISSION_PROBE = dict(probe)
-            (scores, failed), seconds = timed(
-                lambda: loop._score_all(current, base, [], {}, specs), repeats
-            )
-            assert not failed, failed
-            sc = scores["gear_compliance"][1]
-            t0 = time.perf_counter()
-            refit = loop._refit(comp, current, gc, sc, {}, 1, **FIT)
-            rows[label] = (scores, seconds, refit, time.perf_counter() - t0)
-    finally:
-        loop.TRANSMISSION_PROBE = saved
+    for label, probe in (("c_g 100 (old)", OLD_PROBE), ("c_g 10 (new)", NEW_PROBE)):
+        # The transmission's probe is on its candidates (`fitting.loop._candidate`):
+        # the library with the mesh probe swapped on every candidate that has one.
+        swapped = [
+            dataclasses.replace(s, probe={**s.probe, **probe}) if "c_g" in s.probe else s
+            for s in specs
+        ]
+        (scores, failed), seconds = timed(
+            lambda swapped=swapped: loop._score_all(current, base, [], {}, swapped), repeats
+        )
+        assert not failed, failed
+        sc = scores["gear_compliance"][1]
+        mesh = next(s for s in swapped if s.name == "gear_compliance")
+        t0 = time.perf_counter()
+        refit = loop._refit(comp, current, mesh, sc, {}, 1, **FIT)
+        rows[label] = (scores, seconds, refit, time.perf_counter() - t0)
     for label, (scores, seconds, refit, refit_s) in rows.items():
         print(f"  probe {label}: score tests {seconds:.2f} s (median of {repeats})")
         for name in ("gear_compliance", "backlash"):
