@@ -85,6 +85,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -690,8 +691,27 @@ class Block:
     noise: BlockNoise
 
 
+#: Each fit result's blocks, made once: a result is immutable and its noise models take
+#: about 0.1 s a channel, and the loop asks for them several times of one refit (its
+#: effective sample size, its practical significance, the best refit so far, the
+#: verdict). Held weakly: a result's entry goes with it.
+_BLOCKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def blocks(result) -> list[Block]:
-    """Every fitted (not held-out) channel of a trace fit, with its noise model."""
+    """Every fitted (not held-out) channel of a trace fit, with its noise model (made
+    once per result, `_BLOCKS`)."""
+    try:
+        made = _BLOCKS.get(result)
+    except TypeError:  # an object that cannot be held weakly: made each time
+        return _blocks(result)
+    if made is None:
+        made = tuple(_blocks(result))
+        _BLOCKS[result] = made
+    return list(made)
+
+
+def _blocks(result) -> list[Block]:
     out = []
     for k, ef in enumerate(result.experiments):
         if ef.held_out or ef.model is None:
