@@ -35,7 +35,7 @@ import numpy as np
 
 import jslew
 from jslew import InvalidInput
-from jslew.internal import CLOCK_KEY, START_TOLERANCE_STEPS, solve_options
+from jslew.internal import CLOCK_KEY, late_start, solve_options
 
 from ._packed import Layout, build_layout
 from ._transform import TRANSFORMS, Bounded, Transform, make_transform
@@ -148,16 +148,17 @@ class Experiment:
         bad = [c for c, y in self.trace.channels.items() if not np.all(np.isfinite(y))]
         if not np.all(np.isfinite(t)) or bad:
             raise InvalidInput(f"{where}: NaN or inf in {', '.join(bad) or 't'}")
-        if self.t_min is None and CLOCK_KEY not in self.trace.meta and len(t) > 1:
-            tol = START_TOLERANCE_STEPS * float(np.median(np.diff(t)))
-            if t[0] > tol:  # `jslew.align_start`'s rule: the model's slew starts at t = 0
-                raise InvalidInput(
-                    f"{where}: its first time is t = {t[0]:g} s; the model's slew starts at "
-                    f"t = 0, so a record must start within {START_TOLERANCE_STEPS} sample "
-                    f"intervals ({tol:g} s) of it, or before it: shift its clock "
-                    "(jslew.align_start(trace, t_zero='auto', 'first' or SECONDS)), or give "
-                    "t_min where the clock is the model's (a record that begins after the slew)"
-                )
+        late = (
+            None
+            if self.t_min is not None or CLOCK_KEY in self.trace.meta
+            else late_start(self.trace)
+        )
+        if late is not None:
+            raise InvalidInput(
+                f"{where}: {late}: shift its clock (jslew.align_start(trace, t_zero='auto', "
+                "'first' or SECONDS)), or give t_min where the clock is the model's (a record "
+                "that begins after the slew)"
+            )
         lo = 0.0 if self.t_min is None else max(0.0, float(self.t_min))
         hi = math.inf if self.t_max is None else float(self.t_max)
         keep = (t >= lo) & (t <= hi)

@@ -10,10 +10,9 @@ package imports from jslew only `jslew` (the public API) and `jslew.internal`
   whole or not at all), `check_folder_target` (the rules a report folder must pass
   before any work starts), `save_figure`, `write_text` (atomic writes of a figure and
   of text).
-- Records: `START_TOLERANCE_STEPS` (how many sample intervals after t = 0 a record
-  may start and still be on the model's clock: `jslew.align_start`'s rule, which a
-  fit's experiment applies too) and `CLOCK_KEY` (the metadata key of a record whose
-  clock `align_start` set).
+- Records: `late_start` (why a record is not on the model's clock: `jslew.align_start`'s
+  rule, which a fit's experiment applies too) and `CLOCK_KEY` (the metadata key of a
+  record whose clock `align_start` set).
 - Compilation: `filter_jit` (`equinox.filter_jit` with jslew's compiler options,
   for functions called from the host only: fits, lab traces, sweep chunks).
 - Parameters: `parameter_checks` (the model's parameter rules as a boolean vector,
@@ -49,7 +48,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "read_input",
             "read_record",
         ),
-        "..io._record_clock": ("CLOCK_KEY", "START_TOLERANCE_STEPS"),
+        "..io._record_clock": ("CLOCK_KEY", "late_start"),
         "..io._atomic": (
             "atomic_path",
             "atomic_paths",

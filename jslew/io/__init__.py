@@ -15,7 +15,7 @@ __getattr__, __dir__, __all__ = lazy_exports(
             "write_lab",
         ),
         "._read": ("read_trace",),
-        "._record_clock": ("ClockShift", "START_TOLERANCE_STEPS", "align_start"),
+        "._record_clock": ("ClockShift", "align_start"),
         "._traces": (
             "ATMOSPHERES",
             "CHANNELS",

@@ -35,7 +35,14 @@ import numpy as np
 from .._exceptions import InvalidInput
 from ._traces import Trace
 
-__all__ = ["CLOCK_KEY", "START_TOLERANCE_STEPS", "T_ZERO_RULES", "ClockShift", "align_start"]
+__all__ = [
+    "CLOCK_KEY",
+    "START_TOLERANCE_STEPS",
+    "late_start",
+    "T_ZERO_RULES",
+    "ClockShift",
+    "align_start",
+]
 
 START_TOLERANCE_STEPS = 2
 """How many of its sample intervals after $t = 0$ a record may start without a
@@ -43,7 +50,8 @@ START_TOLERANCE_STEPS = 2
 
 CLOCK_KEY = "t_zero"
 """The metadata key of a record whose clock [`align_start`][] set (its value the shift,
-s): a fit's experiment (`fitting.Experiment`) checks the clock of a record without it."""
+s): a fit's experiment (`fitting.Experiment`) checks the clock ([`late_start`][]) of a
+record without it."""
 
 T_ZERO_RULES = ("auto", "first")
 """The named values of `t_zero`; any other is a time, s."""
@@ -92,6 +100,26 @@ def _t_zero(value) -> str | float | None:
     return seconds
 
 
+def _tolerance(t: np.ndarray) -> float:
+    """How late, s, a record of times `t` may start (module docstring)."""
+    return START_TOLERANCE_STEPS * float(np.median(np.diff(t)))
+
+
+def late_start(trace: Trace) -> str | None:
+    """Why `trace` is not on the model's clock (its first time later than
+    [`START_TOLERANCE_STEPS`][] sample intervals after t = 0), as the first clause of a
+    refusal; `None` where it is on it. The one rule of [`align_start`][] (without
+    `t_zero`) and of a fit's experiment (`fitting.Experiment`)."""
+    t = np.asarray(trace.t, float)
+    if t.size < 2 or not t[0] > _tolerance(t):
+        return None
+    return (
+        f"its first time is t = {t[0]:g} s; the model's slew starts at t = 0, so a record "
+        f"must start within {START_TOLERANCE_STEPS} sample intervals ({_tolerance(t):g} s) "
+        "of t = 0, or before it"
+    )
+
+
 def align_start(trace: Trace, t_zero: str | float | None = None) -> tuple[Trace, ClockShift]:
     """`trace` on the model's clock, whose slew starts at $t = 0$ (module docstring).
 
@@ -113,14 +141,12 @@ def align_start(trace: Trace, t_zero: str | float | None = None) -> tuple[Trace,
     first = float(t[0])
     t_zero = _t_zero(t_zero)
     if t_zero is None:
-        tol = START_TOLERANCE_STEPS * float(np.median(np.diff(t)))
-        if first > tol:
+        late = late_start(trace)
+        if late is not None:
             raise InvalidInput(
-                f"{where}: its first time is t = {first:g} s; the model's slew starts at "
-                f"t = 0, so a record must start within {START_TOLERANCE_STEPS} sample "
-                f"intervals ({tol:g} s) of t = 0, or before it; give --t-zero auto, first "
-                "or SECONDS (t_zero) to shift its clock"
+                f"{where}: {late}; give --t-zero auto, first or SECONDS (t_zero) to shift its clock"
             )
+        tol = _tolerance(t)
         rule = (
             f"the record's clock is the model's: it starts at t = {first:g} s, within "
             f"{START_TOLERANCE_STEPS} sample intervals ({tol:g} s) of the slew's start "
