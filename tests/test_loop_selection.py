@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import jslew
+from fitting.loop._policy import DEFAULT_POLICY
 from fitting.loop._selection import (
-    EXCHANGE_BIC,
     Removal,
     aliases,
     backward_eliminate,
@@ -148,13 +148,13 @@ def test_an_alias_that_fits_the_final_model_better_is_exchanged_for_the_pick():
                 assert calls[0] == ("a_mix", "b", ("a_mix", "c")), calls
                 swapped = linear_fit(y, ["b", "c"])
                 if exchanged:
-                    assert delta_bic(swapped, final) <= -EXCHANGE_BIC, seed
+                    assert delta_bic(swapped, final) <= -DEFAULT_POLICY.exchange_bic, seed
                     assert picks == ["b", "c"] and state.names == ("b", "c"), (seed, picks)
                     assert len(reasons) == 1 and reasons[0].startswith("exchange: b"), reasons
                     # a is measured against the new model without another swap: far worse.
                     assert len(calls) == 1 and settled == [], (calls, settled)
                     back = [p for p in pairs if p[:2] == ("b", "a_mix")]
-                    assert len(back) == 1 and back[0][3] >= EXCHANGE_BIC, pairs
+                    assert len(back) == 1 and back[0][3] >= DEFAULT_POLICY.exchange_bic, pairs
                     assert back[0][2] is final and back[0][4] is state
                 else:
                     assert delta_bic(swapped, final) > 0, seed

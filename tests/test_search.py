@@ -130,6 +130,13 @@ def test_policy_refuses_values_that_break_its_rules():
         dict(small_start_steps=0),
         dict(search_limit=True),
         dict(pass_over=math.inf),
+        dict(floor_factor=0.5),
+        dict(near_top=1.2),
+        dict(alias_bic=-1.0),
+        dict(exchange_bic=math.nan),
+        dict(joint_pairs=0),
+        dict(more_modes=1.5),
+        dict(line_alarm=0.0 - 1e-3),
     ):
         with pytest.raises(InvalidInput, match=next(iter(bad))):
             RefitPolicy(**bad)

@@ -1,5 +1,5 @@
 """The search's moves on virtual-lab data (issue 32): a forward step that names a
-departure, the model order growing twice (and no further than the records resolve),
+departure, the model order growing twice (and no further than the data carry modes),
 and a failed parent refit leading to the joint refit of the nested candidate.
 
 Short records (6 s at 40 Hz, the air slew of output feedback, 30 degrees, 0.5 %
@@ -54,7 +54,9 @@ def _loop(traces, n_modes=3, **kw):
 def test_the_model_order_grows_twice_and_stops_where_the_records_resolve_no_more():
     """A 4-mode truth against a 2-mode fit: the model order grows to 3 and then to 4
     in two rounds, neither counted as a pick; the fifth mode (near 22 Hz) lies above
-    the records' 20 Hz Nyquist frequency and is not tried."""
+    the records' 20 Hz Nyquist frequency, where the spectrum cannot place it: it is
+    tried by simulating the current estimate with 5 modes, and not refitted (the truth
+    has none)."""
     traces, floor = _lab(n_modes=4)
     res = _loop(traces, n_modes=2)
     grown = [r.chosen for r in res.rounds if r.chosen == "n_modes"]
@@ -62,6 +64,7 @@ def test_the_model_order_grows_twice_and_stops_where_the_records_resolve_no_more
     assert res.final.context.problem.n_modes == 4, [r.reasons for r in res.rounds]
     last = [c for c in res.rounds[-1].candidates if c.effect == "n_modes"]
     assert last and "Nyquist" in last[0].decision, [c.decision for c in last]
+    assert last[0].refit is None and "simulated with 5 modes" in last[0].decision, last[0]
     assert res.final.error <= 1.5 * floor, (res.final.error, floor)
     assert not any("limit" in w for w in res.warnings), res.warnings
 

@@ -49,6 +49,7 @@ from ..optimisation._composite import Composite
 from ..optimisation._result import FitResult
 from ..problem._problem import Problem, record_parameter
 from ._candidate import CandidateSpec, DepartureCandidate, EffectCandidate
+from ._policy import DEFAULT_POLICY, RefitPolicy
 
 #: Structure departures, shared by air and vacuum.
 STRUCTURE = ("EI", "rho", "I_m")
@@ -160,12 +161,6 @@ def residual_peak_hz(result: FitResult) -> tuple[float, float]:
     return float(freqs[k]), float(total[k] / max(np.median(total[sel]), 1e-300))
 
 
-#: A residual line this many times its spectrum's median level is a peak.
-PEAK_PROMINENCE = 30.0
-#: "Near or above the highest modelled mode": at or above this fraction of its frequency.
-NEAR_TOP = 0.8
-
-
 #: The clamped-free beam's first roots of cos(x) cosh(x) = -1, beta_k l; later ones are
 #: (2k - 1) pi / 2 to 1e-7.
 CANTILEVER_ROOTS = (1.8751041, 4.6940911, 7.8547574, 10.9955407)
@@ -184,8 +179,8 @@ def next_mode_hz(problem: Problem) -> float:
 
 
 def nyquist_hz(result: FitResult) -> float:
-    """The lowest Nyquist frequency of `result`'s fitted records, Hz: above it no
-    record resolves a mode."""
+    """The lowest Nyquist frequency of `result`'s fitted records, Hz: a mode above it
+    is in a record only at an alias."""
     rates = [
         0.5 / float(np.median(np.diff(np.asarray(ef.measured.t, float))))
         for ef in result.experiments
@@ -195,12 +190,16 @@ def nyquist_hz(result: FitResult) -> float:
 
 
 def model_order_indicated(
-    result: FitResult, problem: Problem, top: float | None = None
+    result: FitResult,
+    problem: Problem,
+    top: float | None = None,
+    policy: RefitPolicy = DEFAULT_POLICY,
 ) -> tuple[bool, str]:
     """Whether `n + 1` modes is a candidate for `result` (fitted on `problem`): its
-    residual's strongest line above 1 Hz stands `PEAK_PROMINENCE` times above the
-    spectrum's median level and lies at or above `NEAR_TOP` times the highest modelled
-    mode (`top`, else `highest_mode_hz`). Returns `(indicated, why)` in words."""
+    residual's strongest line above 1 Hz stands `policy.peak_prominence` times above the
+    spectrum's median level and lies at or above `policy.near_top` times the highest
+    modelled mode (`top`, else `highest_mode_hz`). Returns `(indicated, why)` in
+    words."""
     f, prom = residual_peak_hz(result)
     top = highest_mode_hz(problem) if top is None else top
     if not math.isfinite(f):
@@ -209,7 +208,7 @@ def model_order_indicated(
         f"the residual's strongest line above 1 Hz is at {f:.3g} Hz, {prom:.3g}x the "
         f"spectrum's median level; the highest modelled mode is at {top:.3g} Hz"
     )
-    return bool(prom >= PEAK_PROMINENCE and f >= NEAR_TOP * top), why
+    return bool(prom >= policy.peak_prominence and f >= policy.near_top * top), why
 
 
 def refit_model_order(

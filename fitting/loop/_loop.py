@@ -41,12 +41,15 @@ One round:
    removal costs less than the selection rule (or a negligible share) goes. The fit
    after the re-tests is the joint fit of the survivors, every parameter free.
 
-**Model order** is its own dimension, examined every round where the records resolve
-one mode more (`next_mode_hz` below the Nyquist frequency) and the residual's spectrum
-asks for it (a line near or above the highest modelled mode) or a candidate is
-significant and the current estimate simulated with one mode more, not refitted,
-already passes the keep rule; its refit, where kept, is the round's pick before any
-effect is refitted (a truncated model's residual is what the effects would imitate).
+**Model order** is its own dimension, examined every round: refitted where the
+residual's spectrum asks for it (a line near or above the highest modelled mode) or
+where the current estimate simulated with one mode more, not refitted, already passes
+the keep rule. That simulation is made where a candidate is significant, and wherever
+the next mode (`next_mode_hz`) lies above the records' Nyquist frequency: a sampled
+record holds such a mode at an alias, which the spectrum cannot tell from a line, so
+the data decide, and the order grows as far as they carry modes. Its refit, where
+kept, is the round's pick before any effect is refitted (a truncated model's residual
+is what the effects would imitate).
 It can grow again in any later round, and a round that grows it is not counted as a
 pick (`fitting.loop._departures`).
 
@@ -116,7 +119,6 @@ from ._departures import (
 from ._extrapolate import extrapolation
 from ._policy import DEFAULT_POLICY, RefitPolicy
 from ._selection import (
-    ALIAS_BIC,
     Alias,
     Removal,
     aliases,
@@ -976,7 +978,7 @@ def close_loop(
             )
         )
     floor = noise_floor(current)
-    judged = judge(current, baseline, selected)
+    judged = judge(current, baseline, selected, policy=policy)
     explained, verdict = judged.explained, judged.sentence
     if alias_list:
         verdict += "; aliases: " + "; ".join(
@@ -1239,12 +1241,12 @@ def _step(state: _LoopState, search: _Search) -> _LoopState:
         f"{lead}{name} refitted: error {current.error:.4g} -> {refit.error:.4g}; kept ({why})"
     )
     found = list(state.found)
-    for alt, delta in aliases(bics, name).items():
+    for alt, delta in aliases(bics, name, search.policy.alias_bic).items():
         alt_fit = next(k[1] for k in kept if k[0] == alt)
         found.append((name, alt, alt_fit, delta, refit))
         reasons.append(
             f"{alt} is an alias of {name}: its refit's BIC is {delta:.1f} higher (below "
-            f"{ALIAS_BIC:g}: the data do not tell them apart)"
+            f"{search.policy.alias_bic:g}: the data do not tell them apart)"
         )
     rounds = state.rounds + (
         Round(index, current, state.selected, diagnostics, reports, name, reasons),
@@ -1385,8 +1387,9 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
     # else. A truncated model's residual is what every effect would be fitted to and
     # imitate (with 3 of 5 modes nearly every departure is significant); each effect is
     # tested again on the larger model next round.
-    # With nothing significant only the spectrum's sign is looked for (no refit of an
-    # effect follows, so the model order's row is the same made first or last).
+    # With nothing significant the simulation is made only where the spectrum cannot
+    # place the next mode (above Nyquist); no refit of an effect follows, so the model
+    # order's row is the same made first or last.
     significant = [name for name, _ in ranked if name in will_refit]
     order_report = _model_order(
         current,
@@ -1642,7 +1645,7 @@ def _settle_aliases(state: _LoopState, search: _Search):
     settled, changed = [], False
     for _ in range(len(selected) + 1):
         selected, current, settled, exchanged, found = exchange_aliases(
-            found, selected, current, swap, delta_bic
+            found, selected, current, swap, delta_bic, search.policy
         )
         elimination.extend(exchanged)
         changed = changed or bool(exchanged)
@@ -1701,9 +1704,11 @@ def _model_order(
     """The model-order candidate of one round (`fitting.loop._departures`): the current
     model refitted with one mode more and judged by the same likelihood-ratio and BIC
     rule as an effect with one parameter, where either the residual's spectrum asks for
-    it (`model_order_indicated`) or, where a candidate is significant (`rival`: the
-    top-ranked one, else `None`), the current estimate simulated with one mode more and
-    not refitted already passes that rule. The refit starts from that estimate and
+    it (`model_order_indicated`) or the current estimate simulated with one mode more
+    and not refitted already passes that rule. The simulation is made where a candidate
+    is significant (`rival`: the top-ranked one, else `None`) and where the next mode
+    lies above the records' Nyquist frequency (a record holds it at an alias, which the
+    spectrum's rule cannot place). The refit starts from that estimate and
     Levenberg-Marquardt only accepts steps that lower the cost, so the second sign is a
     sufficient one, at the price of one simulation. A kept refit is the round's pick,
     taken before any effect is refitted (`close_loop`): the small effects would
@@ -1743,22 +1748,25 @@ def _model_order(
 
     problem = current.context.problem
     following, nyquist = next_mode_hz(problem), nyquist_hz(current)
-    if following >= nyquist:  # the model order grows only as far as the records resolve
-        decision = (
-            f"not refitted: mode {n + 1} would lie near {following:.3g} Hz, at or above the "
-            f"records' Nyquist frequency {nyquist:.3g} Hz (no record resolves it)"
+    folded = following >= nyquist
+    if folded:  # a sampled record holds the mode at its alias: the spectrum cannot place it
+        indicated = False
+        why = (
+            f"mode {n + 1} would lie near {following:.3g} Hz, above the records' Nyquist "
+            f"frequency {nyquist:.3g} Hz: a record holds it only at an alias, where the "
+            "residual's spectrum cannot tell it from a line"
         )
-        return report(None, "no refit", decision), None
-    indicated, why = model_order_indicated(current, problem)
-    if not indicated and rival is not None:
+    else:
+        indicated, why = model_order_indicated(current, problem, policy=policy)
+    if not indicated and (rival is not None or folded):
         more = more_modes_blocks(current, extra=1)
         if more is None:
             return None
         dec = rule(residual_error(more) ** 2, _n_eff(current.n_obs, _lag1(current)))
         sim = (
-            f"{why}; {rival} is significant, and the current estimate simulated "
-            f"with {n + 1} modes (not refitted) gives error {residual_error(more):.4g}: "
-            f"{dec.reason}"
+            f"{why}; {'' if rival is None else f'{rival} is significant, and '}the current "
+            f"estimate simulated with {n + 1} modes (not refitted) gives error "
+            f"{residual_error(more):.4g}: {dec.reason}"
         )
         if not dec.keep:
             method = f"the current estimate simulated with {n + 1} modes (no refit)"

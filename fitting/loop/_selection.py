@@ -11,16 +11,16 @@ tell apart), and what measurement would separate two aliases.
   later pick is) costs less than that threshold and goes; the weakest goes first,
   then the rest are tested again against the smaller model.
 - **Aliases** (`aliases`). Two candidate sets whose BICs (on one effective sample
-  size) differ by less than `ALIAS_BIC` explain the data about equally well: the
+  size) differ by less than `RefitPolicy.alias_bic` (10) explain the data about equally well: the
   report names both and the evidence between them (Kass & Raftery 1995: a BIC
   difference under 10 is not "very strong" evidence).
 - **Exchange** (`exchange_aliases`). At the end each alias is swapped into the final
-  joint fit for the pick it rivals; one that lowers the BIC there by `EXCHANGE_BIC` or
-  more replaces the pick (found early, beside fewer effects, a pick can be an
-  imitation of what the later picks leave: friction for a dead zone before the
-  calibration is in), and the pick becomes its alias. Where no single swap pays, the
-  pairs are swapped together (`joint_changes`): two imitations can each hide the
-  other's alternative.
+  joint fit for the pick it rivals; one that lowers the BIC there by
+  `RefitPolicy.exchange_bic` (2) or more replaces the pick (found early, beside fewer
+  effects, a pick can be an imitation of what the later picks leave: friction for a
+  dead zone before the calibration is in), and the pick becomes its alias. Where no
+  single swap pays, the pairs are swapped together (`joint_changes`): two imitations
+  can each hide the other's alternative.
 - **Separation** (`separation`). Where the two sets' fitted predictions differ most,
   against the noise: by trace (atmosphere, slew), channel, and before or after the
   slew's transient; plus, for the effects whose physics says so (`SIGNATURES`), the
@@ -40,8 +40,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-#: Candidate sets whose BICs differ by less than this are aliases.
-ALIAS_BIC = 10.0
+from ._policy import DEFAULT_POLICY, RefitPolicy
 
 #: Where an effect shows itself, for the sentence saying how to separate two aliases.
 #: A candidate not named here (any `CandidateSpec` may take part) gets the measured
@@ -110,28 +109,17 @@ def backward_eliminate(
         )
 
 
-#: An alias swapped into the final joint fit replaces the pick it rivals where its BIC
-#: is lower by at least this much (Kass & Raftery's "positive" evidence, $2 \ln B \ge 2$);
-#: a smaller difference either way is no evidence, and the pick stays, an alias.
-EXCHANGE_BIC = 2.0
-
-
-#: At most this many alias pairs are combined in the joint exchange (2^4 - 5 = 11
-#: joint refits at most).
-JOINT_PAIRS = 4
-
-
 def exchange_aliases(
     found: Sequence[tuple[str, str, object, float, object]],
     picks: Sequence[str],
     state,
     swap: Callable[[tuple[tuple[str, str, object], ...], object, tuple[str, ...]], object | None],
     delta_bic: Callable[[object, object], float],
-    limit: float = ALIAS_BIC,
+    policy: RefitPolicy = DEFAULT_POLICY,
 ) -> tuple[list[str], object, list[tuple[str, str, object, float]], list[str], list[tuple]]:
     """Settle the aliases the rounds found against the final model: the exchange step
     of a stepwise selection. Each alternative is swapped in for the pick it rivals in
-    the final joint fit; where that lowers the BIC by `EXCHANGE_BIC` or more the
+    the final joint fit; where that lowers the BIC by `policy.exchange_bic` or more the
     alternative replaces the pick (the rounds compared them beside fewer effects, and
     an early pick may be an imitation of what the later ones leave), and every pair is
     measured again against the new model, until no swap pays. Where no single swap
@@ -139,7 +127,7 @@ def exchange_aliases(
     be an imitation that only the other's alternative exposes (a filter pole for a
     gain, then a mass scale for a tip mass beside the pole), so that each alternative
     alone loses to the pick it rivals. The lowest BIC of those joint refits, lower by
-    `EXCHANGE_BIC` or more, replaces its picks the same way.
+    `policy.exchange_bic` or more, replaces its picks the same way.
 
     **Arguments:**
 
@@ -151,15 +139,17 @@ def exchange_aliases(
       alternative in the chosen's place (where the alternative is a pick already, the
       chosen only goes); `None` where that is not a result.
     - `delta_bic`: `delta_bic(other, state)`, other's BIC minus state's.
-    - `limit`: the alias threshold (`ALIAS_BIC`).
+    - `policy`: the alias threshold (`alias_bic`), the evidence an exchange needs
+      (`exchange_bic`) and how many pairs are swapped together (`joint_pairs`).
 
     **Returns:** `(picks, state, aliases, reasons, found)`: the selection and its fit
     after the exchanges, the aliases of that selection as `(chosen, alternative, its
-    fit, BIC difference)` with the difference below `limit` (negative where the
-    alternative fits slightly better, by less than `EXCHANGE_BIC`), one sentence per
+    fit, BIC difference)` with the difference below `policy.alias_bic` (negative where
+    the alternative fits slightly better, by less than `policy.exchange_bic`), one sentence per
     exchange, and every pair as measured last (`found`'s form, an exchanged pick's
     pair the other way round included: to settle again after the selection changes).
     """
+    need = policy.exchange_bic
     picks = list(picks)
     measured = {(c, a): (fit, delta, against) for c, a, fit, delta, against in found}
     reasons: list[str] = []
@@ -175,10 +165,10 @@ def exchange_aliases(
                 delta = math.inf if swapped is None else float(delta_bic(swapped, state))
                 fit = fit if swapped is None else swapped
                 measured[(chosen, alt)] = (fit, delta, state)
-            if delta <= -EXCHANGE_BIC:
+            if delta <= -need:
                 reasons.append(
                     f"exchange: {alt} in place of {chosen}: swapped into the final joint "
-                    f"fit it lowers the BIC by {-delta:.1f} (>= {EXCHANGE_BIC:g}); "
+                    f"fit it lowers the BIC by {-delta:.1f} (>= {need:g}); "
                     f"{alt} is selected and {chosen} is its alias"
                 )
                 picks[picks.index(chosen)] = alt
@@ -190,7 +180,7 @@ def exchange_aliases(
         if exchanged:
             continue
         best = None
-        for changes in joint_changes(list(measured), picks):
+        for changes in joint_changes(list(measured), picks, policy.joint_pairs):
             key = (tuple(picks), changes)
             if key in tried:
                 continue
@@ -202,7 +192,7 @@ def exchange_aliases(
             delta = float(delta_bic(swapped, state))
             if best is None or delta < best[0]:
                 best = (delta, changes, swapped)
-        if best is None or best[0] > -EXCHANGE_BIC:
+        if best is None or best[0] > -need:
             break
         delta, changes, swapped = best
         words = " and ".join(
@@ -211,7 +201,7 @@ def exchange_aliases(
         )
         reasons.append(
             f"joint exchange: {words}: no one of these swaps pays alone, together in the "
-            f"final joint fit they lower the BIC by {-delta:.1f} (>= {EXCHANGE_BIC:g}); "
+            f"final joint fit they lower the BIC by {-delta:.1f} (>= {need:g}); "
             "the replaced picks are their aliases"
         )
         new = {c: a for c, a in changes}
@@ -220,16 +210,20 @@ def exchange_aliases(
             measured[(a, c)] = (state, math.nan, None)
         state = swapped
     pairs = [(c, a, fit, delta, against) for (c, a), (fit, delta, against) in measured.items()]
-    return picks, state, [s for s in settled if s[3] < limit], reasons, pairs
+    return picks, state, [s for s in settled if s[3] < policy.alias_bic], reasons, pairs
 
 
-def joint_changes(pairs: Sequence[tuple[str, str]], picks: Sequence[str]):
+def joint_changes(
+    pairs: Sequence[tuple[str, str]],
+    picks: Sequence[str],
+    at_most: int = DEFAULT_POLICY.joint_pairs,
+):
     """The joint swaps of `exchange_aliases`: every set of two or more alias pairs
     `(chosen, alternative)` whose chosen are picks, each pick replaced at most once and
     no alternative replaced in the same set (an alternative that is a pick already, or
     that replaces two picks, stands for dropping the chosen beside it), over the first
-    `JOINT_PAIRS` such pairs in the order found."""
-    usable = [(c, a) for c, a in pairs if c in picks and c != a][:JOINT_PAIRS]
+    `at_most` such pairs in the order found (`RefitPolicy.joint_pairs`)."""
+    usable = [(c, a) for c, a in pairs if c in picks and c != a][:at_most]
     out = []
     for k in range(2, len(usable) + 1):
         for combo in itertools.combinations(usable, k):
@@ -264,7 +258,9 @@ class Alias:
         }
 
 
-def aliases(bics: dict[str, float], chosen: str, limit: float = ALIAS_BIC) -> dict[str, float]:
+def aliases(
+    bics: dict[str, float], chosen: str, limit: float = DEFAULT_POLICY.alias_bic
+) -> dict[str, float]:
     """The candidates whose BIC is within `limit` of `chosen`'s (name -> BIC
     difference, >= 0 where `chosen` is the lowest)."""
     b0 = bics[chosen]
@@ -352,9 +348,6 @@ def _transient_end(t: np.ndarray, y: np.ndarray) -> float:
 
 
 __all__ = [
-    "ALIAS_BIC",
-    "EXCHANGE_BIC",
-    "JOINT_PAIRS",
     "SIGNATURES",
     "Alias",
     "Removal",

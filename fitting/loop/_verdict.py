@@ -6,7 +6,7 @@ model (`fitting.statistics._noise`: per channel an AR($p$) part, $p$ by BIC, mai
 lines at their aliases, Nyquist included, and a quantisation grid's rounding bias),
 that is where both hold for the final fit:
 
-1. its error is within `FLOOR_FACTOR` (1.5) times the noise floor
+1. its error is within `RefitPolicy.floor_factor` (1.5) times the noise floor
    (`fitting.statistics._noise.noise_floor`: the noise model's variance, with
    coloured noise, hum and quantisation counted, and its colour kept only where the
    noise band, the bins where the data are mostly noise, agrees: a misfit where the
@@ -22,9 +22,10 @@ unexplained at about the tests' level under white, AR(1) up to 0.95, 50/60 Hz hu
 sampled at 100 and 200 Hz, quantisation and AR(1) with hum.
 
 Where (1) holds and (2) fails, the **model order** is checked: the same estimate
-simulated with `MORE_MODES` more panel modes. If that residual passes (1) and (2), what
-the tests found is the fit model's modal truncation (structure the chosen `n` modes
-cannot hold), the verdict is still *explained*, and the sentence says so.
+simulated with `RefitPolicy.more_modes` (2) more panel modes. If that residual passes
+(1) and (2), what the tests found is the fit model's modal truncation (structure the
+chosen `n` modes cannot hold), the verdict is still *explained*, and the sentence says
+so.
 
 Otherwise **unexplained**, with the residual's **signature** (`signature`): which
 channels carry structure beyond their noise, at which frequencies (lines above the
@@ -48,18 +49,8 @@ from jslew.internal import filter_jit, lockstep
 
 from ..optimisation._layout import signed_names
 from ..statistics._noise import Block, blocks, estimate_noise, noise_floor, whiteness
+from ._policy import DEFAULT_POLICY, RefitPolicy
 from ._selection import _transient_end
-
-#: The error may be this many times the noise floor.
-FLOOR_FACTOR = 1.5
-#: Panel modes added for the model-order check.
-MORE_MODES = 2
-#: A channel carries structure when its residual's mean square exceeds its noise
-#: variance by this factor.
-EXCESS = 1.5**2
-#: A line above the noise spectrum: a bin exceeding it with this false-alarm level over
-#: the channel's bins.
-LINE_ALARM = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,16 +75,19 @@ def _fmt_hz(f: float) -> str:
     return f"{f:.3g} Hz"
 
 
-def signature(bs: Sequence[Block]) -> dict:
+def signature(bs: Sequence[Block], policy: RefitPolicy = DEFAULT_POLICY) -> dict:
     """The residual's signature (module docstring), JSON-ready, with `"words"`: one
-    sentence."""
+    sentence. A channel carries structure where its residual's mean square exceeds its
+    noise variance by `policy.floor_factor` squared; a bin is a line above the noise
+    spectrum at `policy.line_alarm`."""
+    excess = policy.floor_factor**2
     chans, lines, atm_excess = [], {}, {}
     growth, early_share = [], []
     for b in bs:
         ms = float(np.mean(b.r**2))
         ratio = ms / b.noise.variance if b.noise.variance > 0 else math.inf
         atm_excess.setdefault(b.atmosphere, []).append(ratio)
-        if ratio > EXCESS:
+        if ratio > excess:
             chans.append(
                 {
                     "trace": b.label,
@@ -112,7 +106,7 @@ def signature(bs: Sequence[Block]) -> dict:
         keep[list(b.noise.hum_bins)] = False
         keep[0] = False
         ratio_k = np.where(keep, p / np.where(spec > 0, spec, np.inf), 0.0)
-        thr = -math.log(LINE_ALARM / max(1, k.size))
+        thr = -math.log(policy.line_alarm / max(1, k.size))
         df = 1.0 / (n * b.noise.dt)
         for kk in np.flatnonzero(ratio_k > thr):
             f = round(float(kk * df), 2)
@@ -121,7 +115,7 @@ def signature(bs: Sequence[Block]) -> dict:
         split = _transient_end(b.t, b.y)
         exc = b.r**2 - b.noise.variance
         total = float(np.sum(np.clip(exc, 0, None)))
-        if total > 0 and ratio > EXCESS:
+        if total > 0 and ratio > excess:
             early_share.append(float(np.sum(np.clip(exc[b.t <= split], 0, None))) / total)
             w = np.array_split(np.arange(n), 10)
             sig = np.array(
@@ -140,7 +134,7 @@ def signature(bs: Sequence[Block]) -> dict:
             merged.append([f, lines[f]])
     merged.sort(key=lambda x: -x[1])
     top = [{"hz": f, "power": pw} for f, pw in merged[:5]]
-    atms = sorted(a for a, v in atm_excess.items() if max(v) > EXCESS)
+    atms = sorted(a for a, v in atm_excess.items() if max(v) > excess)
     slope = float(np.median(growth)) if growth else None
     share = float(np.mean(early_share)) if early_share else None
     if slope is None:
@@ -214,7 +208,7 @@ def _outputs(model, ts, slew_deg, delay, options, signed):
     return {c: x[0] for c, x in solved.outputs.items()}, solved.status[0]
 
 
-def more_modes_blocks(result, extra: int = MORE_MODES) -> list[Block] | None:
+def more_modes_blocks(result, extra: int = DEFAULT_POLICY.more_modes) -> list[Block] | None:
     """The residual blocks of `result`'s estimate simulated with `extra` more panel
     modes (with `extra=0`, `result`'s own residuals), or `None` if a simulation
     failed. The records are solved as the fits solve them: a record's own parameters
@@ -258,20 +252,29 @@ def _floor(bs: Sequence[Block]) -> float:
     return float(math.sqrt(np.mean([b.noise.variance / np.var(b.y) for b in bs])))
 
 
-def judge(final, baseline, selected: Sequence[str], *, model_order: bool = True) -> Verdict:
+def judge(
+    final,
+    baseline,
+    selected: Sequence[str],
+    *,
+    model_order: bool = True,
+    policy: RefitPolicy = DEFAULT_POLICY,
+) -> Verdict:
     """The verdict on `final` (the loop's final fit; `baseline` its first, `selected`
-    the effects in it); `model_order`: make the model-order check where it applies."""
+    the effects in it); `model_order`: make the model-order check where it applies;
+    `policy`: its rules (`floor_factor`, `more_modes`, `line_alarm`)."""
     bs = blocks(final)
     floor = _floor(bs) if bs else noise_floor(final)
     error = final.error
-    at_floor = error <= FLOOR_FACTOR * floor
+    factor = policy.floor_factor
+    at_floor = error <= factor * floor
     white = whiteness(bs)
     check = None
     if at_floor and white.white:
         return Verdict(
             True,
             "explained",
-            f"explained: the final error {error:.4g} is within {FLOOR_FACTOR:g}x the noise "
+            f"explained: the final error {error:.4g} is within {factor:g}x the noise "
             f"floor {floor:.4g} and every channel's residual, prewhitened by its noise "
             "model, passes the whiteness test",
             True,
@@ -282,43 +285,41 @@ def judge(final, baseline, selected: Sequence[str], *, model_order: bool = True)
         )
     failing = ", ".join(f"{lab} {c} (Q = {q:.0f})" for lab, c, q, _ in white.failing)
     if at_floor and model_order:
-        more = more_modes_blocks(final)
+        more = more_modes_blocks(final, policy.more_modes)
         if more is not None:
             e_m, f_m = residual_error(more), _floor(more)
             w_m = whiteness(more)
-            n_more = final.context.problem.n_modes + MORE_MODES
+            n_more = final.context.problem.n_modes + policy.more_modes
             check = {
                 "n_modes": n_more,
                 "error": e_m,
                 "noise_floor": f_m,
                 "white": w_m.white,
-                "explains": bool(e_m <= FLOOR_FACTOR * f_m and w_m.white),
+                "explains": bool(e_m <= factor * f_m and w_m.white),
             }
             if check["explains"]:
                 return Verdict(
                     True,
                     "explained",
-                    f"explained: the final error {error:.4g} is within {FLOOR_FACTOR:g}x the "
+                    f"explained: the final error {error:.4g} is within {factor:g}x the "
                     f"noise floor {floor:.4g}; the whiteness test finds structure in "
                     f"{failing}, and the same estimate with {n_more} modes takes it away "
                     f"(error {e_m:.4g}, white): the {final.context.problem.n_modes}-mode fit "
                     "model's modal truncation (model order), not a missing effect",
                     False,
                     white.blocks,
-                    signature(bs),
+                    signature(bs, policy),
                     check,
                     None,
                 )
-    sig = signature(bs)
+    sig = signature(bs, policy)
     why = []
     if not at_floor:
         why.append(
             f"the final error {error:.4g} is {error / floor:.1f}x the noise floor {floor:.4g}"
         )
     else:
-        why.append(
-            f"the final error {error:.4g} is within {FLOOR_FACTOR:g}x the noise floor {floor:.4g}"
-        )
+        why.append(f"the final error {error:.4g} is within {factor:g}x the noise floor {floor:.4g}")
     if not white.white:
         why.append(f"the prewhitened residual is not white in {failing}")
     if check is not None:
@@ -349,8 +350,6 @@ def judge(final, baseline, selected: Sequence[str], *, model_order: bool = True)
 
 
 __all__ = [
-    "FLOOR_FACTOR",
-    "MORE_MODES",
     "Verdict",
     "judge",
     "more_modes_blocks",
