@@ -21,6 +21,7 @@ from fitting.statistics._noise import (
     whitened_series,
 )
 from fitting.statistics._whiteness import whiteness_test
+from jslew import InvalidInput
 
 
 def ar1(n: int, phi: float, rng) -> np.ndarray:
@@ -164,7 +165,7 @@ def test_floor_is_not_inflated_by_a_misfit_where_the_panel_responds():
 
 
 def test_policy_is_checked():
-    with pytest.raises(ValueError, match="whiteness_lags = 3 must exceed max_ar_order = 4"):
+    with pytest.raises(InvalidInput, match="whiteness_lags = 3 must exceed max_ar_order = 4"):
         NoisePolicy(whiteness_lags=3)
-    with pytest.raises(ValueError, match="max_ar_order"):
+    with pytest.raises(InvalidInput, match="max_ar_order"):
         NoisePolicy(max_ar_order=-1)

@@ -95,6 +95,8 @@ import scipy.signal
 import scipy.special
 import scipy.stats
 
+from jslew import InvalidInput
+
 from ._whiteness import whiteness_test
 
 
@@ -153,13 +155,13 @@ class NoisePolicy:
             "min_band_bins",
         ):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 0:
-                raise ValueError(f"NoisePolicy.{name} = {getattr(self, name)!r}: an integer >= 0")
+                raise InvalidInput(f"NoisePolicy.{name} = {getattr(self, name)!r}: an integer >= 0")
         if not 0 < self.hum_alarm < 1 or not 0 < self.colour_fit_alpha < 1:
-            raise ValueError("NoisePolicy.hum_alarm and colour_fit_alpha must lie in (0, 1)")
+            raise InvalidInput("NoisePolicy.hum_alarm and colour_fit_alpha must lie in (0, 1)")
         if not self.signal_ratio > 0 or not self.hum_search_hz > 0:
-            raise ValueError("NoisePolicy.signal_ratio and hum_search_hz must be > 0")
+            raise InvalidInput("NoisePolicy.signal_ratio and hum_search_hz must be > 0")
         if self.whiteness_lags <= self.max_ar_order:
-            raise ValueError(
+            raise InvalidInput(
                 f"NoisePolicy.whiteness_lags = {self.whiteness_lags!r} must exceed "
                 f"max_ar_order = {self.max_ar_order!r} (the test's degrees of freedom)"
             )
