@@ -46,9 +46,13 @@ fitted in three steps, each stated with its reason:
    band's own AR($p_B$) is fitted by Whittle's likelihood over its every other bin
    (nearly independent under the taper), $p_B$ by BIC. A white band ($p_B = 0$) means
    white noise at the band's level: a colour seen only where the panel responds is a
-   misfit's spectrum as much as a noise's, and is not counted. A coloured band means
-   coloured noise, which is fitted by Burg's method to the whole cleaned residual,
-   $p$ by BIC (a strongly coloured noise, AR(1) 0.95, holds 87 % of its variance
+   misfit's spectrum as much as a noise's, and is not counted. So does a white whole
+   residual ($p = 0$, Burg's fit below) beside a coloured band: the band's bins are
+   the whole's too, and a noise's colour spans the record, so a colour the whole
+   residual does not show is a local feature of the band (a misfit where the panel's
+   response is weak, or chance), not the noise's. A coloured band beside a coloured
+   whole residual means coloured noise, which is fitted by Burg's method to the whole
+   cleaned residual, $p$ by BIC (a strongly coloured noise, AR(1) 0.95, holds 87 % of its variance
    below 2 Hz at 50 Hz sampling: it can only be measured where it lives), and kept
    where it describes the noise band: its Whittle likelihood there within the
    $\chi^2_{p_B + 1}$ `colour_fit_alpha` point of the band's own fit (level
@@ -592,9 +596,9 @@ def estimate_noise(
             a_band, s2_band = _whittle_fit(pb, omega, policy.max_ar_order)
             lr = 2 * (_whittle_nll(pb, omega, a, s2) - _whittle_nll(pb, omega, a_band, s2_band))
             consistent = lr <= scipy.stats.chi2.isf(policy.colour_fit_alpha, a_band.size + 1)
-            if a_band.size == 0:
-                a, s2 = a_band, s2_band
-            elif not (a.size > 0 and consistent):
+            if a_band.size == 0 or a.size == 0:
+                a, s2 = np.zeros(0), float(np.mean(pb))
+            elif not consistent:
                 a, s2 = _extend_band(pr, band, n, a_band, s2_band, policy)
     return BlockNoise(
         n=n,
