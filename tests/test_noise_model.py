@@ -9,6 +9,7 @@ draws from `default_rng([seed, 32])`, seeds 1000 on)."""
 from __future__ import annotations
 
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -169,3 +170,22 @@ def test_policy_is_checked():
         NoisePolicy(whiteness_lags=3)
     with pytest.raises(InvalidInput, match="max_ar_order"):
         NoisePolicy(max_ar_order=-1)
+
+
+def test_a_white_residual_keeps_a_white_model_beside_a_coloured_band():
+    """A residual that is white as a whole (Burg by BIC: order 0; Ljung-Box raw p 0.28)
+    whose noise band alone looks coloured (Whittle's AR(3) there) is white noise: the
+    band's bins are the whole's, so a colour the whole does not show is not the
+    noise's. tests/data/white_residual_coloured_band.npz is such a residual as the
+    loop met it: the vacuum pot channel of benchmarks/realistic.py's "short slow (10 s
+    at 50 Hz)" at seed 2, its final fit (the truth's own residual is the same to 2 %),
+    pure white lab noise; the band's model made its innovations fail the test (Q 52)."""
+    d = np.load(pathlib.Path(__file__).parent / "data" / "white_residual_coloured_band.npz")
+    dt = float(np.median(np.diff(d["t"])))
+    raw = whiteness_test(d["r"] - d["r"].mean(), 20, n_params=0)
+    assert raw.p_value > 0.1  # white as a whole
+    nz = estimate_noise(d["r"], dt, y=d["y"])
+    assert nz.order == 0, nz.ar
+    z = whitened_series(d["r"], nz)
+    assert whiteness_test(z, 20, n_params=nz.order).p_value > 0.1
+    assert abs(nz.variance / np.var(d["r"]) - 1) < 0.1  # at the band's level, near the whole's
