@@ -28,11 +28,13 @@ fitted in three steps, each stated with its reason:
    harmonic (mains drifts by a fraction of its frequency), the least-squares
    sinusoid that explains most (frequencies a tenth of a bin apart; at exactly
    Nyquist it is $c\,(-1)^t$) is a line where its explained sum of squares exceeds
-   the local level (running median of the Hann-tapered periodogram over
-   `smooth_bins` bins either side, over $\ln 2$) by more than chance over the bins
-   searched allows (`_hum`: $\alpha$ = `hum_alarm`). A line is subtracted; its power
-   (the mean square of its samples) is noise. Only mains frequencies are searched: a
-   line elsewhere is a mode, and a misfit's modes must not pass for noise.
+   the noise's level beside the window (the median of the Hann-tapered periodogram
+   over 2 `smooth_bins` bins either side of the window past the line's main lobe,
+   over $\ln 2$: a median at the line would count the line's own lobe) by more than
+   chance over the bins searched allows (`_hum`: $\alpha$ = `hum_alarm`). A line is
+   subtracted; its power (the mean square of its samples) is noise. Only mains
+   frequencies are searched: a line elsewhere is a mode, and a misfit's modes must
+   not pass for noise.
 3. **Colour**: $x$ is AR($p$), $p \le$ `max_ar_order` by BIC. Where $y$ is given,
    colour is accepted only where the residual shows it **in the noise band**: the
    bins where the model's output (noiseless) has at most 1/`signal_ratio` of the
@@ -420,7 +422,8 @@ def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
     # The local level from the Hann-tapered periodogram: a line's leakage stays
     # within its main lobe (the plain periodogram's decays as 1/k^2 and lifts the
     # median near a strong line, most at the record's ends: a line at Nyquist).
-    level = _running_median(_tapered(x), policy.smooth_bins) / math.log(2)
+    tapered = _tapered(x)
+    level = _running_median(tapered, policy.smooth_bins) / math.log(2)
     fs, df = 1.0 / dt, 1.0 / (n * dt)
     windows = []
     for f0 in policy.mains_hz:
@@ -443,9 +446,21 @@ def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
         if hi >= n / 2 - 1e-9:
             grid = np.append(grid[grid < n / 2], n / 2)
         resid = x - total
-        # One level for the window (the local level at its centre): the frequency is
-        # the one whose line explains most, not the one beside the lowest level.
-        s = max(float(level[min(k_max, int(round((lo + hi) / 2)))]), 1e-300)
+        # One level for the window: the frequency is the one whose line explains most,
+        # not the one beside the lowest level. The level is the noise's beside the
+        # window, its 2 * smooth_bins bins either side past the line's main lobe (2
+        # bins): a running median at the line counts its own lobe, 5 of its 17 bins,
+        # and comes out about twice the noise's (a 40 Hz line at 100 Hz sampling, 22x
+        # the median, was missed so). A window without such flanks keeps that median.
+        flank = np.r_[
+            tapered[max(1, int(lo) - 2 * policy.smooth_bins) : max(1, int(lo) - 1)],
+            tapered[int(math.ceil(hi)) + 2 : int(math.ceil(hi)) + 2 + 2 * policy.smooth_bins],
+        ]
+        s = (
+            max(float(np.median(flank)) / math.log(2), 1e-300)
+            if flank.size >= 8
+            else max(float(level[min(k_max, int(round((lo + hi) / 2)))]), 1e-300)
+        )
         ss = _explained(resid, grid / n)
         nyquist = np.abs(grid - n / 2) < 1e-9
         stat = ss / s
