@@ -109,6 +109,21 @@ def test_truth_round_trips_parameters():
     assert float(m.effect("coulomb_friction").width) == 1e-4
 
 
+def test_a_controllers_own_parameter_applies_under_that_controller():
+    """Torque shaping's `a` in a truth: set in that controller's models, absent from
+    output feedback's (which has no such parameter), the shared ones set in both."""
+    ts = jslew.paper("air", "torque_shaping")
+    a = 1.1 * float(jslew.get_parameter(ts, "a"))
+    truth = jslew.LabTruth(parameters={"a": a, "EI": 1.05 * float(jslew.get_parameter(ts, "EI"))})
+    for atmosphere in ("air", "vacuum"):
+        shaped = truth.model(atmosphere, "torque_shaping")
+        fed = truth.model(atmosphere, "output_feedback")
+        assert float(jslew.get_parameter(shaped, "a")) == pytest.approx(a)
+        assert "a" not in jslew.parameter_names(fed)
+        ei = float(jslew.get_parameter(jslew.paper(atmosphere, "output_feedback"), "EI"))
+        assert float(jslew.get_parameter(fed, "EI")) == pytest.approx(1.05 * ei)
+
+
 @pytest.mark.parametrize(
     "make,match",
     [

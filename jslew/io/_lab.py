@@ -257,7 +257,9 @@ class LabTruth:
     - `effects`: section 7 effects (`jslew.make_effect` builds them by name).
     - `parameters`: parameters changed from the paper preset, by name
       (`jslew.parameter_names`: e.g. `{"C_v": 1e-5}`). The atmosphere's own
-      (`rho_a`, `C1`, `C2`) apply in air only: vacuum has none.
+      (`rho_a`, `C1`, `C2`) apply in air only: vacuum has none; a controller's own
+      (torque shaping's `a`) under that controller only. A name that neither
+      controller's model has is refused.
     - `n_modes`: clamped-free modes of the truth (more than a fit model's 3).
     - `drag`: `"full"` (the truth) or `"reduced"`.
     """
@@ -277,23 +279,36 @@ class LabTruth:
                 for k, v in dict(self.parameters).items()
             },
         )
-        self.model("air", "output_feedback")  # every check of the model, now
+        known = set()
+        for controller in CONTROLLER_NAMES:  # every check of each controller's model, now
+            known |= set(parameter_names(self.model("air", controller)))
+        unknown = sorted(set(self.parameters) - known)
+        if unknown:
+            raise InvalidInput(
+                f"LabTruth.parameters: parameter {unknown[0]!r} does not exist in either "
+                f"controller's model; known: {', '.join(sorted(known))}"
+            )
 
     def model(self, atmosphere: AtmosphereName, controller: str) -> SlewModel:
-        """The truth as a `SlewModel` for one atmosphere and controller."""
-        m = paper(
+        """The truth as a `SlewModel` for one atmosphere and controller (the
+        parameters that apply to them: `parameters`' rule)."""
+        m = self._preset(atmosphere, controller)
+        own = set(parameter_names(m))
+        values = {
+            k: v
+            for k, v in self.parameters.items()
+            if (atmosphere == "air" or k not in AIR_ONLY_PARAMETERS) and k in own
+        }
+        return set_parameters(m, values) if values else m
+
+    def _preset(self, atmosphere: AtmosphereName, controller: str) -> SlewModel:
+        return paper(
             atmosphere,
             controller,
             n_modes=self.n_modes,
             drag=self.drag,
             effects=self.effects,
         )
-        values = {
-            k: v
-            for k, v in self.parameters.items()
-            if atmosphere == "air" or k not in AIR_ONLY_PARAMETERS
-        }
-        return set_parameters(m, values) if values else m
 
     def to_dict(self) -> dict:
         """JSON-ready: effects as `jslew.describe_effect` records, and every named
