@@ -15,8 +15,10 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from benchmarks.noise_model import direct as explained_direct
 from fitting.statistics._noise import (
     NoisePolicy,
+    _explained,
     estimate_noise,
     grid_step,
     whitened_series,
@@ -189,3 +191,19 @@ def test_a_white_residual_keeps_a_white_model_beside_a_coloured_band():
     z = whitened_series(d["r"], nz)
     assert whiteness_test(z, 20, n_params=nz.order).p_value > 0.1
     assert abs(nz.variance / np.var(d["r"]) - 1) < 0.1  # at the band's level, near the whole's
+
+
+@pytest.mark.parametrize("n", [101, 500, 501, 4701])
+def test_the_hum_searchs_explained_sums_are_the_direct_ones(n):
+    """`_explained` (chirp-z projections, closed-form Gram sums) against direct sums
+    (`benchmarks.noise_model.direct`: cosine and sine regressors at every frequency),
+    on the hum search's grids: a tenth of a bin apart, near 0, in the middle, and
+    reaching Nyquist (the point appended, exactly at it on an even length)."""
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=n) + 0.3 * np.cos(2 * np.pi * 0.123 * np.arange(n))
+    for lo, hi in ((0.5, 3.0), (1.0, 7.3), (40.37, 52.9), (n / 2 - 12.3, n / 2)):
+        grid = np.arange(lo, hi + 1e-9, 0.1)
+        if hi >= n / 2 - 1e-9:
+            grid = np.append(grid[grid < n / 2], n / 2)
+        fast, direct = _explained(x, grid / n), explained_direct(x, grid / n)
+        assert np.max(np.abs(fast - direct)) <= 1e-9 * np.max(np.abs(direct))

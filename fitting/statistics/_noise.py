@@ -390,13 +390,50 @@ def _line_fit(x: np.ndarray, nu: float) -> tuple[np.ndarray, int]:
     return z @ coef, z.shape[1]
 
 
+def _dft_at(x: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    r"""$\sum_t x_t e^{-2\pi i \nu_k t}$ at each frequency `nu` (cycles per sample): a
+    chirp-z transform (`scipy.signal.czt`, $O((N + M) \log)$) over the equally spaced
+    run that `nu` starts with (the hum search's grid), direct sums for the rest (a
+    Nyquist point appended to it)."""
+    run = nu.size
+    if nu.size > 2:
+        step = nu[1] - nu[0]
+        off = np.abs(np.diff(nu) - step) > 1e-9 * abs(step)
+        run = int(np.argmax(off)) + 1 if off.any() else nu.size
+    out = np.empty(nu.size, dtype=complex)
+    if run > 2:
+        w = np.exp(-2j * math.pi * (nu[1] - nu[0]))
+        out[:run] = scipy.signal.czt(x * np.exp(-2j * math.pi * nu[0] * np.arange(x.size)), run, w)
+    else:
+        run = 0
+    t = np.arange(x.size)
+    for k in range(run, nu.size):
+        out[k] = np.exp(-2j * math.pi * nu[k] * t) @ x
+    return out
+
+
 def _explained(x: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """The sum of squares a least-squares sinusoid explains at each frequency `nu`
-    (cycles per sample): the 2 x 2 normal equations, vectorised (1 x 1 at Nyquist)."""
-    ph = 2 * math.pi * np.outer(nu, np.arange(x.size))
-    c, s = np.cos(ph), np.sin(ph)
-    xc, xs = c @ x, s @ x
-    cc, ss, cs = np.sum(c * c, 1), np.sum(s * s, 1), np.sum(c * s, 1)
+    r"""The sum of squares a least-squares sinusoid explains at each frequency `nu`
+    (cycles per sample): the 2 x 2 normal equations, vectorised (1 x 1 at Nyquist).
+    The projections $x \cdot \cos$, $x \cdot \sin$ from `_dft_at`; the Gram sums in
+    closed form (Dirichlet's kernel at twice the frequency), directly where that
+    frequency is within 1e-6 of a multiple of the sampling rate (the kernel's 0/0)."""
+    n = x.size
+    nu = np.asarray(nu, dtype=float)
+    f = _dft_at(x, nu)
+    xc, xs = f.real, -f.imag
+    theta = 4 * math.pi * nu  # the Gram sums' frequency: cos^2 = (1 + cos 2wt) / 2
+    half = np.sin(theta / 2)
+    singular = np.abs(half) < 1e-6
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.exp(0.5j * theta * (n - 1)) * np.sin(n * theta / 2) / half
+    t = np.arange(n)
+    for k in np.flatnonzero(singular):
+        g[k] = np.exp(1j * theta[k] * t).sum()
+    cc, ss, cs = n / 2 + g.real / 2, n / 2 - g.real / 2, g.imag / 2
+    for k in np.flatnonzero(np.abs(nu - 0.5) <= 1e-12):  # Nyquist: the sine is rounding
+        c, s_ = np.cos(2 * math.pi * nu[k] * t), np.sin(2 * math.pi * nu[k] * t)
+        cc[k], ss[k], cs[k] = c @ c, s_ @ s_, c @ s_
     det = cc * ss - cs**2
     # At Nyquist the sine is rounding noise: one regressor.
     two = (np.abs(nu - 0.5) > 1e-12) & (ss > 1e-9 * cc) & (det > 1e-9 * cc * ss)
@@ -423,7 +460,7 @@ def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
     # within its main lobe (the plain periodogram's decays as 1/k^2 and lifts the
     # median near a strong line, most at the record's ends: a line at Nyquist).
     tapered = _tapered(x)
-    level = _running_median(tapered, policy.smooth_bins) / math.log(2)
+    level = None  # the running median, made only for a window without flanks
     fs, df = 1.0 / dt, 1.0 / (n * dt)
     windows = []
     for f0 in policy.mains_hz:
@@ -456,6 +493,8 @@ def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
             tapered[max(1, int(lo) - 2 * policy.smooth_bins) : max(1, int(lo) - 1)],
             tapered[int(math.ceil(hi)) + 2 : int(math.ceil(hi)) + 2 + 2 * policy.smooth_bins],
         ]
+        if flank.size < 8 and level is None:
+            level = _running_median(tapered, policy.smooth_bins) / math.log(2)
         s = (
             max(float(np.median(flank)) / math.log(2), 1e-300)
             if flank.size >= 8
