@@ -13,7 +13,7 @@ import pytest
 
 import fitting
 import jslew
-from fitting.optimisation._layout import score_jacobian, score_residuals
+from fitting.optimisation._layout import score_columns, score_jacobian, score_residuals
 from fitting.optimisation._optimise import StepStopped, make_solver, run_starts
 
 KW = dict(n_modes=2, rtol=1e-8, atol=1e-10, max_ode_steps=4096)
@@ -75,6 +75,35 @@ def test_sensitivities_with_effect_and_controller_states():
     scale = np.max(np.abs(ref), axis=0)
     assert np.all(scale > 0)
     assert np.max(np.abs(jac - ref) / scale) < 1e-10
+
+
+def test_a_jacobians_chosen_columns_are_its_columns():
+    """`score_columns` (the score tests' probes, `fitting.loop._loop._score_all`): with
+    one-hot rows picking columns 2 and 0 and a zero row padding the width, the same
+    residuals, the picked columns of `score_jacobian` to rounding (its steps are the
+    states' alone) and an exact zero column for the padding."""
+    effects = (jslew.make_effect("gear_compliance"),)
+    params = {"C_v": 2e-5, "1/k_g": 7e-4, "c_g": 2.0}
+    problem = fitting.Problem(
+        _traces("torque_shaping", effects, params),
+        ("C1", "C_v", "1/k_g"),
+        effects=effects,
+        fixed={"c_g": 2.0},
+        **KW,
+    )
+    layout = problem.layout()
+    u = jnp.asarray(problem.coordinates({"C1": 2.5, "C_v": 3e-5, "1/k_g": 5e-4}))
+    r, jac, _ = jax.jit(score_jacobian)(u, layout)
+    basis = np.zeros((3, 3))
+    basis[0, 2] = basis[1, 0] = 1.0
+    rc, cols, aux = jax.jit(score_columns)(u, jnp.asarray(basis), layout)
+    assert np.all(np.asarray(aux["status"]) == 0)
+    jac, cols = np.asarray(jac), np.asarray(cols)
+    np.testing.assert_allclose(np.asarray(rc), np.asarray(r), rtol=0, atol=1e-13)
+    scale = np.max(np.abs(jac), axis=0)
+    assert np.max(np.abs(cols[:, 0] - jac[:, 2])) < 1e-10 * scale[2]
+    assert np.max(np.abs(cols[:, 1] - jac[:, 0])) < 1e-10 * scale[0]
+    assert np.all(cols[:, 2] == 0.0)
 
 
 def test_stopping_rule_ends_the_rejected_step_tail():

@@ -73,8 +73,10 @@ channel by a noise model of the residual (`fitting.statistics._noise`: an AR(1) 
 and mains-hum lines from the periodogram), estimated with every candidate's column
 projected out and its colour kept only where it describes what is left
 (`noise_for_tests`; `_noise_part` says why), and the effective sample size of
-the likelihood ratio uses the larger of the residual's lag-one correlation and the
-noise model's. The noise floor is that model's noise variance (hum included).
+the keep rule's likelihood ratio is the noise model's (its AR(1) coefficient: a misfit
+is not noise); rival refits are compared (the aliases' BIC band, the exchanges) on the
+larger of that and the residual's own lag-one correlation (`_rival_lag1`). The noise
+floor is that model's noise variance (hum included).
 
 **Verdict** (`fitting.loop._verdict`): *explained* only where the final error is within
 1.5x the noise floor and every channel's prewhitened residual passes the whiteness
@@ -99,7 +101,7 @@ from jslew.internal import solve_options
 
 from ..optimisation._composite import Composite
 from ..optimisation._layout import rows, score_residuals
-from ..optimisation._optimise import FitError, evaluate
+from ..optimisation._optimise import FitError, evaluate, evaluate_columns
 from ..optimisation._options import UNSET, FitOptions, check_fit_options, fit_options
 from ..optimisation._result import FitResult
 from ..problem._baseline import BASELINE, baseline_parameters
@@ -468,9 +470,14 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     exact solution's one-sided difference quotient; with $h$ large against the law's
     smoothing width it is that of the exact law (`CandidateSpec.secant` says which $h$). Where the
     tangent is right (friction and the deadband at the baseline) the two agree, so the
-    secant changes no answer there. Each secant costs one more evaluation of the score
-    program already compiled (it computes the Jacobian too: no second program to
-    compile)."""
+    secant changes no answer there. Each secant costs one more evaluation of the narrow
+    score program below.
+
+    **Columns.** The current model's Jacobian has every column (the nuisance
+    parameters' and every candidate tested at the null); a probe's has only its
+    candidates' own (`evaluate_columns`: as many tangents as the library's widest probe,
+    in one compiled program that also gives the secants' second points), in place of a
+    tangent for every coordinate of the composite model."""
     effects, extra, by_name = _composite(base, specs, selected_values)
     free = list(base.free) + [
         FreeParameter(n, transform="identity", initial=v) for n, v in extra.items()
@@ -489,20 +496,37 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
     points.setdefault((), [])  # the nuisance columns come from the model itself
     jacobians, failed = {}, {}
 
-    def residuals(at, with_jacobian=False):
-        """The scaled residuals (and Jacobian) at `at`, or the reason they failed."""
-        out, jac, aux = evaluate(score_residuals, jnp.asarray(prob.coordinates(at)), layout)
+    def own_columns(names):
+        return probe_columns(by_name, column, names)
+
+    # A probe's Jacobian holds only its candidates' own columns (`evaluate_columns`), in
+    # one program for every probe: as many tangents as the widest probe of the library.
+    width = max([len(own_columns(v)) for v in library_probes(by_name).values()] or [1])
+
+    def residuals(at, columns=None):
+        """The scaled residuals at `at` (and the Jacobian: every column where `columns`
+        is `()`, else those columns, the rest 0), or the reason they failed."""
+        u = jnp.asarray(prob.coordinates(at))
+        if columns == ():
+            out, jac, aux = evaluate(score_residuals, u, layout)
+        else:  # a probe's columns, or none (a secant's second point): the narrow program
+            picked = columns or []
+            basis = np.zeros((max(width, len(picked)), u.shape[0]))
+            basis[np.arange(len(picked)), picked] = 1.0
+            out, sub, aux = evaluate_columns(u, jnp.asarray(basis), layout)
+            jac = np.zeros((np.shape(out)[0], u.shape[0]))
+            jac[:, picked] = np.asarray(sub)[:, : len(picked)]
         status = np.asarray(aux["status"])
         if np.any(status != 0):
             why = ", ".join(jslew.STATUS[int(c)] for c in status if c != 0)
             return None, why
         res = np.asarray(out) * scale
-        return (res, np.asarray(jac) * scale[:, None]) if with_jacobian else res, None
+        return (res, np.asarray(jac) * scale[:, None]) if columns is not None else res, None
 
     for key, names in points.items():
         at = {**here, **dict(key)}
         where = ", ".join(f"{n} = {v:g}" for n, v in key) or "the current model"
-        got, why = residuals(at, with_jacobian=True)
+        got, why = residuals(at, columns=own_columns(names) if key else ())
         if got is None:
             failed.update({n: f"the simulation at {where} failed ({why})" for n in names})
             continue
@@ -559,6 +583,24 @@ def _score_all(current: FitResult, base: Problem, selected, selected_values, spe
             one_sided = [s.one_sided(n) for n in s.tested]
             out[name] = (s, score_test(r, jb, je, sigma2, one_sided=one_sided))
     return out, failed
+
+
+def library_probes(by_name: dict[str, CandidateSpec]) -> dict[tuple, list[str]]:
+    """The library's probes before anything is selected: probe point `((name, value),
+    ...)` -> the candidates tested there (the exact null, `()`, left out)."""
+    probes: dict[tuple, list[str]] = {}
+    for s in by_name.values():
+        key = tuple(sorted(s.probe_at(()).items()))
+        if key:
+            probes.setdefault(key, []).append(s.name)
+    return probes
+
+
+def probe_columns(by_name: dict[str, CandidateSpec], column: dict[str, int], names) -> list:
+    """The coordinates (`column`: name -> index) that candidates `names` are tested on at
+    their probe, their secants' among them."""
+    own = (n for m in names for n in (*by_name[m].tested, *by_name[m].secant))
+    return sorted({column[n] for n in own})
 
 
 def _noise_part(r: np.ndarray, columns: Sequence[np.ndarray]) -> np.ndarray:
@@ -1582,7 +1624,8 @@ def _judge_refit(name, spec, refit: FitResult, starts_note: str, setting: _Round
         name=name,
     )
     decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
-    keep = (name, refit, spec, n_eff, k_extra) if dec.keep else None
+    rival = _n_eff(refit.n_obs, _rival_lag1(refit))
+    keep = (name, refit, spec, rival, k_extra) if dec.keep else None
     why = setting.policy.negligible(current.error, refit.error, noise_floor(refit))
     if keep is not None and why is not None:
         keep, decision = None, f"{why} ({decision})"
@@ -1637,7 +1680,7 @@ def _settle_aliases(state: _LoopState, search: _Search):
         return swapped if swapped.converged else None
 
     def delta_bic(other, at):
-        n_ref = _n_eff(at.n_obs, _lag1(at))
+        n_ref = _n_eff(at.n_obs, _rival_lag1(at))
         return _bic(other, n_ref) - _bic(at, n_ref)
 
     selected, current, found = list(state.selected), state.current, list(state.found)
@@ -1787,7 +1830,13 @@ def _model_order(
         if dec.keep and small is not None:
             decision = f"{why}: refitted with {n + 1} modes; {small} ({dec.reason})"
         elif dec.keep:
-            keep = (MODEL_ORDER.name, refit, MODEL_ORDER, n_eff, 1)
+            keep = (
+                MODEL_ORDER.name,
+                refit,
+                MODEL_ORDER,
+                _n_eff(refit.n_obs, _rival_lag1(refit)),
+                1,
+            )
         error, method = refit.error, f"refitted with {n + 1} modes"
     else:
         decision = f"{why}: the refit with {n + 1} modes did not converge ({refit.status})"
@@ -1938,11 +1987,26 @@ def _swap(
 
 
 def _lag1(result: FitResult) -> float:
-    """The lag-one autocorrelation for Bartlett's effective sample size: the larger of
-    the residual's own (mean over channels) and its noise models' AR(1) coefficient
-    (mean; `fitting.statistics._noise`): mains hum pulls the former down, a misfit pushes it up."""
+    """The lag-one autocorrelation for the keep rule's effective sample size (Bartlett's):
+    the noise models' AR(1) coefficient (mean over channels; `fitting.statistics._noise`,
+    hum apart). The likelihood ratio's null is the noise: a misfit is a deterministic
+    signal that a candidate may explain, and the residual's own lag-one correlation,
+    near 1 under a large misfit, would cut the sample to `n / 100` and take away the
+    power to name its cause."""
     phis = [b.noise.phi for b in blocks(result)]
-    rhos = []
+    return float(np.mean(phis)) if phis else 0.0
+
+
+def _rival_lag1(result: FitResult) -> float:
+    """The lag-one autocorrelation for comparing rival refits (the BIC among a round's
+    kept refits, whose band is the aliases, and the exchanges): the larger of the
+    residual's own (mean over channels) and the noise models' (`_lag1`). Two rivals
+    fitted beside a misfit that neither explains each absorb some of it: their
+    difference carries that misfit's correlation, not only the noise's, and a band
+    measured on the noise's sample size alone would take an imitation for a finding and
+    leave the exchanges nothing to settle. Mains hum pulls the residual's own down,
+    hence the larger of the two."""
+    own = []
     for ef in result.experiments:
         if ef.model is None or ef.held_out:
             continue
@@ -1951,9 +2015,8 @@ def _lag1(result: FitResult) -> float:
             r = r - r.mean()
             den = float(r @ r)
             if den > 0:
-                rhos.append(float(r[1:] @ r[:-1]) / den)
-    own = float(np.mean(rhos)) if rhos else 0.0
-    return max(own, float(np.mean(phis))) if phis else own
+                own.append(float(r[1:] @ r[:-1]) / den)
+    return max(float(np.mean(own)) if own else 0.0, _lag1(result))
 
 
 def _n_eff(n: int, rho: float) -> float:

@@ -71,14 +71,20 @@ def signed_names(layout) -> tuple[str, ...]:
     return tuple(n for n, t in pairs if isinstance(t, Identity))
 
 
-def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensitivities: bool):
+def _simulate_group(
+    layout: Layout, group: Group, u: Float[Array, " k"], sensitivities: bool, embed=None
+):
+    """One group's outputs, statuses and (with `sensitivities`) tangents with respect to
+    `u`; `embed` maps `u` to the layout's coordinates where `u` is not them
+    (`score_columns`)."""
     records = layout.records or (None,) * len(layout.names)
+    coords = (lambda uu: uu) if embed is None else embed
     model_params = [
         (j, n) for j, (n, r) in enumerate(zip(layout.names, records, strict=True)) if r is None
     ]
 
     def setup(uu):
-        v = values(layout, uu)
+        v = values(layout, coords(uu))
 
         def own(model, applies):
             vals = {
@@ -94,7 +100,7 @@ def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensiti
         one where it applies (its own record), else `default`."""
 
         def of(uu):
-            v = values(layout, uu)
+            v = values(layout, coords(uu))
             out = default
             for j, r in enumerate(records):
                 if r == kind:
@@ -123,10 +129,10 @@ def _simulate_group(layout: Layout, group: Group, u: Float[Array, " k"], sensiti
     return out, status, jnp.stack([tangents[c] for c in layout.channels], axis=1)
 
 
-def _score(u, layout: Layout, sensitivities: bool):
+def _score(u, layout: Layout, sensitivities: bool, embed=None):
     rs, jacs, statuses, nrmse2, outputs = [], [], [], [], []
     for g in layout.groups:
-        out, status, d_out = _simulate_group(layout, g, u, sensitivities)
+        out, status, d_out = _simulate_group(layout, g, u, sensitivities, embed)
         ok = (status == 0)[:, None, None]
         fail = FAILED_NRMSE / jnp.sqrt(g.y.shape[-1])
         r = jnp.where(ok, (out - g.y) * g.score_w, fail)
@@ -167,6 +173,18 @@ def score_jacobian(u, layout: Layout):
 
 
 score_residuals.jacobian = score_jacobian
+
+
+def score_columns(u, basis, layout: Layout):
+    """`(r, jac, aux)`: `score_residuals` at `u` and the columns `jac @ basis.T` of its
+    Jacobian, `(N, m)` for a `(m, k)` `basis` (one-hot rows pick columns; a zero row
+    gives a zero column, which pads `m` so that one program serves any choice of up to
+    `m` columns). One solve with `m` tangents in place of `k`: the score tests need only
+    a candidate's own columns at its probe (`fitting.loop._loop._score_all`). The
+    steps are the states' alone (`jslew.internal.lockstep`), so each column is
+    `score_jacobian`'s to rounding."""
+    v = jnp.zeros(basis.shape[0], dtype=u.dtype)
+    return _score(v, layout, True, embed=lambda w: u + w @ basis)
 
 
 def row_scale(layout: Layout):

@@ -39,7 +39,7 @@ import jslew
 from jslew import InvalidInput
 from jslew.internal import filter_jit
 
-from ._layout import Layout, at_bound, bounded_drives
+from ._layout import Layout, at_bound, bounded_drives, score_columns
 from ._options import check_fit_options
 
 
@@ -365,6 +365,13 @@ def multistart(fn, scale_fn, solver, u0s, targets, pin: Pin, args, max_steps: in
 def evaluate(fn, u, args):
     """`(r, jac, aux)` of `fn` at `u` (`value_and_jacobian`)."""
     return value_and_jacobian(fn, u, args)
+
+
+@filter_jit
+def evaluate_columns(u, basis, layout):
+    """`(r, jac, aux)` of `score_residuals` at `u`, with only the Jacobian's columns that
+    `basis` picks (`fitting.optimisation._layout.score_columns`)."""
+    return score_columns(u, basis, layout)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
