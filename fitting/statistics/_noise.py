@@ -442,6 +442,11 @@ def _explained(x: np.ndarray, nu: np.ndarray) -> np.ndarray:
     return np.where(two, full, xc**2 / cc)
 
 
+#: Half-width, in bins, of the Hann taper's main lobe: a line's leakage beyond it is
+#: under 1 % of its power (a property of the window, not a setting).
+HANN_LOBE = 2
+
+
 def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
     r"""The hum lines of `x` (module docstring, step 2): their sum (samples), bins,
     apparent frequencies (Hz).
@@ -485,19 +490,21 @@ def _hum(x: np.ndarray, dt: float, policy: NoisePolicy):
         resid = x - total
         # One level for the window: the frequency is the one whose line explains most,
         # not the one beside the lowest level. The level is the noise's beside the
-        # window, its 2 * smooth_bins bins either side past the line's main lobe (2
-        # bins): a running median at the line counts its own lobe, 5 of its 17 bins,
-        # and comes out about twice the noise's (a 40 Hz line at 100 Hz sampling, 22x
-        # the median, was missed so). A window without such flanks keeps that median.
+        # window, its 2 * smooth_bins bins either side past the line's main lobe
+        # (`HANN_LOBE`): a running median at the line counts its own lobe, 5 of its 17
+        # bins, and comes out about twice the noise's. A window with flanks of fewer
+        # than `smooth_bins` bins in all (at a record's ends) keeps that median.
+        past = int(math.ceil(hi)) + HANN_LOBE
         flank = np.r_[
-            tapered[max(1, int(lo) - 2 * policy.smooth_bins) : max(1, int(lo) - 1)],
-            tapered[int(math.ceil(hi)) + 2 : int(math.ceil(hi)) + 2 + 2 * policy.smooth_bins],
+            tapered[max(1, int(lo) - 2 * policy.smooth_bins) : max(1, int(lo) - HANN_LOBE + 1)],
+            tapered[past : past + 2 * policy.smooth_bins],
         ]
-        if flank.size < 8 and level is None:
+        flanked = flank.size >= policy.smooth_bins
+        if not flanked and level is None:
             level = _running_median(tapered, policy.smooth_bins) / math.log(2)
         s = (
             max(float(np.median(flank)) / math.log(2), 1e-300)
-            if flank.size >= 8
+            if flanked
             else max(float(level[min(k_max, int(round((lo + hi) / 2)))]), 1e-300)
         )
         ss = _explained(resid, grid / n)
