@@ -1,6 +1,7 @@
 """The loop's refits run ahead on threads (`fitting.loop._ahead.RunAhead`): results in
 the caller's order whatever order the jobs finish in, at most `workers` at once, a
-skipped job never started (or its result dropped), and with one worker nothing runs
+skipped job never started (or told to stop and its result dropped), a job `wanted`
+declines not started ahead but run when taken, and with one worker nothing runs
 before it is taken. The loop's own results with several workers are those with one:
 `tests/test_example.py` compares the bundled example's, run with the default workers,
 against its golden."""
@@ -12,7 +13,7 @@ import time
 
 import pytest
 
-from fitting.loop._ahead import RunAhead, default_workers
+from fitting.loop._ahead import RunAhead, Skipped, default_workers
 
 
 class Jobs:
@@ -25,7 +26,7 @@ class Jobs:
         self.most = 0
         self.ran = []
 
-    def __call__(self, name):
+    def __call__(self, name, stopped):
         with self.lock:
             self.running += 1
             self.most = max(self.most, self.running)
@@ -82,7 +83,7 @@ def test_one_worker_runs_each_job_when_it_is_taken():
 
 
 def test_an_exception_in_a_job_reaches_the_caller():
-    def job(name):
+    def job(name, stopped):
         if name == "j1":
             raise ValueError("j1 failed")
         return name
@@ -94,6 +95,47 @@ def test_an_exception_in_a_job_reaches_the_caller():
             ahead.take("j1")
     finally:
         ahead.close()
+
+
+def test_a_job_wanted_declines_is_not_started_ahead_but_runs_when_taken():
+    jobs = Jobs()
+    declined = {"j1", "j2"}
+    ahead = RunAhead(jobs, NAMES, 2, wanted=lambda name: name not in declined)
+    try:
+        time.sleep(0.05)
+        assert sorted(jobs.ran) == ["j0", "j3"]  # the next two it wants
+        for name in NAMES:
+            assert ahead.take(name)[0] == f"result of {name}"  # declined ones run now
+    finally:
+        ahead.close()
+    assert sorted(jobs.ran) == NAMES
+
+
+def test_a_skipped_job_is_told_to_stop_and_ends_at_its_next_step():
+    """A job of many short steps, skipped while it runs: it reads `stopped()` between
+    steps and ends long before its steps are done; the round's `close` does not wait
+    for them."""
+    steps_done = []
+
+    def job(name, stopped):
+        for k in range(200):
+            if stopped():
+                raise Skipped
+            time.sleep(0.01)
+            steps_done.append((name, k))
+        return name
+
+    ahead = RunAhead(job, ["a", "b"], 2)
+    try:
+        time.sleep(0.05)
+        ahead.skip("b")
+        assert ahead.take("a")[0] == "a"
+    finally:
+        t0 = time.perf_counter()
+        ahead.close()
+        waited = time.perf_counter() - t0
+    assert waited < 0.5
+    assert sum(n == "b" for n, _ in steps_done) < 50
 
 
 def test_default_workers_is_within_one_and_four():

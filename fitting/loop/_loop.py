@@ -109,7 +109,7 @@ from ..problem._problem import Experiment, FreeParameter, Problem, record_parame
 from ..statistics import _diagnostics as diag
 from ..statistics._noise import blocks, describe_noise, noise_floor, noise_for_tests, whiten
 from ..statistics._score import ScoreResult, bic, keep_effect, score_test
-from ._ahead import RunAhead, default_workers
+from ._ahead import RunAhead, Skipped, default_workers
 from ._candidate import CandidateSpec, EffectCandidate, ModelOrderCandidate
 from ._departures import (
     departure_specs,
@@ -728,6 +728,7 @@ def _refit_candidate(
     selected_values: dict[str, dict[str, float]],
     options: FitOptions,
     policy: RefitPolicy = DEFAULT_POLICY,
+    stopped: Callable[[], bool] = lambda: False,
 ) -> tuple[FitResult, str]:
     """`_refit` with `options`, and a second start where the first may lie in
     another basin: a nested candidate whose parent is selected (from the score test's
@@ -737,9 +738,12 @@ def _refit_candidate(
     refit that ends at a bound is not converged), the generic starts every candidate
     has follow (`_generic_starts`), one rule for all, until one converges. The
     converged one of lower cost, with a note of the starts for the report ("" where
-    there was one)."""
+    there was one). Run ahead (`fitting.loop._ahead`), it raises `Skipped` before a
+    start once `stopped()` says its result will be dropped."""
 
     def again(start_at=None):
+        if stopped():
+            raise Skipped
         args = (comp, current, spec, score, selected_values, options.starts, start_at)
         return _refit(*args, options=options)
 
@@ -1461,9 +1465,18 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
     # `workers` threads (`fitting.loop._ahead`): the same decisions and results.
     specs_of = {ranked[i][0]: ranked[i][1] for i in order}
 
-    def job(name, specs_of=specs_of, at=(state.comp, current, dict(state.selected_values))):
+    def job(
+        name, stopped, specs_of=specs_of, at=(state.comp, current, dict(state.selected_values))
+    ):
         spec, sc = specs_of[name]
-        return _refit_candidate(*at[:2], spec, sc, at[2], search.refits, search.policy)
+        args = (*at[:2], spec, sc, at[2], search.refits, search.policy)
+        return _refit_candidate(*args, stopped=stopped)
+
+    reports, kept, failed = [], [], set()
+    now = [_BestSoFar()]  # the best kept refit so far, for the decisions and `wanted`
+
+    def wanted(name):  # not started ahead where the rule passes it over already
+        return _passed_over(name, specs_of[name][0], setting, now[0], search.policy) is None
 
     ahead = RunAhead(
         job,
@@ -1475,12 +1488,12 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
             and ranked[i][1][0].parent not in will_refit
         ],
         search.workers,
+        wanted,
     )
-    reports, kept, best, failed = [], [], _BestSoFar(), set()
     try:
         for rank in order:
             name, (spec, sc) = ranked[rank]
-            report, keep = _decide(name, spec, sc, rank, setting, best, ahead, search, failed)
+            report, keep = _decide(name, spec, sc, rank, setting, now[0], ahead, search, failed)
             reports.append(report)
             if report.refit is not None and not report.refit.converged:
                 failed.add(name)
@@ -1488,8 +1501,10 @@ def _round_refits(state: _LoopState, search: _Search, ranked, n_cand: int, alpha
                 continue
             kept.append(keep)
             refit = keep[1]
-            if refit.error < best.error:
-                best = _BestSoFar(refit.error, noise_floor(refit), current.cost - refit.cost, name)
+            if refit.error < now[0].error:
+                now[0] = _BestSoFar(
+                    refit.error, noise_floor(refit), current.cost - refit.cost, name
+                )
     finally:
         ahead.close()
     reports = [reports[order.index(i)] for i in range(len(ranked))]  # by score rank
@@ -1509,21 +1524,13 @@ def _decide(
     parameter of the larger law free) where the parent's refit alone did not converge
     (`failed`: the round's refits so far that did not). Returns `(report, kept entry or
     None)`."""
-    policy = search.policy
     refit, keep = None, None
     error = setting.predicted[name]
     method = "predicted from the score test's one-step estimate (no refit)"
     t_c = time.perf_counter()
     parent = spec.parent
     refitted = name in setting.will_refit
-    e0 = setting.e0
-    drop_pred = e0**2 - setting.predicted[name] ** 2
-    # What the best kept refit so far left above its noise floor, of what the round's
-    # model left there (inf before one is kept).
-    at_floor = best.error <= policy.pass_over * best.floor
-    left, gap = best.error**2 - best.floor**2, e0**2 - best.floor**2
-    near_floor = at_floor or left <= policy.explained_share * gap
-    share = f"{100 * drop_pred / best.drop:.4g} % of that refit's drop" if best.drop else ""
+    passed = _passed_over(name, spec, setting, best, search.policy) if refitted else None
     if refitted and setting.order_first:
         decision = (
             "not refitted: the model order comes first (the n_modes row: its refit "
@@ -1543,31 +1550,8 @@ def _decide(
             f"refitted first, and {name}'s extra parameters are score-tested at "
             f"{parent}'s estimate in the next round if it is kept"
         )
-    elif refitted and near_floor and drop_pred < policy.alias_share * best.drop:
-        reached = (
-            f"within {policy.pass_over:g}x its residual's noise floor {best.floor:.4g}"
-            if at_floor
-            else f"{best.error / best.floor:.2g}x its residual's noise floor "
-            f"{best.floor:.4g}, leaving {100 * left / gap:.2g} % of the sum of "
-            f"squares above that floor (at most {100 * policy.explained_share:g} %)"
-        )
-        decision = (
-            f"not refitted: a kept refit ({best.name}) already reached error "
-            f"{best.error:.4g}, {reached}, and the score predicts this candidate "
-            f"{share} (an alias would need {100 * policy.alias_share:.0f} %, allowing "
-            "for a one-step prediction's understatement)"
-        )
-        ahead.skip(name)
-    elif refitted and not spec.secant and drop_pred < policy.smooth_share * best.drop:
-        decision = (
-            f"not refitted: a kept refit ({best.name}) already reached error "
-            f"{best.error:.4g}, and the score predicts this candidate {share}; "
-            "its law is smooth at its null, so its refit could be neither this "
-            "round's pick nor an alias of it unless that one-step prediction "
-            f"understated it {1 / policy.smooth_share:.0f}-fold (smooth candidates are "
-            f"passed over under {100 * policy.smooth_share:.0f} %); it is score-tested "
-            "again next round"
-        )
+    elif passed is not None:
+        decision = passed
         ahead.skip(name)
     elif refitted:
         search.say(f"{setting.label}: refit {name}")
@@ -1596,6 +1580,48 @@ def _decide(
         seconds=time.perf_counter() - t_c,
     )
     return report, keep
+
+
+def _passed_over(
+    name, spec, setting: _RoundSetting, best: _BestSoFar, policy: RefitPolicy
+) -> str | None:
+    """Why the round passes over refitting candidate `name` after the kept refit `best`
+    (`policy`'s `pass_over`, `explained_share`, `alias_share`, `smooth_share`), or
+    `None` where it is refitted. The same rule, read with the decisions so far, tells
+    `RunAhead` which refits not to start ahead."""
+    e0 = setting.e0
+    drop_pred = e0**2 - setting.predicted[name] ** 2
+    # What the best kept refit so far left above its noise floor, of what the round's
+    # model left there (inf before one is kept).
+    at_floor = best.error <= policy.pass_over * best.floor
+    left, gap = best.error**2 - best.floor**2, e0**2 - best.floor**2
+    near_floor = at_floor or left <= policy.explained_share * gap
+    share = f"{100 * drop_pred / best.drop:.4g} % of that refit's drop" if best.drop else ""
+    if near_floor and drop_pred < policy.alias_share * best.drop:
+        reached = (
+            f"within {policy.pass_over:g}x its residual's noise floor {best.floor:.4g}"
+            if at_floor
+            else f"{best.error / best.floor:.2g}x its residual's noise floor "
+            f"{best.floor:.4g}, leaving {100 * left / gap:.2g} % of the sum of "
+            f"squares above that floor (at most {100 * policy.explained_share:g} %)"
+        )
+        return (
+            f"not refitted: a kept refit ({best.name}) already reached error "
+            f"{best.error:.4g}, {reached}, and the score predicts this candidate "
+            f"{share} (an alias would need {100 * policy.alias_share:.0f} %, allowing "
+            "for a one-step prediction's understatement)"
+        )
+    if not spec.secant and drop_pred < policy.smooth_share * best.drop:
+        return (
+            f"not refitted: a kept refit ({best.name}) already reached error "
+            f"{best.error:.4g}, and the score predicts this candidate {share}; "
+            "its law is smooth at its null, so its refit could be neither this "
+            "round's pick nor an alias of it unless that one-step prediction "
+            f"understated it {1 / policy.smooth_share:.0f}-fold (smooth candidates are "
+            f"passed over under {100 * policy.smooth_share:.0f} %); it is score-tested "
+            "again next round"
+        )
+    return None
 
 
 def _judge_refit(name, spec, refit: FitResult, starts_note: str, setting: _RoundSetting):
