@@ -1,8 +1,9 @@
 """The loop's refits run ahead on threads (`fitting.loop._ahead.RunAhead`): results in
 the caller's order whatever order the jobs finish in, at most `workers` at once, a
 skipped job never started (or told to stop and its result dropped), a job `wanted`
-declines not started ahead but run when taken, and with one worker nothing runs
-before it is taken. The loop's own results with several workers are those with one:
+declines not started ahead (or, running, told to stop) but run when taken, a long job
+not holding the other threads idle, and with one worker nothing runs before it is
+taken. The loop's own results with several workers are those with one:
 `tests/test_example.py` compares the bundled example's, run with the default workers,
 against its golden."""
 
@@ -136,6 +137,52 @@ def test_a_skipped_job_is_told_to_stop_and_ends_at_its_next_step():
         waited = time.perf_counter() - t0
     assert waited < 0.5
     assert sum(n == "b" for n, _ in steps_done) < 50
+
+
+def test_a_long_job_does_not_hold_the_other_threads_idle():
+    """While the caller waits for a long first job, the second thread runs the rest
+    one after another (not one result ahead and then idle)."""
+    ran = []
+
+    def job(name, stopped):
+        time.sleep(0.6 if name == "long" else 0.02)
+        ran.append(name)
+        return name
+
+    names = ["long", "s1", "s2", "s3", "s4"]
+    ahead = RunAhead(job, names, 2)
+    try:
+        assert ahead.take("long")[0] == "long"
+        assert ran[:4] == ["s1", "s2", "s3", "s4"]  # all done before the long one
+        for name in names[1:]:
+            assert ahead.take(name)[0] == name
+    finally:
+        ahead.close()
+    assert sorted(ran) == sorted(names)  # nothing ran twice
+
+
+def test_a_running_job_no_longer_wanted_stops_and_runs_again_if_taken():
+    unwanted = set()
+    runs = []
+
+    def job(name, stopped):
+        runs.append(name)
+        for _ in range(100):
+            if stopped():
+                raise Skipped
+            time.sleep(0.005)
+        return f"result of {name}"
+
+    ahead = RunAhead(job, ["a", "b", "c"], 2, wanted=lambda name: name not in unwanted)
+    try:
+        time.sleep(0.05)  # a and b run
+        unwanted.add("b")  # the decisions so far pass b over ...
+        assert ahead.take("a")[0] == "result of a"  # ... so b is told to stop, c starts
+        assert ahead.take("b")[0] == "result of b"  # taken after all: it runs again
+        assert ahead.take("c")[0] == "result of c"
+    finally:
+        ahead.close()
+    assert runs.count("b") == 2 and runs.count("a") == 1 and runs.count("c") == 1
 
 
 def test_default_workers_is_within_one_and_four():

@@ -76,10 +76,10 @@ def test_a_failed_parent_refit_leads_to_the_joint_refit_of_the_nested_candidate(
     traces, floor = _lab([jslew.make_effect("backlash", b=2e-3, **{"1/k_g": 3e-4, "c_g": 2.0})])
     original = L._refit_candidate
 
-    def failing_parent(comp, current, spec, score, values, options, policy=L.DEFAULT_POLICY):
+    def failing_parent(comp, current, spec, score, values, options, policy=L.DEFAULT_POLICY, **kw):
         if spec is L.GEAR_COMPLIANCE:
             options = dataclasses.replace(options, max_steps=1)
-        return original(comp, current, spec, score, values, options, policy)
+        return original(comp, current, spec, score, values, options, policy, **kw)
 
     monkeypatch.setattr(L, "_refit_candidate", failing_parent)
     res = _loop(traces)
