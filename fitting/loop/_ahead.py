@@ -87,7 +87,8 @@ class RunAhead:
         for name, future in self._started.items():
             if not future.done() and not self._wanted(name):
                 self._stops[name].set()
-        running = sum(not f.done() for f in self._submitted)  # stopped ones too, till they end
+        self._submitted = [f for f in self._submitted if not f.done()]  # stopped ones too
+        running = len(self._submitted)
         for name in list(self._queue):
             if running >= self._workers:
                 break
@@ -105,8 +106,9 @@ class RunAhead:
         if future is not None:
             self._fill()
             while not future.done():  # deal out the work again as each job ends
-                busy = [f for f in self._submitted if not f.done()]
-                concurrent.futures.wait(busy, return_when=concurrent.futures.FIRST_COMPLETED)
+                concurrent.futures.wait(
+                    self._submitted, return_when=concurrent.futures.FIRST_COMPLETED
+                )
                 self._fill()
             try:
                 out = future.result()
