@@ -1650,8 +1650,7 @@ def _judge_refit(name, spec, refit: FitResult, starts_note: str, setting: _Round
         name=name,
     )
     decision = dec.reason + f" (effective N {n_eff:.0f} of {refit.n_obs})"
-    rival = _n_eff(refit.n_obs, _rival_lag1(refit))
-    keep = (name, refit, spec, rival, k_extra) if dec.keep else None
+    keep = (name, refit, spec, _rival_n_eff(refit), k_extra) if dec.keep else None
     why = setting.policy.negligible(current.error, refit.error, noise_floor(refit))
     if keep is not None and why is not None:
         keep, decision = None, f"{why} ({decision})"
@@ -1706,7 +1705,7 @@ def _settle_aliases(state: _LoopState, search: _Search):
         return swapped if swapped.converged else None
 
     def delta_bic(other, at):
-        n_ref = _n_eff(at.n_obs, _rival_lag1(at))
+        n_ref = _rival_n_eff(at)
         return _bic(other, n_ref) - _bic(at, n_ref)
 
     selected, current, found = list(state.selected), state.current, list(state.found)
@@ -1856,13 +1855,7 @@ def _model_order(
         if dec.keep and small is not None:
             decision = f"{why}: refitted with {n + 1} modes; {small} ({dec.reason})"
         elif dec.keep:
-            keep = (
-                MODEL_ORDER.name,
-                refit,
-                MODEL_ORDER,
-                _n_eff(refit.n_obs, _rival_lag1(refit)),
-                1,
-            )
+            keep = (MODEL_ORDER.name, refit, MODEL_ORDER, _rival_n_eff(refit), 1)
         error, method = refit.error, f"refitted with {n + 1} modes"
     else:
         decision = f"{why}: the refit with {n + 1} modes did not converge ({refit.status})"
@@ -2043,6 +2036,11 @@ def _rival_lag1(result: FitResult) -> float:
             if den > 0:
                 own.append(float(r[1:] @ r[:-1]) / den)
     return max(float(np.mean(own)) if own else 0.0, _lag1(result))
+
+
+def _rival_n_eff(result: FitResult) -> float:
+    """The effective sample size on which rival refits are compared (`_rival_lag1`)."""
+    return _n_eff(result.n_obs, _rival_lag1(result))
 
 
 def _n_eff(n: int, rho: float) -> float:
